@@ -1,0 +1,115 @@
+"""Output files, written atomically (temp file in the same folder + rename), never half-written.
+
+Every writer refuses non-finite numbers: a NaN or Inf that reaches an output is an error, not a value.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import platform
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+
+class NonFiniteOutput(RuntimeError):
+    """A NaN or Inf was about to be written to an output file."""
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> Path:
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def _check_finite(obj: Any, where: str = "result") -> None:
+    if isinstance(obj, float):
+        if not math.isfinite(obj):
+            raise NonFiniteOutput(f"{where}: non-finite value {obj}")
+    elif isinstance(obj, dict):
+        for k, v in obj.items():
+            _check_finite(v, f"{where}.{k}")
+    elif isinstance(obj, (list, tuple)):
+        for i, v in enumerate(obj):
+            _check_finite(v, f"{where}[{i}]")
+
+
+def to_jsonable(obj: Any) -> Any:
+    """numpy / jax scalars and arrays to plain Python."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, (np.ndarray, jax.Array)):
+        return to_jsonable(np.asarray(obj).tolist())
+    if isinstance(obj, (np.bool_,)):
+        return bool(obj)
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    if isinstance(obj, Path):
+        return str(obj)
+    return obj
+
+
+def write_json(path: Path, obj: dict) -> Path:
+    obj = to_jsonable(obj)
+    _check_finite(obj, Path(path).name)
+    text = json.dumps(obj, indent=2, allow_nan=False) + "\n"
+    return atomic_write_bytes(path, text.encode())
+
+
+def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
+    """Columns of equal length as CSV with a header row, 12 significant digits."""
+    names = list(columns)
+    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    if not np.all(np.isfinite(data)):
+        bad = [n for n in names if not np.all(np.isfinite(columns[n]))]
+        raise NonFiniteOutput(f"{Path(path).name}: non-finite values in columns {bad}")
+    buf = io.StringIO()
+    np.savetxt(buf, data, delimiter=",", header=",".join(names), comments="", fmt="%.12g")
+    return atomic_write_bytes(path, buf.getvalue().encode())
+
+
+def write_npz(path: Path, **arrays) -> Path:
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+def device_description() -> str:
+    """'cpu x2 (x86_64)' or 'gpu x1 (NVIDIA H100 ...)': platform, count and kind of the local devices."""
+    devices = jax.local_devices()
+    kind = devices[0].device_kind if devices else "none"
+    if devices and devices[0].platform == "cpu":
+        kind = platform.machine() or kind
+    return f"{devices[0].platform} x{len(devices)} ({kind})"
+
+
+def trajectory_columns(result) -> dict[str, np.ndarray]:
+    """The trajectory CSV's columns: t, s, x, y, z, q1..q6, qd1..qd6, qdd1..qdd6, tau1..tau6 (SI, rad)."""
+    cols = {"t": result.t, "s": result.s, "x": result.position[:, 0], "y": result.position[:, 1],
+            "z": result.position[:, 2]}
+    for name, arr in (("q", result.q), ("qd", result.qd), ("qdd", result.qdd), ("tau", result.tau)):
+        arr = np.asarray(arr)
+        for j in range(arr.shape[1]):
+            cols[f"{name}{j + 1}"] = arr[:, j]
+    return {k: np.asarray(v) for k, v in cols.items()}
