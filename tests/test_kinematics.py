@@ -1,0 +1,236 @@
+"""Forward kinematics against the thesis's closed form (eq. 2.10), IK round trips on every branch, the
+continuous solution through the wrist singularity (section 5.2), and the IK's error cases."""
+import copy
+import itertools
+import tomllib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from trajax.errors import NoClosedFormIK, UnreachableError
+from trajax.evaluate import path_samples
+from trajax.kinematics import (Pose, arm_solution, check_route_reachable, fk, ik, link_frames, resolve_branch,
+                               wrist_centre)
+from trajax.robot import BUILTIN_DIR, builtin_robot, robot_from_dict
+from trajax.route import Branch, make_route, thesis_route
+
+ROBOT = builtin_robot()
+BRANCHES = [Branch(*b) for b in itertools.product((1, -1), repeat=3)]
+_POSE_TOL = 1e-10  # float64 round trip through atan2/sqrt chains
+
+
+def eq_2_10(q, a1=0.138, a2=0.21, d4=0.215, as_printed=False):
+    """The thesis's closed-form FK (eq. 2.10), in the base frame.
+
+    eq. 2.10 prints o_x with -s1(-s4 c5 s6 - c4 c6); o_y's bracket (s4 c5 s6 - c4 c6) and the orthonormality of
+    the rotation show the sign of s4 c5 s6 is a typo. ``as_printed`` keeps the typo (to show it is one).
+    """
+    c = np.cos(q); s = np.sin(q)
+    c1, c2, c4, c5, c6 = c[0], c[1], c[3], c[4], c[5]
+    s1, s2, s4, s5, s6 = s[0], s[1], s[3], s[4], s[5]
+    c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
+    n = [c1 * c23 * (c4 * c5 * c6 - s4 * s6) - c1 * s23 * s5 * c6 - s1 * (-s4 * c5 * c6 - c4 * s6),
+         s1 * c23 * (c4 * c5 * c6 - s4 * s6) - s1 * s23 * s5 * c6 + c1 * (-s4 * c5 * c6 - c4 * s6),
+         -s23 * (c4 * c5 * c6 - s4 * s6) - c23 * s5 * c6]
+    ox_bracket = (-s4 * c5 * s6 - c4 * c6) if as_printed else (s4 * c5 * s6 - c4 * c6)
+    o = [c1 * c23 * (-c4 * c5 * s6 - s4 * c6) + c1 * s23 * s5 * s6 - s1 * ox_bracket,
+         s1 * c23 * (-c4 * c5 * s6 - s4 * c6) + s1 * s23 * s5 * s6 + c1 * (s4 * c5 * s6 - c4 * c6),
+         -s23 * (-c4 * c5 * s6 - s4 * c6) + c23 * s5 * s6]
+    a = [-c1 * c23 * c4 * s5 - c1 * s23 * c5 - s1 * s4 * s5,
+         -s1 * c23 * c4 * s5 - s1 * s23 * c5 + c1 * s4 * s5,
+         s23 * c4 * s5 - c23 * c5]
+    p = [-c1 * s23 * d4 + c1 * (c2 * a2 + a1), -s1 * s23 * d4 + s1 * (c2 * a2 + a1), -c23 * d4 - s2 * a2]
+    return np.array([n, o, a]).T, np.array(p)
+
+
+fk_jit = jax.jit(lambda q: fk(ROBOT, q))
+
+
+def test_fk_matches_eq_2_10():
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        rot, pos = eq_2_10(q)
+        pose = fk_jit(jnp.asarray(q))
+        np.testing.assert_allclose(pose.rotation, rot, atol=1e-14)
+        np.testing.assert_allclose(pose.position - ROBOT.base_xyz, pos, atol=1e-14)
+
+
+def test_eq_2_10_as_printed_is_not_a_rotation():
+    q = np.array([0.3, -0.7, 0.4, 0.9, 0.5, -0.6])
+    rot, _ = eq_2_10(q, as_printed=True)
+    assert np.max(np.abs(rot.T @ rot - np.eye(3))) > 1e-3
+    rot, _ = eq_2_10(q)
+    np.testing.assert_allclose(rot.T @ rot, np.eye(3), atol=1e-14)
+
+
+PUMA560 = {  # Craig 1986, section 3.7: a2 = 0.4318, a3 = 0.0203, d3 = 0.1500, d4 = 0.4318 m
+    "alpha_deg": [0, -90, 0, -90, 90, -90], "a": [0, 0, 0.4318, 0.0203, 0, 0],
+    "d": [0, 0, 0.15, 0.4318, 0, 0],
+}
+
+
+def puma560(tool=(0.01, -0.02, 0.1), d1=0.05, offsets=(0, 5, -10, 0, 20, 30)):
+    data = copy.deepcopy(tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text()))
+    data["name"] = "puma560"
+    data["tool_xyz"] = list(tool)
+    for i, joint in enumerate(data["joints"]):
+        joint["alpha_deg"] = PUMA560["alpha_deg"][i]
+        joint["a"] = PUMA560["a"][i]
+        joint["d"] = PUMA560["d"][i] + (d1 if i == 0 else 0.0)
+        joint["theta_offset_deg"] = offsets[i]
+    return robot_from_dict(data, "puma560")
+
+
+def _branch_jit(robot):
+    def solve(position, rotation, branch):
+        return ik(robot, Pose(position, rotation), branch)
+    return {b: jax.jit(lambda p, r, b=b: solve(p, r, b)) for b in BRANCHES}
+
+
+@pytest.mark.parametrize("robot", [ROBOT, puma560()], ids=["thesis", "puma560+tool+offsets"])
+def test_ik_round_trip_every_branch(robot):
+    solvers = _branch_jit(robot)
+    fkj = jax.jit(lambda q: fk(robot, q))
+    rng = np.random.default_rng(1)
+    checked = 0
+    for _ in range(25):
+        q0 = rng.uniform(-2.5, 2.5, 6)
+        pose = fkj(jnp.asarray(q0))
+        found_original = False
+        for branch in BRANCHES:
+            sigma = float(branch.shoulder)
+            alg = resolve_branch(robot, pose.position, pose.rotation, branch)
+            arm = arm_solution(robot, pose.position, pose.rotation, alg.sigma, alg.e)
+            if not (arm.rad1 > 0 and arm.rad3 > 0):
+                continue
+            q = solvers[branch](pose.position, pose.rotation)
+            back = fkj(q)
+            np.testing.assert_allclose(back.position, pose.position, atol=_POSE_TOL)
+            np.testing.assert_allclose(back.rotation, pose.rotation, atol=_POSE_TOL)
+            checked += 1
+            # branch semantics
+            wc = wrist_centre(robot, pose.position, pose.rotation)
+            theta1 = float(q[0] + robot.theta_offset[0])
+            front = np.cos(theta1 - np.arctan2(wc[1], wc[0])) > 0
+            assert front == (sigma > 0)
+            theta5 = float(q[4] + robot.theta_offset[4])
+            assert (np.sin(theta5) >= -1e-12) == (branch.wrist > 0)
+            assert (float(arm.elbow_height) > 0) == (branch.elbow > 0)
+            if np.allclose(np.angle(np.exp(1j * (np.asarray(q) - q0))), 0, atol=1e-8):
+                found_original = True
+        assert found_original, "the configuration that made the pose is one of the 8 IK solutions"
+    assert checked > 50
+
+
+def _elbow_is_up(robot, q):
+    rots, poss = link_frames(robot, q)
+    shoulder, elbow, wrist = poss[1], poss[2], poss[3]
+    horizontal = lambda v: np.hypot(v[0], v[1])
+    # height of the elbow above the shoulder-wrist line, measured in the arm's vertical plane
+    t = (horizontal(elbow - 0 * shoulder) - horizontal(shoulder)) / (horizontal(wrist) - horizontal(shoulder))
+    return elbow[2] > shoulder[2] + t * (wrist[2] - shoulder[2])
+
+
+def test_elbow_up_is_geometric_for_thesis_robot():
+    route = thesis_route(1)
+    for elbow in (1, -1):
+        q = ik(ROBOT, Pose(route.start, route.rotation), Branch(1, elbow, 1))
+        assert _elbow_is_up(ROBOT, q) == (elbow > 0)
+
+
+def test_reference_start_configurations():
+    """values.md: start configurations of the three routes, branch (+1, +1, +1)."""
+    expected = {1: (0, -1.3318, -0.0800, 0, 1.4118, 0), 2: (0.5880, 0.3210, -0.4295, 0, 0.1085, 0.5880),
+                3: (0.5586, -0.9699, -0.5859, 0, 1.5558, 0.5586)}
+    for n, q_ref in expected.items():
+        route = thesis_route(n)
+        q = ik(ROBOT, Pose(route.start, route.rotation), Branch())
+        np.testing.assert_allclose(q, q_ref, atol=5e-5)  # reference rounded to 4 decimals
+
+
+path_jit = jax.jit(path_samples, static_argnames=("samples", "profile", "branch"))
+
+
+def test_route_2_passes_the_wrist_singularity_continuously():
+    route = thesis_route(2)
+    path = path_jit(ROBOT, route, 1.8, 1.0, samples=1001)
+    q = np.asarray(path.q)
+    s = np.asarray(path.s) / float(route.length)
+    np.testing.assert_allclose(q[:, 3], 0.0, atol=1e-12)  # theta4 kept at 0
+    crossings = np.nonzero(np.diff(np.sign(q[:, 4])) != 0)[0]
+    assert len(crossings) == 2
+    np.testing.assert_allclose(s[crossings], [0.047, 0.953], atol=2e-3)
+    assert q[0, 5] == pytest.approx(0.588, abs=1e-3) and q[-1, 5] == pytest.approx(2.554, abs=1e-3)
+    for arr in (path.q, path.dq, path.ddq):
+        assert np.all(np.isfinite(arr))
+    # smooth: no jumps in q or in q' between neighbouring samples
+    assert np.max(np.abs(np.diff(q, axis=0))) < 0.02
+    assert np.max(np.abs(np.diff(np.asarray(path.dq), axis=0))) < 0.5
+
+
+def test_sample_exactly_on_the_singularity_gives_the_continuous_limit():
+    """Put a sample exactly at theta5 = 0 (found by bisection on s) and compare its rates with neighbours."""
+    route = thesis_route(2)
+    alg = resolve_branch(ROBOT, route.start, route.rotation, Branch())
+    from trajax.kinematics import ik_algebraic
+    from trajax.route import point
+
+    def q_at(s):
+        return ik_algebraic(ROBOT, point(route, s), route.rotation, alg.sigma, alg.e, 0.0)
+
+    def derivs(s):
+        first = lambda x: jax.jvp(q_at, (x,), (1.0,))
+        (q, dq), (_, ddq) = jax.jvp(first, (s,), (1.0,))
+        return q, dq, ddq
+
+    length = float(route.length)
+    lo, hi = 0.01 * length, 0.1 * length
+    s5 = lambda s: float(jnp.sin(q_at(jnp.asarray(s))[4]))
+    sign_lo = np.sign(s5(lo))
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if np.sign(s5(mid)) == sign_lo:
+            lo = mid
+        else:
+            hi = mid
+    s_star = 0.5 * (lo + hi)
+    dj = jax.jit(derivs)
+    at = dj(jnp.asarray(s_star))
+    for arr in at:
+        assert np.all(np.isfinite(arr))
+    for h in (1e-7, -1e-7):
+        near = dj(jnp.asarray(s_star + h))
+        np.testing.assert_allclose(at[1], near[1], atol=1e-5)
+        np.testing.assert_allclose(at[2], near[2], atol=1e-3)
+
+
+def test_unreachable_route_names_first_point_and_distance():
+    route = make_route([0.4, 0.0, 0.5], [0.9, 0.0, 0.5])
+    with pytest.raises(UnreachableError, match=r"out of reach by 0\.\d+ m") as info:
+        check_route_reachable(ROBOT, route)
+    msg = str(info.value)
+    assert "first unreachable point" in msg
+    # the reach of the thesis arm from the shoulder: a2 + d4 = 0.425 m; wrist centre = tool (tool_xyz = 0)
+    x = float(msg.split("(")[1].split(",")[0])
+    assert 0.4 < x < 0.9
+    d_beyond = float(msg.split("by ")[1].split(" m")[0])
+    shoulder_to_point = np.hypot(x - 0.138, 0.5 - 0.33)
+    assert d_beyond == pytest.approx(shoulder_to_point - 0.425, abs=2e-3)
+
+
+def test_reachable_routes_pass():
+    for n in (1, 2, 3):
+        check_route_reachable(ROBOT, thesis_route(n))
+
+
+def test_no_closed_form_for_other_geometry():
+    data = copy.deepcopy(tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text()))
+    data["joints"][3]["alpha_deg"] = 90.0
+    robot = robot_from_dict(data, "other")
+    with pytest.raises(NoClosedFormIK, match="no closed-form IK for this geometry"):
+        ik(robot, Pose(jnp.zeros(3), jnp.eye(3)), Branch())
+    with pytest.raises(NoClosedFormIK):
+        check_route_reachable(robot, thesis_route(1))
