@@ -1,7 +1,7 @@
 """Run configuration: the TOML file given to ``python -m trajax.run`` and its validation.
 
 Every error is a ``ConfigError`` whose one-line message names the key (``trajectory.tf: must be > 0``).
-Tables: [robot], [route], [trajectory], [objective], and per kind [ga], [bisection], [sweep], [polish].
+Tables: [robot], [route], [trajectory], [objective], and per kind [ga], [sweep], [polish].
 Each table's keys are checked; an unknown key is an error (it is usually a typo).
 """
 
@@ -42,7 +42,7 @@ tf = 1.0
 kind = "evaluate"
 """
 
-TOP_TABLES = ("robot", "route", "trajectory", "objective", "ga", "bisection", "sweep", "polish")
+TOP_TABLES = ("robot", "route", "trajectory", "objective", "ga", "sweep", "polish")
 
 
 class Table:
@@ -219,7 +219,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None)
             raise ConfigError("trajectory.index_m: missing (required for kind = \"evaluate\")")
         if tf is None:
             raise ConfigError("trajectory.tf: missing (required for kind = \"evaluate\")")
-    tables = {k: data.get(k) for k in ("ga", "bisection", "sweep", "polish")}
+    tables = {k: data.get(k) for k in ("ga", "sweep", "polish")}
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_spec=robot_spec, robot=robot,
                      route_start=tuple(start), route_end=tuple(end), rpy_deg=tuple(rpy), route=route,
                      branch=branch, profile=profile, samples=samples, index_m=index_m, tf=tf,
