@@ -19,9 +19,10 @@ from trajax.config import RunConfig, Table
 from trajax.errors import ConfigError
 from trajax.modes.common import (base_result, evaluate_answer, model_and_route, print_table, summary_fields,
                                  write_answer)
-from trajax.objectives import energy_objective, max_ratio, ratio_objective
+from trajax.objectives import max_ratio
 from trajax.optimisers.bisection import bisect_min_time
-from trajax.optimisers.ga import GAConfig, make_runner, validate_ga_config
+from trajax.optimisers.ga import GAConfig, validate_ga_config
+from trajax.optimisers.trajectory_ga import ga_search
 from trajax.outputs import write_json
 from trajax.population import make_population_evaluator, resolve_evaluator
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
@@ -52,18 +53,24 @@ def parse_ga(table, default_max_generations: int = 200) -> tuple[GAConfig, int]:
     return cfg, seed
 
 
-def compile_runner(runner, key, tf, max_generations):
-    """AOT-compile the GA run; returns (callable(key, tf, max_generations) -> GAResult, compile seconds)."""
-    dtype = jnp.result_type(float)
-    args = (jnp.asarray(tf, dtype),)
-    t0 = time.perf_counter()
-    compiled = runner.jitted.lower(key, jnp.asarray(max_generations, jnp.int32), args).compile()
-    compile_s = time.perf_counter() - t0
+def compile_search(cfg: RunConfig, robot, route, objective: str, ga_cfg: GAConfig, evaluator: str):
+    """The GA search for this run, compiled ahead of the timed calls.
+
+    Returns (call(key, tf, max_generations) -> GAResult, compile seconds). ``ga_search`` is a module-level
+    jitted function, so the compiled program is shared by every run in the process with the same settings.
+    """
+    dtype = robot.mass.dtype
+    static = dict(objective=objective, ga_cfg=ga_cfg, samples=cfg.samples, profile=cfg.profile,
+                  branch=cfg.branch, evaluator=evaluator)
 
     def call(key, tf, max_generations):
-        return compiled(key, jnp.asarray(max_generations, jnp.int32), (jnp.asarray(tf, dtype),))
+        return ga_search(robot, route, key, jnp.asarray(tf, dtype), jnp.asarray(max_generations, jnp.int32),
+                         **static)
 
-    return call, compile_s
+    t0 = time.perf_counter()
+    ga_search.lower(robot, route, jax.random.PRNGKey(0), jnp.asarray(1.0, dtype), jnp.asarray(1, jnp.int32),
+                    **static).compile()
+    return call, time.perf_counter() - t0
 
 
 def _history(res, generations: int) -> tuple[np.ndarray, np.ndarray]:
@@ -108,9 +115,9 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
                                                 branch=cfg.branch, evaluator=evaluator)
     key = jax.random.PRNGKey(seed)
     if cfg.kind == "energy":
-        result = _run_energy(cfg, robot, route, population_eval, ga_cfg, key, out)
+        result = _run_energy(cfg, robot, route, evaluator, ga_cfg, key, out)
     else:
-        result = _run_time(cfg, robot, route, population_eval, ga_cfg, key, plan, out)
+        result = _run_time(cfg, robot, route, population_eval, evaluator, ga_cfg, key, plan, out)
     result.update({"seed": seed, "evaluator": evaluator,
                    "ga": {k: (float(v) if isinstance(v, float) else v) for k, v in ga_cfg._asdict().items()}})
     files = write_answer(out, cfg, robot, route, result.pop("_answer"),
@@ -122,9 +129,8 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
     return result
 
 
-def _run_energy(cfg, robot, route, population_eval, ga_cfg, key, out) -> dict:
-    runner = make_runner(energy_objective(population_eval), ga_cfg)
-    call, compile_s = compile_runner(runner, key, cfg.tf, ga_cfg.max_generations)
+def _run_energy(cfg, robot, route, evaluator, ga_cfg, key, out) -> dict:
+    call, compile_s = compile_search(cfg, robot, route, "energy", ga_cfg, evaluator)
     t0 = time.perf_counter()
     res = jax.block_until_ready(call(key, cfg.tf, ga_cfg.max_generations))
     ga_wall = time.perf_counter() - t0
@@ -165,9 +171,8 @@ def _ratios(population_eval, pairs):
             for i in range(len(pairs))]
 
 
-def _run_time(cfg, robot, route, population_eval, ga_cfg, key, plan, out) -> dict:
-    runner = make_runner(ratio_objective(population_eval), ga_cfg)
-    call, compile_s = compile_runner(runner, key, plan["tf_hi"], ga_cfg.max_generations)
+def _run_time(cfg, robot, route, population_eval, evaluator, ga_cfg, key, plan, out) -> dict:
+    call, compile_s = compile_search(cfg, robot, route, "ratio", ga_cfg, evaluator)
     generations = []
     evaluations = []
     calls = [0]
