@@ -1,0 +1,177 @@
+"""The thesis's optimisers on the built-in robot: GA minimum energy against an exhaustive grid, GA +
+bisection minimum time against its definition, determinism, devices, and the run modes' error handling."""
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from trajax.evaluate import batch_summary
+from trajax.objectives import max_ratio
+from trajax.optimisers.bisection import bisect_min_time
+from trajax.optimisers.ga import GAConfig
+from trajax.optimisers.trajectory_ga import ga_search
+from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+from trajax.robot import builtin_robot
+from trajax.route import Branch, thesis_route
+from trajax.run import main
+
+ROBOT = builtin_robot()
+N = 101  # reduced sample count: the tests check the method, not the discretisation
+GA = GAConfig()  # the thesis's settings: 100 individuals, 20 bits, 5 mutated bits, tol 1e-6
+
+
+def search(objective, route, tf, seed=0, generations=200):
+    return ga_search(ROBOT, route, jax.random.PRNGKey(seed), jnp.asarray(tf), jnp.asarray(generations, jnp.int32),
+                     objective=objective, ga_cfg=GA, samples=N, profile="octic", branch=Branch(), evaluator="direct")
+
+
+def grid_minimum(route, tf):
+    """Exhaustive minimum of the feasible energy: a 729-point grid, then a 2001-point grid around its best."""
+    def energies(m):
+        s = batch_summary(ROBOT, route, m, jnp.full_like(m, tf), samples=N)
+        return np.where(np.asarray(s.feasible), np.asarray(s.energy), np.inf)
+    coarse = jnp.linspace(INDEX_M_MIN, INDEX_M_MAX, 729)
+    i = int(np.argmin(energies(coarse)))
+    fine = jnp.linspace(coarse[max(i - 2, 0)], coarse[min(i + 2, 728)], 2001)
+    e = energies(fine)
+    return float(fine[np.argmin(e)]), float(np.min(e))
+
+
+@pytest.mark.parametrize("route_no, tf", [(3, 1.0), (1, 1.0)])
+def test_ga_energy_matches_exhaustive_grid(route_no, tf):
+    route = thesis_route(route_no)
+    res = search("energy", route, tf)
+    m_grid, e_grid = grid_minimum(route, tf)
+    assert bool(res.feasible)
+    assert float(res.best_objective) == pytest.approx(e_grid, rel=1e-6)
+    assert float(res.best_objective) >= e_grid * (1 - 1e-9)  # the grid is denser than the GA's answer
+
+
+def test_ga_is_deterministic_for_a_seed():
+    route = thesis_route(3)
+    a, b = search("energy", route, 1.0, seed=7), search("energy", route, 1.0, seed=7)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_ga_bisection_minimum_time():
+    route = thesis_route(1)
+    calls = []
+
+    def ratio_ga(tf):
+        res = search("ratio", route, tf, seed=len(calls), generations=20)
+        calls.append(tf)
+        return float(res.best_index_m), float(res.best_objective)
+
+    bis = bisect_min_time(ratio_ga, 1.0)
+    assert bis.feasible and bis.criterion == "converged"
+    s = batch_summary(ROBOT, route, jnp.full(2, bis.index_m), jnp.array([bis.tf, bis.tf - 1e-3]), samples=N)
+    r = np.asarray(max_ratio(s))
+    assert r[0] <= 1.0 and 1.0 - r[0] <= 1e-3
+    assert r[1] > 1.0  # tf - 0.001 is infeasible for that index_m
+
+
+_TWO_DEVICE_SCRIPT = textwrap.dedent("""
+    import json, jax, jax.numpy as jnp
+    import trajax
+    from trajax.optimisers.ga import GAConfig
+    from trajax.optimisers.trajectory_ga import ga_search
+    from trajax.robot import builtin_robot
+    from trajax.route import Branch, thesis_route
+    assert len(jax.local_devices()) == 2
+    res = ga_search(builtin_robot(), thesis_route(3), jax.random.PRNGKey(7), jnp.asarray(1.0), jnp.asarray(200, jnp.int32),
+                    objective="energy", ga_cfg=GAConfig(), samples=101, profile="octic", branch=Branch(),
+                    evaluator="direct")
+    print(json.dumps({"index_m": float(res.best_index_m).hex(), "energy": float(res.best_objective).hex(),
+                      "generations": int(res.generations), "history": [float(x).hex() for x in res.history_best]}))
+""")
+
+
+def test_two_devices_give_identical_ga_results():
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", _TWO_DEVICE_SCRIPT], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    two = json.loads(out.stdout.strip().splitlines()[-1])
+    one = search("energy", thesis_route(3), 1.0, seed=7)
+    assert two["index_m"] == float(one.best_index_m).hex()
+    assert two["energy"] == float(one.best_objective).hex()
+    assert two["generations"] == int(one.generations)
+    assert two["history"] == [float(x).hex() for x in one.history_best]
+
+
+CONFIG = """
+[robot]
+model = "thesis"
+[route]
+start = [0.4, 0.25, 0.5]
+end = [-0.4, 0.25, 0.5]
+[trajectory]
+samples = 101
+tf = 1.0
+[objective]
+kind = "energy"
+{extra}
+"""
+
+
+def test_energy_run_writes_every_output(tmp_path):
+    cfg = tmp_path / "route3_energy.toml"
+    cfg.write_text(CONFIG.format(extra=""))
+    out = tmp_path / "out"
+    assert main([str(cfg), "--out", str(out)]) == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"result.json", "trajectory.csv", "torques_speeds.png", "animation.gif", "convergence.png"} <= names
+    assert not [n for n in names if n.startswith(".")]  # no temp files left behind
+    result = json.loads((out / "result.json").read_text())
+    for key in ("objective", "index_m", "tf", "energy_J", "max_torque_ratio", "max_speed_ratio", "feasible",
+                "generations", "evaluations", "wall_s", "compile_s", "seed"):
+        assert key in result
+    assert result["feasible"] and result["evaluations"] == 100 * (result["generations"] + 1)
+    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
+    assert header[:5] == ["t", "s", "x", "y", "z"] and header[-1] == "tau6" and len(header) == 29
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("[ga]\npopulation = 1", "ga.population: must be >= 2"),
+    ("[ga]\nbits = 1", "ga.bits: must be in 2..30"),
+    ("[ga]\nbits = 31", "ga.bits: must be in 2..30"),
+    ("[ga]\ntol = 0.0", "ga.tol: must be > 0"),
+    ("[ga]\nmutation = 3", "ga.mutation: unknown key"),
+    ("[ga]\nseed = -1", "ga.seed: must be >= 0"),
+])
+def test_bad_ga_values_exit_2(tmp_path, capsys, extra, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(CONFIG.format(extra=extra))
+    out = tmp_path / "out"
+    assert main([str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("text, message", [
+    (CONFIG.format(extra="").replace("tf = 1.0", "tf = 0.0"), "trajectory.tf: must be > 0"),
+    (CONFIG.format(extra="").replace('kind = "energy"', 'kind = "speed"'), "objective.kind: expected one of"),
+    (CONFIG.format(extra="tf_lo = 2.0").replace('kind = "energy"', 'kind = "time"'), "objective.tf_lo: must be < tf_hi"),
+    (CONFIG.format(extra="").replace("samples = 101", "samples = 2"), "trajectory.samples: must be >= 3"),
+    (CONFIG.format(extra="").replace("[0.4, 0.25, 0.5]", "[0.4, 0.25]"), "route.start: expected a list of 3"),
+    (CONFIG.format(extra="").replace("[0.4, 0.25, 0.5]", "[0.9, 0.25, 0.5]"), "out of reach by"),
+    (CONFIG.format(extra="").replace('model = "thesis"', 'model = "nosuch"'), "robot.model: no built-in robot"),
+    (CONFIG.format(extra="").replace("samples = 101", "samples = 101\nindex_m = 3.0").replace('"energy"', '"evaluate"'),
+     "trajectory.index_m: must lie in"),
+])
+def test_bad_values_exit_2(tmp_path, capsys, text, message):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "out"
+    assert main([str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1, err
+    assert not out.exists()
