@@ -1,0 +1,113 @@
+"""The command line in evaluate mode: the README's default run, the outputs, and one-line errors."""
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from trajax.run import main
+
+EVALUATE = """
+[robot]
+model = "{model}"
+[route]
+start = [0.3, 0.2, 0.05]
+end = [-0.3, 0.2, 0.05]
+rpy_deg = [180.0, 0.0, 0.0]
+[trajectory]
+profile = "{profile}"
+samples = 201
+{shape}
+tf = 1.0
+[objective]
+kind = "evaluate"
+"""
+
+
+def test_default_run_in_a_subprocess(tmp_path):
+    """``python -m trajax.run`` with no config: thesis route 1 at index_m = 1.8, tf = 1 s (README)."""
+    proc = subprocess.run([sys.executable, "-m", "trajax.run"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "trajax-out" / "default"
+    result = json.loads((out / "result.json").read_text())
+    for key in ("kind", "robot", "route", "index_m", "tf", "energy_J", "max_torque_ratio", "max_torque_joint",
+                "max_speed_ratio", "max_speed_joint", "feasible", "samples", "device", "wall_s"):
+        assert key in result
+    assert result["energy_J"] == pytest.approx(10.284189, abs=5e-7)
+    assert "10.284189 J" in proc.stdout
+    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
+    assert data.shape == (1001, 29)
+    for name, magic in (("torques_speeds.png", b"\x89PNG"), ("animation.gif", b"GIF8")):
+        assert (out / name).read_bytes()[:4] == magic
+
+
+@pytest.mark.parametrize("profile, shape", [("quintic", ""), ("cubic", ""), ("trapezoid", "cruise_ratio = 1.5"),
+                                            ("octic", "index_m = 2.0")])
+def test_evaluate_profiles(tmp_path, profile, shape):
+    cfg = tmp_path / f"{profile}.toml"
+    cfg.write_text(EVALUATE.format(model="thesis", profile=profile, shape=shape))
+    assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
+    result = json.loads((tmp_path / "o" / "result.json").read_text())
+    assert result["profile"] == profile and result["energy_J"] > 0
+
+
+def test_robot_file_relative_to_config(tmp_path):
+    from trajax.robot import BUILTIN_DIR
+
+    (tmp_path / "arms").mkdir()
+    (tmp_path / "arms" / "mine.toml").write_text((BUILTIN_DIR / "thesis.toml").read_text())
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(EVALUATE.format(model="arms/mine.toml", profile="octic", shape="index_m = 1.8"))
+    assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("[objective]", "[objectives]"), "objectives: unknown table"),
+    (("tf = 1.0", "tf = 1.0\ncolour = 1"), "trajectory.colour: unknown key"),
+    (("tf = 1.0", ""), "trajectory.tf: missing"),
+    (('profile = "octic"', 'profile = "septic"'), "trajectory.profile: expected one of"),
+    (("index_m = 1.8", "index_m = 1.2"), "trajectory.index_m: must lie in [35/24, 35/16]"),
+    (("rpy_deg = [180.0, 0.0, 0.0]", "rpy_deg = [180.0, 0.0, nan]"), "route.rpy_deg[2]: expected a finite number"),
+    (("[route]", "[route]\nbranch = { elbow = 2 }"), "route.branch.elbow: must be 1 or -1"),
+    (("samples = 201", "samples = 20.5"), "trajectory.samples: expected an integer"),
+    (("end = [-0.3, 0.2, 0.05]", "end = [0.3, 0.2, 0.05]"), "zero-length route"),
+    (("kind = \"evaluate\"", "kind = \"evaluate\"\n[ga]\nseed = 1"), "ga: this table is not used"),
+])
+def test_errors_are_one_line_and_write_nothing(tmp_path, capsys, edit, message):
+    text = EVALUATE.format(model="thesis", profile="octic", shape="index_m = 1.8").replace(*edit)
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(text)
+    out = tmp_path / "o"
+    assert main([str(cfg), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
+
+
+def test_missing_config_file(tmp_path, capsys):
+    assert main([str(tmp_path / "nope.toml")]) == 2
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_bad_robot_file_names_the_file_and_key(tmp_path, capsys):
+    from trajax.robot import BUILTIN_DIR
+
+    text = (BUILTIN_DIR / "thesis.toml").read_text().replace("mass = 2.691", "mass = -2.691")
+    (tmp_path / "arm.toml").write_text(text)
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(EVALUATE.format(model="arm.toml", profile="octic", shape="index_m = 1.8"))
+    assert main([str(cfg), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "arm.toml: joint 1: mass: must be > 0" in err
+
+
+def test_subprocess_error_has_no_traceback(tmp_path):
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(EVALUATE.format(model="thesis", profile="octic", shape="index_m = 9"))
+    proc = subprocess.run([sys.executable, "-m", "trajax.run", str(cfg)], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=300)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+    assert not (tmp_path / "trajax-out").exists()
