@@ -30,6 +30,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.distributed:  # before any JAX computation (loading a robot already makes arrays)
+            from trajax.distributed import initialize_from_args
+
+            initialize_from_args(args)
         from trajax.config import load_config
         from trajax.modes import get_mode
 

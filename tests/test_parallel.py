@@ -1,0 +1,143 @@
+"""One device, two devices and two processes give bitwise-identical sweeps; the sharding helper's contract.
+
+Two host devices come from ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` in a subprocess; two
+processes are two ``python -m trajax.distributed`` runs on loopback. Both use the tiny grid of
+``test_sweep`` and compare with the same sweep on one device in this process.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import socket
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from trajax.evaluate import batch_summary
+from trajax.parallel import padded_size, shard_batched
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from test_sweep import ARRAYS, load_npz, run_mode, write_config  # noqa: E402  (the same tiny sweep)
+SUBPROCESS_TIMEOUT_S = 420
+
+
+def _env(**extra) -> dict:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + os.pathsep + env.get("PYTHONPATH", "")
+    env.update(extra)
+    return env
+
+
+@pytest.fixture(scope="module")
+def one_device(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("one_device")
+    config = write_config(folder)
+    run_mode(config, folder / "out")
+    return config, load_npz(folder / "out" / "sweep.npz")
+
+
+def test_one_device_is_free():
+    """One device: fn is called directly on the caller's arrays (no padding, copy or extra compile); inside a
+    caller's jit it is fenced by optimisation barriers (the GA's two-device test depends on that)."""
+    seen = []
+
+    def f(scale, x):
+        seen.append(type(x))
+        return x * scale
+
+    g = shard_batched(f, 2.0, devices=[object()])
+    x = np.arange(3.0)
+    assert np.array_equal(g(x), 2 * x) and seen == [np.ndarray]
+    assert g.inner is f and g.replicated == (2.0,)
+    h = shard_batched(functools.partial(batch_summary, 1, 2, samples=51), devices=[object()])
+    assert h.inner.func is batch_summary and h.inner.keywords == {"samples": 51} and h.replicated == (1, 2)
+    jaxpr = str(jax.make_jaxpr(g)(x))
+    assert "optimization_barrier" in jaxpr
+
+
+def test_padded_size():
+    assert [padded_size(b, 2) for b in (1, 2, 3, 8, 9)] == [2, 2, 4, 8, 10]
+    assert padded_size(5, 1) == 5
+
+
+_TWO_DEVICES = textwrap.dedent("""
+    import sys
+    import jax, jax.numpy as jnp, numpy as np
+    from trajax.parallel import shard_batched
+    assert len(jax.local_devices()) == 2, jax.local_devices()
+    # padding: 7 -> 8, dropped again; a replicated argument is not a compile-time constant
+    f = lambda scale, x, y: (jnp.sin(x) * y * scale, x > 0.5)
+    x = jnp.linspace(0.0, 1.0, 7); y = jnp.arange(7.0)
+    got = shard_batched(f, jnp.asarray(3.0))(x, y)
+    want = f(jnp.asarray(3.0), x, y)
+    assert got[0].shape == (7,) and np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    from trajax import run
+    sys.exit(run.main([sys.argv[1], "--out", sys.argv[2]]))
+""")
+
+
+def test_two_devices_bitwise_equal_one_device(one_device, tmp_path):
+    config, want = one_device
+    out = tmp_path / "out2"
+    proc = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(config), str(out)], capture_output=True,
+                          text=True, timeout=SUBPROCESS_TIMEOUT_S,
+                          env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"), cwd=ROOT)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "cpu x2" in proc.stdout
+    got = load_npz(out / "sweep.npz")
+    for k in ARRAYS:
+        assert np.array_equal(got[k], want[k]), k
+
+
+def _free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_two_processes_equal_one_process(one_device, tmp_path):
+    config, want = one_device
+    out = tmp_path / "out_mp"
+    port = _free_port()
+    procs = [subprocess.Popen([sys.executable, "-m", "trajax.distributed", str(config), "--out", str(out),
+                               "--distributed", "--coordinator", f"127.0.0.1:{port}", "--num-processes", "2",
+                               "--process-id", str(pid)],
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(), cwd=ROOT)
+             for pid in (0, 1)]
+    logs = []
+    try:
+        for p in procs:
+            stdout, stderr = p.communicate(timeout=SUBPROCESS_TIMEOUT_S)
+            logs.append((p.returncode, stdout, stderr))
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    for rc, stdout, stderr in logs:
+        assert rc == 0, stderr[-3000:]
+    assert "process 1/2 wrote flat points [8, 20)" in logs[1][1]
+    assert "2 process(es)" in logs[0][1]
+    got = load_npz(out / "sweep.npz")
+    for k in ARRAYS:
+        assert np.array_equal(got[k], want[k]), k
+    assert not (out / ".sweep_chunks").exists()
+
+
+def test_initialize_after_backend_start_is_a_clear_error():
+    """jax.distributed.initialize() must precede the first JAX computation; loading a config is one (its
+    arrays), hence ``python -m trajax.distributed``. Here the backend has started: a one-line ConfigError."""
+    from trajax.distributed import initialize
+    from trajax.errors import ConfigError
+
+    import jax
+
+    jax.devices()  # the backend is started (as loading any config does)
+    with pytest.raises(ConfigError, match="python -m trajax.distributed"):
+        initialize("127.0.0.1:1", 2, 0)

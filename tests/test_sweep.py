@@ -1,0 +1,260 @@
+"""Sweep mode: values against one-at-a-time evaluation, chunk padding, one compile, resume, bad configs.
+
+One tiny grid (route 1, 51 samples, 5 x 4 = 20 points, chunk 8: chunks of 8, 8 and a padded 4) is shared by
+every test, so the batched evaluator compiles once for the whole module.
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from trajax import run as run_cli
+from trajax.config import load_config
+from trajax.evaluate import Summary, batch_summary, evaluate_jit
+from trajax.modes import get_mode
+from trajax.sweep import (Progress, SweepSpec, chunk_points, effective_chunk, parse_sweep, process_range,
+                          run_sweep)
+
+# The batched and the single-trajectory programs are compiled separately (different fusion), so they agree
+# to rounding, not bit for bit.
+_VALUE_RTOL = 1e-11
+
+TINY = """\
+[route]
+start = [0.4, 0.0, 0.5]
+end = [0.15, 0.0, 0.5]
+
+[trajectory]
+samples = 51
+
+[objective]
+kind = "sweep"
+
+[sweep]
+index_m = {{ start = 1.458333333333333, stop = 2.1875, num = 5 }}
+tf = {{ start = {tf0}, stop = 1.5, num = 4 }}
+chunk = 8
+"""
+
+ARRAYS = ("index_m", "tf", "energy_J", "torque_ratio", "torque_joint", "speed_ratio", "speed_joint",
+          "feasible", "ok", "config", "hash")
+
+
+def write_config(folder: Path, name: str = "tiny", tf0: float = 0.3) -> Path:
+    path = Path(folder) / f"{name}.toml"
+    path.write_text(TINY.format(tf0=tf0))
+    return path
+
+
+def load_npz(path: Path) -> dict:
+    with np.load(path) as z:
+        return {k: z[k] for k in z.files}
+
+
+def run_mode(config: Path, out: Path, *flags, on_chunk=None) -> dict:
+    args = run_cli.build_parser().parse_args([str(config), "--out", str(out), *flags])
+    args.on_chunk = on_chunk
+    return get_mode("sweep").run(load_config(config), out, args)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory):
+    """The uninterrupted tiny sweep: (config path, arrays of sweep.npz, result.json dict, compiles)."""
+    folder = tmp_path_factory.mktemp("sweep")
+    config = write_config(folder)
+    before = batch_summary._cache_size()
+    result = run_mode(config, folder / "out")
+    compiles = batch_summary._cache_size() - before
+    return config, load_npz(folder / "out" / "sweep.npz"), result, compiles
+
+
+def test_files_and_shapes(tiny):
+    config, z, result, _ = tiny
+    out = config.parent / "out"
+    for name in ("sweep.npz", "energy_surface.png", "energy_curves.png", "ratio_map.png", "result.json"):
+        assert (out / name).is_file(), name
+    assert not (out / ".sweep_chunks").exists()  # chunks removed once sweep.npz is written
+    assert set(ARRAYS) <= set(z)
+    assert z["index_m"].shape == (5,) and z["tf"].shape == (4,)
+    for k in ("energy_J", "torque_ratio", "torque_joint", "speed_ratio", "feasible"):
+        assert z[k].shape == (5, 4), k
+    assert str(z["config"]) == config.read_text()
+    assert result["n_points"] == 20 and result["chunk"]["effective"] == 8 and result["chunk"]["chunks"] == 3
+    best = result["best_feasible"]
+    k = np.unravel_index(np.argmin(np.where(z["feasible"], z["energy_J"], np.inf)), (5, 4))
+    assert best["energy_J"] == z["energy_J"][k] and best["index_m"] == z["index_m"][k[0]]
+
+
+def test_one_compile_for_all_chunks(tiny):
+    """Three chunks (the last padded from 4 to 8) share one compiled batch (0 if an earlier test made it)."""
+    assert tiny[3] <= 1
+
+
+@pytest.mark.parametrize("i,j", [(0, 0), (2, 1), (4, 3), (4, 2), (3, 0)])  # (4, *) and (3, 0) are in chunk 2
+def test_values_equal_one_at_a_time(tiny, i, j):
+    config, z, _, _ = tiny
+    cfg = load_config(config)
+    s = evaluate_jit(cfg.robot, cfg.route, jnp.asarray(z["index_m"][i]), jnp.asarray(z["tf"][j]),
+                     samples=cfg.samples, profile=cfg.profile, branch=cfg.branch).summary
+    np.testing.assert_allclose(z["energy_J"][i, j], float(s.energy), rtol=_VALUE_RTOL)
+    np.testing.assert_allclose(z["torque_ratio"][i, j], float(s.max_torque_ratio), rtol=_VALUE_RTOL)
+    np.testing.assert_allclose(z["speed_ratio"][i, j], float(s.max_speed_ratio), rtol=_VALUE_RTOL)
+    assert z["torque_joint"][i, j] == int(s.max_torque_joint)
+    assert z["speed_joint"][i, j] == int(s.max_speed_joint)
+    assert z["feasible"][i, j] == bool(s.feasible) and z["ok"][i, j] == bool(s.ok)
+
+
+class _Stop(Exception):
+    pass
+
+
+def test_resume_matches_uninterrupted(tiny, tmp_path):
+    config = write_config(tmp_path)
+    out = tmp_path / "out"
+
+    def stop_after_two(c):
+        if c == 1:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        run_mode(config, out, on_chunk=stop_after_two)
+    assert not (out / "sweep.npz").exists()
+    saved = sorted(p.name for p in (out / ".sweep_chunks").glob("chunk_*.npz"))
+    assert saved == ["chunk_000000.npz", "chunk_000001.npz"]
+
+    # A resume with another grid is refused (exit 2) and writes nothing.
+    other = write_config(tmp_path, "tiny_other", tf0=0.4)
+    assert run_cli.main([str(other), "--out", str(out), "--resume"]) == 2
+    assert not (out / "sweep.npz").exists()
+
+    (out / ".sweep_chunks" / "chunk_000000.npz").unlink()  # a lost chunk is recomputed
+    computed = []
+    result = run_mode(config, out, "--resume", on_chunk=computed.append)
+    assert result["loaded_from_chunks"] == 8 and result["computed"] == 12
+    resumed = load_npz(out / "sweep.npz")
+    for k in ARRAYS:
+        assert np.array_equal(resumed[k], tiny[1][k]), k
+
+
+BAD = [
+    ("index_m = { start = 2.0, stop = 1.5, num = 3 }", "sweep.index_m.stop"),
+    ("index_m = { start = 1.5, stop = 1.5, num = 3 }", "sweep.index_m: empty range"),
+    ("index_m = { start = 1.5, stop = 2.0, num = 0 }", "sweep.index_m.num: must be >= 1"),
+    ("index_m = { start = 1.4, stop = 2.0, num = 3 }", "sweep.index_m.start: must lie in"),
+    ("index_m = { start = 1.5, stop = 2.2, num = 3 }", "sweep.index_m.stop: must lie in"),
+    ("index_m = { start = 1.5, stop = 2.0, num = 3, step = 0.1 }", "sweep.index_m: give exactly one"),
+    ("index_m = { start = 1.5, stop = 2.0, step = 0.0 }", "sweep.index_m.step: must be > 0"),
+    ("index_m = { start = 1.5, stop = 2.0 }", "sweep.index_m: give exactly one"),
+    ("index_m = { start = 1.5, stop = 2.0, num = 3, typo = 1 }", "sweep.index_m.typo: unknown key"),
+    ("tf = { start = 0.0, stop = 1.0, num = 3 }", "sweep.tf.start: must be > 0"),
+    ("tf = { start = -1.0, stop = 1.0, num = 3 }", "sweep.tf.start: must be > 0"),
+    ("tf = { start = 1.0, stop = 0.5, num = 3 }", "sweep.tf.stop"),
+    ("chunk = 0", "sweep.chunk: must be >= 1"),
+    ("chunk = 2.5", "sweep.chunk: expected an integer"),
+    ("tf = { start = 0.3, stop = 1.5, num = 100000 }\nindex_m = { start = 1.5, stop = 2.0, num = 100000 }",
+     "sweep: the grid has"),
+    ("colour = 1", "sweep.colour: unknown key"),
+]
+
+
+def _bad_config(tmp_path: Path, line: str) -> Path:
+    table = {"index_m": "index_m = { start = 1.5, stop = 2.0, num = 3 }",
+             "tf": "tf = { start = 0.3, stop = 1.5, num = 3 }"}
+    for key in ("index_m", "tf"):
+        if line.startswith(key) or f"\n{key}" in line:
+            table.pop(key)
+    text = ("[route]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n[objective]\nkind = \"sweep\"\n"
+            "[sweep]\n" + "\n".join([*table.values(), line]) + "\n")
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize("line,message", BAD)
+def test_bad_config_exit_2_and_no_output(tmp_path, capsys, line, message):
+    config = _bad_config(tmp_path, line)
+    out = tmp_path / "out"
+    assert run_cli.main([str(config), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1, err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("text,message", [
+    ("[route]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n[objective]\nkind = \"sweep\"\n", "sweep: missing"),
+    ("[route]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n[trajectory]\ntf = 1.0\n[objective]\n"
+     "kind = \"sweep\"\n[sweep]\nindex_m = { start = 1.5, stop = 2.0, num = 3 }\n"
+     "tf = { start = 0.3, stop = 1.5, num = 3 }\n", "trajectory.tf: not used"),
+    ("[route]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n[objective]\nkind = \"sweep\"\n[ga]\n"
+     "population = 10\n", "ga: this table is not used"),
+    ("[route]\nstart = [0.9, 0.0, 0.5]\nend = [0.95, 0.0, 0.5]\n[objective]\nkind = \"sweep\"\n[sweep]\n"
+     "index_m = { start = 1.5, stop = 2.0, num = 3 }\ntf = { start = 0.3, stop = 1.5, num = 3 }\n",
+     "out of reach"),
+])
+def test_bad_run_exit_2(tmp_path, capsys, text, message):
+    config = tmp_path / "bad.toml"
+    config.write_text(text)
+    assert run_cli.main([str(config), "--out", str(tmp_path / "out")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()
+
+
+def test_force_and_step_grids():
+    big = {"index_m": {"start": 1.5, "stop": 2.0, "num": 100000}, "tf": {"start": 0.3, "stop": 1.5, "num": 20000}}
+    assert parse_sweep(big, force=True).n_points == 2 * 10**9  # --force: allowed (the axes stay small)
+    spec = parse_sweep({"index_m": {"start": 35 / 24 - 5e-13, "stop": 35 / 16, "num": 3},
+                        "tf": {"start": 0.3, "stop": 1.5, "step": 0.1}})
+    assert spec.index_m[0] == 35 / 24  # the 1e-12 slack is clipped into the valid range
+    np.testing.assert_allclose(spec.tf, np.linspace(0.3, 1.5, 13))  # stop on the step grid is included
+    assert spec.chunk == 65536
+
+
+def test_effective_chunk():
+    assert effective_chunk(65536, 12000, 1001, "direct") == 1300  # memory cap: 2 GB / (1001 * 1536 B)
+    assert effective_chunk(65536, 20, 51, "direct") == 20  # never beyond the grid
+    assert effective_chunk(65536, 20, 51, "direct", n_processes=2) == 10
+    assert effective_chunk(5, 10**6, 1001, "direct") == 5
+    assert effective_chunk(10**7, 10**8, 1001, "path") == 10**7  # no cap for the path evaluator
+
+
+def test_process_range_covers_grid_in_whole_chunks():
+    for n, chunk, procs in [(20, 8, 2), (20, 8, 3), (1000, 7, 4), (5, 8, 2)]:
+        ranges = [process_range(n, chunk, procs, p) for p in range(procs)]
+        assert ranges[0][0] == 0 and ranges[-1][1] == n
+        for (a, b), (c, d) in zip(ranges, ranges[1:]):
+            assert b == c and a % chunk == 0
+        assert all(lo <= hi for lo, hi in ranges)
+
+
+def test_padding_discarded_with_fake_evaluator():
+    """run_sweep calls the evaluator with one shape; the padded tail never reaches the results."""
+    spec = SweepSpec(np.linspace(1.5, 2.0, 3), np.array([0.5, 1.0, 1.5, 2.0, 2.5]), 4, 1.0)
+    shapes = []
+
+    def fake(m, tf):
+        shapes.append(m.shape)
+        energy = 100 * m + tf
+        one = np.ones_like(m)
+        return Summary(energy, energy, tf, 2 * one.astype(int), m, 3 * one.astype(int), tf < 2.2, tf < 2.4)
+
+    res, stats = run_sweep(fake, spec, 4, np.float64, progress=False)
+    assert shapes == [(4,)] * 4 and stats.computed == 15 and stats.chunks == 4
+    mm, tt = np.meshgrid(spec.index_m, spec.tf, indexing="ij")
+    assert np.array_equal(res.energy_J, (100 * mm + tt).ravel())
+    assert np.array_equal(res.feasible, (tt < 2.2).ravel())
+    m, tf, valid = chunk_points(spec.index_m, spec.tf, 12, 4, 15, np.float64)
+    assert valid == 3 and m[-1] == m[-2] and tf[-1] == tf[-2] == 2.5  # padding repeats the last point
+
+
+def test_progress_bar_text():
+    buf = io.StringIO()
+    bar = Progress(200, stream=buf, width=10)
+    bar.update(90, 90)
+    bar.update(200, 200, final=True)
+    text = buf.getvalue()
+    assert text.startswith("\r[####......]  45% ") and "traj/s" in text and text.endswith("\n")

@@ -1,0 +1,122 @@
+"""Sharding a batched function over the local devices (thesis sections 5.3 and 6.4: one population, one call).
+
+``shard_batched(fn)`` turns ``fn(*args) -> pytree`` whose every argument and output has a leading batch axis
+[B, ...] into the same function run data-parallel over all local devices: the batch is padded to a multiple
+of the device count D by repeating its last element, split into D equal blocks with ``jax.shard_map``, each
+device runs ``fn`` on its [B / D, ...] block, and the padding is dropped from the outputs. Every element is
+computed by the same per-element program whatever D is, so one and several devices give bitwise-identical
+results (no cross-device reduction, no randomness). With one device the helper returns ``fn`` itself: no
+padding, no copy, no extra compile.
+
+Every batched evaluation goes through this helper: the GA's population (``trajax.population``) and each chunk
+of a sweep (``trajax.sweep``). Across hosts, work is split by the callers (``trajax.distributed``); this
+module only ever uses ``jax.local_devices()``.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+from typing import Callable, Sequence
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, PartitionSpec
+
+try:  # jax >= 0.6 exports shard_map at the top level
+    _shard_map = jax.shard_map
+except AttributeError:  # pragma: no cover - older jax
+    from jax.experimental.shard_map import shard_map as _shard_map
+
+BATCH_AXIS = "batch"
+_NO_CHECK = ({"check_vma": False} if "check_vma" in inspect.signature(_shard_map).parameters
+             else {"check_rep": False})
+
+
+def padded_size(batch: int, n_devices: int) -> int:
+    """Smallest multiple of ``n_devices`` that is >= ``batch`` (and >= n_devices)."""
+    return max(n_devices, -(-batch // n_devices) * n_devices)
+
+
+def _pad_leading(x, size: int):
+    """x [B, ...] -> [size, ...] by repeating x[B - 1] (a valid input, so the padding computes no NaN)."""
+    x = jnp.asarray(x)
+    extra = size - x.shape[0]
+    if extra == 0:
+        return x
+    tail = jnp.broadcast_to(x[-1:], (extra,) + x.shape[1:])
+    return jnp.concatenate([x, tail], axis=0)
+
+
+def _barrier(tree):
+    return jax.lax.optimization_barrier(tree)
+
+
+def _isolated(fn: Callable, replicated: tuple) -> Callable:
+    """One device: ``fn(*replicated, *batched)``. Called with concrete arrays this is ``fn`` itself (its own
+    jit compiles it as a unit). Traced inside a caller's jit (the GA's while loop) ``fn`` would be inlined and
+    XLA would optimise it together with its surroundings (a broadcast tf, loop invariants), changing the last
+    bits; optimisation barriers around its inputs and outputs keep the per-element program the one that the
+    sharded path compiles, so one and several devices agree bit for bit there too. Barriers are free at run
+    time (they only fence the optimiser)."""
+    def call(*batched):
+        args = (*replicated, *batched)
+        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
+            return _barrier(fn(*_barrier(args)))
+        return fn(*args)
+
+    call.inner = fn
+    call.replicated = replicated
+    return call
+
+
+def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | None = None) -> Callable:
+    """``g(*batched) = fn(*replicated, *batched)`` data-parallel over ``devices`` (default: all local devices).
+
+    batched: arrays [B, ...] (B >= 1; B = 0 calls ``fn`` directly); outputs: a pytree of [B, ...] arrays.
+    replicated: pytrees (the robot, the route) given whole to every device. They are passed to the compiled
+    function as arguments, never captured as constants: XLA would fold constants at compile time with other
+    arithmetic than at run time and the results would then depend on the device count. For the same reason a
+    ``functools.partial`` has its positional arguments moved to ``replicated`` (its keywords stay static).
+
+    ``fn`` must be a per-element map along axis 0 (a ``vmap``), which makes the result independent of the
+    device count bit for bit. With a single device the result is ``fn`` itself (or ``partial(fn,
+    *replicated)``): no padding, no copy, no extra compile. With D devices it compiles once per padded batch
+    size, a multiple of D.
+    """
+    if isinstance(fn, functools.partial) and fn.args:
+        replicated = tuple(fn.args) + tuple(replicated)
+        fn = functools.partial(fn.func, **fn.keywords)
+    devices = list(jax.local_devices() if devices is None else devices)
+    n = len(devices)
+    if n <= 1:
+        return _isolated(fn, replicated)
+    n_rep = len(replicated)
+    mesh = Mesh(np.array(devices), (BATCH_AXIS,))
+    in_specs = (PartitionSpec(),) * n_rep + (PartitionSpec(BATCH_AXIS),)
+    body = lambda *a: _barrier(fn(*_barrier(a)))
+
+    @functools.lru_cache(maxsize=None)
+    def compiled(n_batched: int):
+        # No collectives run inside: the replication/varying-axis check is off, so that per-shard scans whose
+        # carries start from constants (the path evaluator) need no pcast.
+        inner = _shard_map(body, mesh=mesh, in_specs=in_specs[:n_rep] + in_specs[n_rep:] * n_batched,
+                           out_specs=PartitionSpec(BATCH_AXIS), **_NO_CHECK)
+
+        def padded(*a):  # pad, shard, run, unpad: one compiled call (one dispatch) per batch size
+            batch = a[n_rep].shape[0]
+            size = padded_size(batch, n)
+            out = inner(*a[:n_rep], *(_pad_leading(x, size) for x in a[n_rep:]))
+            return out if size == batch else jax.tree_util.tree_map(lambda y: y[:batch], out)
+
+        return jax.jit(padded)
+
+    def run(*batched):
+        if int(np.shape(batched[0])[0]) == 0:
+            return fn(*replicated, *batched)
+        return compiled(len(batched))(*replicated, *batched)
+
+    run.devices = devices
+    run.inner = fn
+    return run
