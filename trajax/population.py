@@ -26,7 +26,22 @@ def make_population_evaluator(robot, route, *, samples: int = DEFAULT_SAMPLES, p
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, route, samples=samples, profile=profile, branch=branch)
     elif evaluator == "path":
-        raise ConfigError("trajectory.evaluator: \"path\" is not available yet")
+        from trajax.path_dynamics import make_path_evaluator  # tables built once per route, here
+        fn = make_path_evaluator(robot, route, samples=samples, profile=profile, branch=branch)
     else:
         raise ConfigError(f"trajectory.evaluator: unknown evaluator {evaluator!r}")
-    return fn
+    from trajax.parallel import shard_batched  # the one sharding step (all local devices)
+
+    return shard_batched(fn)
+
+
+# Kinds whose population evaluation uses the path-dynamics tables when the config leaves the choice open.
+PATH_DEFAULT_KINDS = ()
+
+
+def resolve_evaluator(choice: str, kind: str) -> str:
+    """The evaluator a run uses: the config's explicit choice, else "path" for the population searches in
+    PATH_DEFAULT_KINDS and "direct" for everything else (evaluate mode always uses "direct")."""
+    if choice in ("direct", "path"):
+        return choice
+    return "path" if kind in PATH_DEFAULT_KINDS else "direct"
