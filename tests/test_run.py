@@ -43,8 +43,8 @@ def test_default_run_in_a_subprocess(tmp_path):
         assert (out / name).read_bytes()[:4] == magic
 
 
-@pytest.mark.parametrize("profile, shape", [("quintic", ""), ("cubic", ""), ("trapezoid", "cruise_ratio = 1.5"),
-                                            ("octic", "index_m = 2.0")])
+# The library tests check every profile's numbers; here the command line reads the profile and its shape.
+@pytest.mark.parametrize("profile, shape", [("trapezoid", "cruise_ratio = 1.5"), ("quintic", "")])
 def test_evaluate_profiles(tmp_path, profile, shape):
     cfg = tmp_path / f"{profile}.toml"
     cfg.write_text(EVALUATE.format(model="thesis", profile=profile, shape=shape))

@@ -54,10 +54,12 @@ def parse_ga(table, default_max_generations: int = 200) -> tuple[GAConfig, int]:
 
 
 def compile_search(cfg: RunConfig, robot, route, objective: str, ga_cfg: GAConfig, evaluator: str):
-    """The GA search for this run, compiled ahead of the timed calls.
+    """The GA search for this run, compiled before the timed calls.
 
     Returns (call(key, tf, max_generations) -> GAResult, compile seconds). ``ga_search`` is a module-level
-    jitted function, so the compiled program is shared by every run in the process with the same settings.
+    jitted function, so the compiled program is shared by every run in the process with the same settings;
+    the warm-up call runs zero generations (its time, the compile seconds, includes one population
+    evaluation, a few milliseconds).
     """
     dtype = robot.mass.dtype
     static = dict(objective=objective, ga_cfg=ga_cfg, samples=cfg.samples, profile=cfg.profile,
@@ -68,8 +70,7 @@ def compile_search(cfg: RunConfig, robot, route, objective: str, ga_cfg: GAConfi
                          **static)
 
     t0 = time.perf_counter()
-    ga_search.lower(robot, route, jax.random.PRNGKey(0), jnp.asarray(1.0, dtype), jnp.asarray(1, jnp.int32),
-                    **static).compile()
+    jax.block_until_ready(call(jax.random.PRNGKey(0), 1.0, 0))
     return call, time.perf_counter() - t0
 
 
