@@ -1,0 +1,272 @@
+"""Exhaustive and exact optima over the octic shape index_m (thesis sections 5.3-5.4, the GA's problems solved
+by enumeration).
+
+* ``exhaustive_search``: every index_m of a grid at one tf through any population evaluator, in fixed-size
+  chunks (one compiled function; the last chunk padded), with a progress bar on stderr.
+* ``exact_min_time``: the minimum travel time. For each index_m the smallest feasible tf is closed-form
+  (``trajax.path_dynamics.tf_min``: tau = A(u) / tf^2 + g(s(u)) on the N samples), so the time-optimal shape
+  is the minimum of tf_min over the GA's 2^bits genome grid
+  index_m_k = lo + k (hi - lo) / (2^bits - 1), k = 0 .. 2^bits - 1,
+  refined between the grid neighbours k - 1, k + 1 by repeated dense zooming (tf_min is a max of smooth
+  functions, so its minimum is usually a kink, where golden-section and derivative methods are slow or fragile;
+  a zoom by 1024 points per stage on a 2-spacing bracket reaches 1e-16 in four stages).
+* ``exact_min_energy``: the minimum energy at a given tf over the same grid among feasible genomes, refined
+  the same way.
+* ``certificate``: the gaps of an answer (e.g. the GA's) to an exact optimum.
+
+All of it runs on the path-dynamics tables (``trajax.path_dynamics.PathEvaluator``), whose accuracy against the
+direct evaluator is ~1e-13; the returned ``tf`` of a time optimum carries a relative margin ``TF_MARGIN`` above
+tf_min so that it is feasible by the direct evaluator too (its max ratio is 1 within ~4 TF_MARGIN).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import sys
+import time
+from typing import NamedTuple, Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from trajax.path_dynamics import PathEvaluator, path_summary, tf_min
+from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+
+GENOME_BITS = 20
+DEFAULT_CHUNK = 16384  # trajectories per compiled call: [chunk, 96] gathers stay cache-sized (fastest here)
+# tf of a time optimum = tf_min (1 + TF_MARGIN): the ratio falls by 2 (1 - g / tau_max) TF_MARGIN (torque) or
+# TF_MARGIN (speed) below 1, far more than the tables' error (< 1e-12), and stays within 1e-9 of 1.
+TF_MARGIN = 1e-10
+_ZOOM_POINTS = 1025
+_ZOOM_STAGES = 4
+
+
+class ExhaustiveResult(NamedTuple):
+    """Result of ``exhaustive_search`` over K grid points."""
+
+    index_m: np.ndarray  # [K] the grid
+    values: np.ndarray  # [K] energy J (target "energy") or max(torque, speed) ratio ("ratio"); NaN where not ok
+    best_index: int  # position of the best feasible value (energy) / the smallest ratio; -1 if none
+    best_index_m: float
+    best_value: float
+    feasible: np.ndarray  # [K] bool
+    seconds: float  # wall time of the search
+    rate: float  # trajectories per second
+
+
+class ExactResult(NamedTuple):
+    """Exact optimum over index_m (kind "time": minimum tf; kind "energy": minimum energy at ``tf``)."""
+
+    kind: str
+    index_m: float  # refined optimum
+    tf: float  # s; time: tf_min (1 + TF_MARGIN) (feasible), energy: the given tf
+    value: float  # time: tf_min(index_m) s; energy: E J
+    grid_index: int  # k of the best genome on the 2^bits grid
+    grid_index_m: float
+    grid_value: float
+    tf_min: float  # s, tf_min at index_m (both kinds; inf where infeasible)
+    energy: float  # J at (index_m, tf)
+    max_ratio: float  # max(torque, speed) ratio at (index_m, tf), path evaluator
+    bits: int
+
+
+class Certificate(NamedTuple):
+    """Gaps of an answer (index_m, tf, value) to an exact optimum; positive = worse than the optimum."""
+
+    index_m_gap: float  # index_m - exact index_m
+    tf_gap: float  # s, tf - exact tf_min (time) or tf - given tf (energy)
+    tf_rel_gap: float  # tf / exact tf_min - 1 (time); tf / exact tf - 1 (energy)
+    value_gap: float  # value - exact value (time: s, energy: J); NaN when no value was given
+    value_rel_gap: float
+
+
+def genome_grid(bits: int = GENOME_BITS, lo: float = INDEX_M_MIN, hi: float = INDEX_M_MAX) -> np.ndarray:
+    """The GA's decoded grid: index_m_k = lo + k (hi - lo) / (2^bits - 1), k = 0 .. 2^bits - 1 (float64)."""
+    k = np.arange(2**bits, dtype=np.float64)
+    return lo + k * ((hi - lo) / (2**bits - 1))
+
+
+def default_exhaustive_grid(step: float = 1e-6, lo: float = INDEX_M_MIN, hi: float = INDEX_M_MAX) -> np.ndarray:
+    """lo, lo + step, lo + 2 step, ... while <= hi (both ends inclusive when hi - lo is a multiple of step):
+    729,167 points for the default step 1e-6."""
+    n = int(math.floor((hi - lo) / step * (1.0 + 1e-12))) + 1
+    return lo + step * np.arange(n, dtype=np.float64)
+
+
+class _Progress:
+    """A one-line stderr progress bar with the rate in trajectories per second."""
+
+    def __init__(self, total: int, enabled: bool, label: str):
+        self.total, self.enabled, self.label = total, enabled, label
+        self.start = time.perf_counter()
+
+    def update(self, done: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        rate = done / elapsed if elapsed > 0 else 0.0
+        width = 30
+        filled = int(width * done / max(self.total, 1))
+        eta = (self.total - done) / rate if rate > 0 else float("inf")
+        sys.stderr.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {done}/{self.total} "
+                         f"{rate:,.0f} traj/s, {elapsed:.1f} s elapsed, ETA {eta:.0f} s ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _chunked(fn, x: np.ndarray, chunk: int, progress: _Progress):
+    """Apply ``fn`` (one compiled function of a [chunk] array) to x [K] in chunks, the last padded with its own
+    last value; the next chunk is dispatched before the previous one is fetched. Returns fn's outputs
+    concatenated (a tuple of [K] numpy arrays)."""
+    n = x.shape[0]
+    pending, out = None, []
+    for start in range(0, n, chunk):
+        part = x[start:start + chunk]
+        valid = part.shape[0]
+        if valid < chunk:
+            part = np.concatenate([part, np.full(chunk - valid, part[-1])])
+        result = fn(jnp.asarray(part))
+        if pending is not None:
+            out.append(tuple(np.asarray(r)[:pending[1]] for r in pending[0]))
+            progress.update(min(pending[2], n))
+        pending = (result, valid, start + valid)
+    if pending is not None:
+        out.append(tuple(np.asarray(r)[:pending[1]] for r in pending[0]))
+        progress.update(n)
+    progress.close()
+    return tuple(np.concatenate(cols) for cols in zip(*out))
+
+
+def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int = DEFAULT_CHUNK,
+                      target: str = "energy", progress: bool = True) -> ExhaustiveResult:
+    """Evaluate every index_m of ``index_m_grid`` [K] at travel time ``tf`` with a population evaluator
+    ``(index_m [B], tf [B]) -> Summary`` (e.g. ``make_population_evaluator(..., evaluator="path")``).
+
+    target "energy": values = energy, best = the smallest among feasible trajectories;
+    target "ratio": values = max(torque ratio, speed ratio), best = the smallest among ``ok`` ones.
+    Default grid: ``default_exhaustive_grid()`` (35/24 to 35/16 step 1e-6, 729,167 trajectories).
+    """
+    if target not in ("energy", "ratio"):
+        raise ValueError(f"exhaustive_search: target must be 'energy' or 'ratio', got {target!r}")
+    grid = default_exhaustive_grid() if index_m_grid is None else np.asarray(index_m_grid, np.float64)
+    if grid.ndim != 1 or grid.size == 0:
+        raise ValueError("exhaustive_search: index_m_grid must be a non-empty 1-D array")
+    chunk = int(min(chunk, grid.size))
+    tf_chunk = jnp.full(chunk, tf, jnp.float64)
+
+    @jax.jit
+    def values_of(index_m, tf_values):
+        s = evaluator(index_m, tf_values)
+        ratio = jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
+        value = s.energy if target == "energy" else ratio
+        return jnp.where(s.ok, value, jnp.nan), s.feasible, s.ok
+
+    bar = _Progress(grid.size, progress, f"exhaustive ({target}, tf = {tf:g} s)")
+    values, feasible, ok = _chunked(lambda x: values_of(x, tf_chunk), grid, chunk, bar)
+    seconds = time.perf_counter() - bar.start
+    pick = feasible if target == "energy" else ok
+    if np.any(pick):
+        best = int(np.argmin(np.where(pick, values, np.inf)))
+        best_m, best_v = float(grid[best]), float(values[best])
+    else:
+        best, best_m, best_v = -1, float("nan"), float("nan")
+    return ExhaustiveResult(grid, values, best, best_m, best_v, feasible, seconds, grid.size / seconds)
+
+
+# --------------------------------------------------------------------------------------------------------
+# Exact optima on the genome grid
+# --------------------------------------------------------------------------------------------------------
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+def _time_objective(tables, robot, index_m, *, samples, profile):
+    return (tf_min(tables, robot, index_m, samples=samples, profile=profile),)
+
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+def _energy_objective(tables, robot, index_m, tf, *, samples, profile):
+    s = path_summary(tables, robot, index_m, jnp.full(index_m.shape, tf), samples=samples, profile=profile)
+    return (jnp.where(s.feasible, s.energy, jnp.inf),)
+
+
+def _zoom(objective, centre: float, half_width: float, lo: float, hi: float) -> tuple[float, float]:
+    """Minimise a batched objective on [centre - half_width, centre + half_width] (clipped to [lo, hi]) by
+    ``_ZOOM_STAGES`` rounds of ``_ZOOM_POINTS`` evenly spaced points, each round shrinking the bracket to the
+    best point's neighbours. Returns (x, value)."""
+    best_x = centre
+    best_v = float(np.asarray(objective(jnp.asarray([centre] * _ZOOM_POINTS))[0])[0])
+    a, b = max(lo, centre - half_width), min(hi, centre + half_width)
+    for _ in range(_ZOOM_STAGES):
+        xs = np.linspace(a, b, _ZOOM_POINTS)
+        vals = np.asarray(objective(jnp.asarray(xs))[0])
+        i = int(np.argmin(vals))
+        if vals[i] < best_v or (vals[i] == best_v and abs(xs[i] - centre) < abs(best_x - centre)):
+            best_x, best_v = float(xs[i]), float(vals[i])
+        step = (b - a) / (_ZOOM_POINTS - 1)
+        a, b = max(lo, best_x - step), min(hi, best_x + step)
+    return best_x, best_v
+
+
+def _grid_minimum(objective, grid: np.ndarray, chunk: int, progress: bool, label: str):
+    bar = _Progress(grid.size, progress, label)
+    (values,) = _chunked(objective, grid, chunk, bar)
+    finite = np.isfinite(values)
+    if not np.any(finite):
+        return -1, values
+    return int(np.argmin(np.where(finite, values, np.inf))), values
+
+
+def _finish(kind, evaluator: PathEvaluator, index_m, tf, value, k, grid, grid_values, bits) -> ExactResult:
+    s = evaluator(jnp.asarray([index_m]), jnp.asarray([tf]))
+    t_min = float(np.asarray(evaluator.tf_min(jnp.asarray([index_m])))[0])
+    ratio = max(float(s.max_torque_ratio[0]), float(s.max_speed_ratio[0]))
+    return ExactResult(kind, float(index_m), float(tf), float(value), k, float(grid[k]), float(grid_values[k]),
+                       t_min, float(s.energy[0]), ratio, bits)
+
+
+def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: float = INDEX_M_MIN,
+                   hi: float = INDEX_M_MAX, chunk: int = DEFAULT_CHUNK, progress: bool = False) -> ExactResult:
+    """The minimum travel time over index_m: tf_min on all 2^bits genomes, then refined between the best
+    genome's neighbours. ``value`` is tf_min at the optimum; ``tf`` = value (1 + TF_MARGIN) is feasible."""
+    tables, robot = evaluator.tables, evaluator.robot
+    objective = functools.partial(_time_objective, tables, robot, samples=evaluator.samples,
+                                  profile=evaluator.profile)
+    grid = genome_grid(bits, lo, hi)
+    k, values = _grid_minimum(objective, grid, chunk, progress, "exact min time")
+    if k < 0:
+        raise ValueError("exact_min_time: no index_m on the grid admits a finite travel time")
+    spacing = (hi - lo) / (2**bits - 1)
+    x, v = _zoom(objective, float(grid[k]), spacing, lo, hi)
+    return _finish("time", evaluator, x, v * (1.0 + TF_MARGIN), v, k, grid, values, bits)
+
+
+def exact_min_energy(evaluator: PathEvaluator, tf: float, *, bits: int = GENOME_BITS, lo: float = INDEX_M_MIN,
+                     hi: float = INDEX_M_MAX, chunk: int = DEFAULT_CHUNK, progress: bool = False) -> ExactResult:
+    """The minimum energy at travel time ``tf`` over feasible index_m: all 2^bits genomes, then refined between
+    the best genome's neighbours (infeasible points count as +inf)."""
+    tables, robot = evaluator.tables, evaluator.robot
+    objective = functools.partial(_energy_objective, tables, robot, tf=jnp.asarray(tf, jnp.float64),
+                                  samples=evaluator.samples, profile=evaluator.profile)
+    grid = genome_grid(bits, lo, hi)
+    k, values = _grid_minimum(objective, grid, chunk, progress, f"exact min energy (tf = {tf:g} s)")
+    if k < 0:
+        raise ValueError(f"exact_min_energy: no index_m on the grid is feasible at tf = {tf} s")
+    spacing = (hi - lo) / (2**bits - 1)
+    x, v = _zoom(objective, float(grid[k]), spacing, lo, hi)
+    return _finish("energy", evaluator, x, tf, v, k, grid, values, bits)
+
+
+def certificate(exact: ExactResult, index_m: float, tf: float, value: Optional[float] = None) -> Certificate:
+    """Gaps of an answer (index_m, tf[, value]) to ``exact``. For a time optimum the reference tf is the exact
+    tf_min (``exact.value``) and ``value`` defaults to ``tf``; for an energy optimum pass the answer's energy."""
+    ref_tf = exact.value if exact.kind == "time" else exact.tf
+    if value is None and exact.kind == "time":
+        value = tf
+    value_gap = float("nan") if value is None else float(value) - exact.value
+    return Certificate(float(index_m) - exact.index_m, float(tf) - ref_tf, float(tf) / ref_tf - 1.0, value_gap,
+                       value_gap / exact.value if value is not None else float("nan"))

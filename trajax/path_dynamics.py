@@ -1,0 +1,325 @@
+"""Path-dynamics evaluator: inverse dynamics along a fixed joint path, tabulated once per route (thesis
+section 2.2 specialised to a path, in the Bobrow / Shin–McKay form; objectives as in section 5.3, eq. 5.2
+and 5.7).
+
+Notation: s in [0, L] arc length (m); q(s) the closed-form IK path of ``trajax.evaluate`` (same branch, same
+continuous theta_4 reference); q' = dq/ds (rad/m), q'' = d^2 q/ds^2. Along the path the RNEA factors exactly:
+  tau(s, s_dot, s_ddot) = a(s) s_ddot + b(s) s_dot^2 + g(s),   qd = q'(s) s_dot,
+  a = M(q) q' = rnea(q, 0, q') - g,  b = M(q) q'' + C(q, q') q' = rnea(q, q', q'') - g,  g = rnea(q, 0, 0).
+``build_tables`` evaluates f = [q', a, b, g] (24 numbers) and df/ds (forward-mode autodiff of the IK to third
+order and one jvp of the RNEA; no finite differences) on G nodes uniform in s in one batched call. Between
+nodes f is the cubic Hermite interpolant of (f, df/ds), stored per interval as the coefficients of a cubic in
+the local coordinate t in [0, 1): an evaluation at any s is one gather of one contiguous 96-number row and a
+Horner step. The interpolation error is O(h^4 f''''), h = L / (G - 1).
+
+A trajectory (index_m, tf) is sampled at the direct evaluator's N points u_i = i / (N - 1), u = t / tf; the
+population loop runs over the samples (``lax.scan``) and is vectorised over the trajectories. For the octic
+profile sigma(u) = sigma_0(u) + m sigma_1(u) is linear in m and independent of tf, so the per-sample profile
+terms are precomputed. In normalised time the torque is tau(u) = A(u) / tf^2 + g(s(u)) with
+A = a L sigma'' + b (L sigma')^2 and qd(u) = q' L sigma' / tf, which gives the minimum feasible travel time in
+closed form (``tf_min``).
+
+Units: metres, radians, seconds, N m, J. Joint indices in ``Summary`` are 1-based as in ``trajax.evaluate``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from trajax.dynamics import rnea
+from trajax.evaluate import DEFAULT_SAMPLES, Summary, theta4_reference
+from trajax.kinematics import ik_algebraic, resolve_branch, wrap_angle
+from trajax.profiles import octic
+from trajax.profiles import profile as profile_fn
+from trajax.robot import Robot
+from trajax.route import Branch, Route, point
+
+# Nodes per route: the accuracy study (3 thesis routes x 50 random (index_m, tf), tf in [0.3, 1.5] s, N = 1001)
+# gives, against the direct evaluator, energy within 1.2e-13 relative and ratios within 7e-14 at G = 4097,
+# and 1.5e-12 / 5e-13 at G = 2049 (route 3 the worst). 4097 keeps four orders of magnitude below the
+# 1e-8 / 1e-9 requirement; the [G - 1, 96] float64 table is 3 MB.
+DEFAULT_GRID = 4097
+
+WIDTH = 24  # q'(6), a(6), b(6), g(6)
+_QP, _A, _B, _G = (slice(0, 6), slice(6, 12), slice(12, 18), slice(18, 24))
+
+
+class PathTables(NamedTuple):
+    """Per-route tables on G nodes uniform in s. A pytree: pass it to jitted functions as an argument."""
+
+    s: jnp.ndarray  # [G] m, node arc lengths s_j = j h, h = L / (G - 1)
+    q: jnp.ndarray  # [G, 6] rad, the joint path (unwrapped, starting in (-pi, pi])
+    nodes: jnp.ndarray  # [G, 48] rows [q', a, b, g, q'', a', b', g'], (') = d/ds
+    coeffs: jnp.ndarray  # [G - 1, 96] rows [c0, c1, c2, c3] (24 each): f(s_j + t h) = sum_k c_k t^k
+    length: jnp.ndarray  # () m, L
+    reachable: jnp.ndarray  # () bool, every node reachable
+
+
+def _path_derivatives(robot: Robot, route: Route, sigma, e, x, ref):
+    """q, q', q'', q''' [6] each at arc length x (nested forward mode of the closed-form IK, theta_4 ref fixed)."""
+    f0 = lambda y: ik_algebraic(robot, point(route, y), route.rotation, sigma, e, ref)
+    f1 = lambda y: jax.jvp(f0, (y,), (jnp.ones_like(y),))
+    f2 = lambda y: jax.jvp(f1, (y,), (jnp.ones_like(y),))
+    (((q, q1), (_, q2)), (_, (_, q3))) = jax.jvp(f2, (x,), (jnp.ones_like(x),))
+    return q, q1, q2, q3
+
+
+def _node_row(robot: Robot, q, q1, q2, q3):
+    """[f, df/ds] [48] at one node from the joint path's derivatives q, q', q'', q''' [6].
+
+    Three RNEA calls batched as one: rnea(q, 0, 0) = g, rnea(q, 0, q') = a + g, rnea(q, q', q'') = b + g; their
+    s-derivatives by one jvp along the path (tangents (q', 0, 0), (q', 0, q''), (q', q'', q''')).
+    """
+    zero = jnp.zeros_like(q)
+    qd = jnp.stack([zero, zero, q1])
+    qdd = jnp.stack([zero, q1, q2])
+    dqd = jnp.stack([zero, zero, q2])
+    dqdd = jnp.stack([zero, q2, q3])
+    fn = lambda a, b, c: rnea(robot, a, b, c)
+    call = lambda v, w, dv, dw: jax.jvp(fn, (q, v, w), (q1, dv, dw))
+    tau, dtau = jax.vmap(call)(qd, qdd, dqd, dqdd)
+    g, dg = tau[0], dtau[0]
+    return jnp.concatenate([q1, tau[1] - g, tau[2] - g, g, q2, dtau[1] - dg, dtau[2] - dg, dg])
+
+
+def hermite_coefficients(nodes, h):
+    """Cubic Hermite coefficients per interval: nodes [G, 2W] ([f, df/ds]) -> [G - 1, 4W] ([c0, c1, c2, c3]),
+    f(s_j + t h) = c0 + c1 t + c2 t^2 + c3 t^3 for t in [0, 1]."""
+    width = nodes.shape[1] // 2
+    f, df = nodes[:, :width], nodes[:, width:] * h
+    f0, f1, d0, d1 = f[:-1], f[1:], df[:-1], df[1:]
+    c2 = 3.0 * (f1 - f0) - 2.0 * d0 - d1
+    c3 = 2.0 * (f0 - f1) + d0 + d1
+    return jnp.concatenate([f0, d0, c2, c3], axis=1)
+
+
+@functools.partial(jax.jit, static_argnames=("grid", "branch"))
+def build_tables(robot: Robot, route: Route, *, grid: int = DEFAULT_GRID, branch: Branch = Branch()) -> PathTables:
+    """The path tables of ``route`` on ``grid`` nodes: one batched call of the exact IK and RNEA.
+
+    The theta_4 reference is ``trajax.evaluate.theta4_reference`` on the node arc lengths, so the joint path
+    is the direct evaluator's.
+    """
+    alg = resolve_branch(robot, route.start, route.rotation, branch)
+    length = route.length
+    s = jnp.linspace(0.0, 1.0, grid, dtype=route.start.dtype) * length
+    ref, reachable = theta4_reference(robot, route, s, alg.sigma, alg.e, alg.theta4)
+
+    def one(x, r):
+        q, q1, q2, q3 = _path_derivatives(robot, route, alg.sigma, alg.e, x, r)
+        return _node_row(robot, q, q1, q2, q3), q
+
+    nodes, q = jax.vmap(one)(s, ref)
+    q = jnp.unwrap(q, axis=0)
+    q = q - (q[0] - wrap_angle(q[0]))
+    coeffs = hermite_coefficients(nodes, length / (grid - 1))
+    return PathTables(s, q, nodes, coeffs, length, reachable)
+
+
+def interpolate(tables: PathTables, s):
+    """f = [q', a, b, g] at arc lengths s [...] -> [..., 24] (cubic Hermite; s outside [0, L] extrapolates)."""
+    n_int = tables.coeffs.shape[0]
+    x = s * (n_int / tables.length)
+    j = jnp.clip(jnp.floor(x), 0, n_int - 1)
+    t = (x - j)[..., None]
+    row = tables.coeffs.at[j.astype(jnp.int32)].get(mode="promise_in_bounds")
+    c0, c1, c2, c3 = (row[..., k * WIDTH:(k + 1) * WIDTH] for k in range(4))
+    return ((c3 * t + c2) * t + c1) * t + c0
+
+
+class ProfileTerms(NamedTuple):
+    """Octic profile terms at the N samples, split by linearity in m: sigma = sigma0 + m sigma1 etc. [N] each."""
+
+    sigma0: jnp.ndarray
+    sigma1: jnp.ndarray
+    dsigma0: jnp.ndarray
+    dsigma1: jnp.ndarray
+    ddsigma0: jnp.ndarray
+    ddsigma1: jnp.ndarray
+
+
+def octic_terms(samples: int, dtype=jnp.float64) -> ProfileTerms:
+    """The octic profile at u_i = i / (N - 1) as sigma0(u) + m sigma1(u) (and the u-derivatives)."""
+    u = jnp.linspace(0.0, 1.0, samples, dtype=dtype)
+    p0, p1 = octic(u, 0.0), octic(u, 1.0)
+    return ProfileTerms(p0.sigma, p1.sigma - p0.sigma, p0.dsigma, p1.dsigma - p0.dsigma,
+                        p0.ddsigma, p1.ddsigma - p0.ddsigma)
+
+
+def _scan_inputs(samples: int, profile: str, dtype):
+    """Per-sample scan inputs: (u [N], trapezoid weight [N], octic terms or an empty [N, 0] placeholder)."""
+    u = jnp.linspace(0.0, 1.0, samples, dtype=dtype)
+    weight = jnp.ones(samples, dtype).at[0].set(0.5).at[-1].set(0.5)
+    terms = tuple(octic_terms(samples, dtype)) if profile == "octic" else jnp.zeros((samples, 0), dtype)
+    return u, weight, terms
+
+
+def _profile_at(profile: str, terms, u_i, shape):
+    """sigma, sigma', sigma'' at one sample u_i for shapes [...] (index_m or cruise_ratio)."""
+    if profile == "octic":
+        s0, s1, d0, d1, dd0, dd1 = terms
+        return s0 + shape * s1, d0 + shape * d1, dd0 + shape * dd1
+    prof = profile_fn(profile, jnp.full_like(shape, u_i), shape)
+    return prof.sigma, prof.dsigma, prof.ddsigma
+
+
+def _as_population(tables: PathTables, index_m, tf=None):
+    dtype = tables.coeffs.dtype
+    index_m = jnp.asarray(index_m, dtype)
+    if tf is None:
+        return index_m
+    return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
+
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+                 profile: str = "octic") -> Summary:
+    """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
+
+    Same samples, trapezoid rule and definitions as ``trajax.evaluate.summarize_samples`` (any batch shape,
+    () included, so that it can be differentiated for one trajectory).
+
+    Layout: per sample, one fusion gathers the rows and produces tau and qd [B, 12]; an optimisation barrier
+    materialises them so that XLA does not recompute the interpolation in each of the four accumulator updates
+    (max |tau|, max |qd|, energy and work).
+    """
+    index_m, tf = _as_population(tables, index_m, tf)
+    dtype = index_m.dtype
+    u, weight, terms = _scan_inputs(samples, profile, dtype)
+    length = tables.length
+    sd_scale = length / tf
+    sdd_scale = sd_scale / tf
+
+    def body(carry, xs):
+        tmax, smax, energy, work = carry
+        u_i, w_i, term_i = xs
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+        f = interpolate(tables, length * sig)
+        sd = (sd_scale * dsig)[..., None]
+        sdd = (sdd_scale * ddsig)[..., None]
+        tau = f[..., _A] * sdd + f[..., _B] * (sd * sd) + f[..., _G]
+        qd = f[..., _QP] * sd
+        both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
+        tau, qd = both[..., :6], both[..., 6:]
+        power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
+        # Joint sums written out: a reduce here would be a separate (slower) kernel.
+        power = sum(power[..., k] for k in range(6))
+        rate = sum(rate[..., k] for k in range(6))
+        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
+                energy + w_i * power, work + w_i * rate), None
+
+    zeros = jnp.zeros(index_m.shape, dtype)
+    zeros6 = jnp.zeros(index_m.shape + (6,), dtype)
+    (tmax, smax, energy, work), _ = jax.lax.scan(body, (zeros6, zeros6, zeros, zeros), (u, weight, terms))
+    dt = tf / (samples - 1)
+    energy = energy * dt
+    work = work * dt
+    torque = tmax / robot.tau_max
+    speed = smax / robot.qd_max
+    max_torque = jnp.max(torque, axis=-1)
+    max_speed = jnp.max(speed, axis=-1)
+    ok = (tables.reachable & jnp.isfinite(energy) & jnp.all(jnp.isfinite(tmax), axis=-1)
+          & jnp.all(jnp.isfinite(smax), axis=-1))
+    feasible = ok & (max_torque <= 1.0) & (max_speed <= 1.0)
+    return Summary(energy, work, max_torque, jnp.argmax(torque, axis=-1) + 1, max_speed,
+                   jnp.argmax(speed, axis=-1) + 1, feasible, ok)
+
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic"):
+    """Smallest travel time meeting every torque and speed limit at the N samples: index_m [...] -> tf [...] s.
+
+    With x = 1 / tf^2 > 0, tau_i = A_i x + g_i at each sample, and |tau_i| <= tau_max_i reads
+    -(tau_max + g) <= A x <= tau_max - g. Where |g_i| < tau_max_i both bounds are positive, so
+      tf^2 >= A / (tau_max - g) if A > 0,  -A / (tau_max + g) if A < 0  (A = 0: no bound),
+    and where |g_i| >= tau_max_i no tf works (+inf: gravity alone saturates the joint). Speed:
+      tf^2 >= (q' L sigma')^2 / qd_max^2.
+    tf_min is the square root of the largest bound over samples and joints (+inf when unreachable or not
+    finite). At tf_min the evaluators' max ratio is 1 (the binding constraint active), above it <= 1.
+    Piecewise smooth in index_m (a max of smooth functions); differentiable almost everywhere.
+    """
+    index_m = _as_population(tables, index_m)
+    dtype = index_m.dtype
+    u, _, terms = _scan_inputs(samples, profile, dtype)
+    length = tables.length
+    tau_max = robot.tau_max
+    inv_qd_max = 1.0 / robot.qd_max
+
+    def body(bound, xs):
+        u_i, term_i = xs
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+        f = interpolate(tables, length * sig)
+        ld = (length * dsig)[..., None]
+        big_a = f[..., _A] * (length * ddsig)[..., None] + f[..., _B] * (ld * ld)
+        g = f[..., _G]
+        up, down = tau_max - g, tau_max + g
+        inside = (up > 0) & (down > 0)
+        # A > 0 binds against tau_max - g, A < 0 against tau_max + g: one division.
+        room = jnp.where(inside, jnp.where(big_a > 0, up, down), 1.0)  # NaN-safe gradients
+        torque = jnp.where(inside, jnp.abs(big_a) / room, jnp.inf)
+        speed = jnp.square(f[..., _QP] * ld * inv_qd_max)
+        worst = jnp.maximum(torque, speed)
+        for k in range(6):  # written out: a reduce here would be a separate (slower) kernel
+            bound = jnp.maximum(bound, worst[..., k])
+        return bound, None
+
+    bound, _ = jax.lax.scan(body, jnp.zeros(index_m.shape, dtype), (u, terms))
+    ok = tables.reachable & ~jnp.isnan(bound)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
+
+
+class PathTrajectory(NamedTuple):
+    """One trajectory in full from the tables (N samples)."""
+
+    t: jnp.ndarray  # [N] s
+    s: jnp.ndarray  # [N] m
+    qd: jnp.ndarray  # [N, 6] rad/s
+    tau: jnp.ndarray  # [N, 6] N m
+
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+                    profile: str = "octic") -> PathTrajectory:
+    """Per-sample arrays of one trajectory (scalar index_m, tf), vectorised over the samples."""
+    dtype = tables.coeffs.dtype
+    u = jnp.linspace(0.0, 1.0, samples, dtype=dtype)
+    prof = profile_fn(profile, u, jnp.asarray(index_m, dtype))
+    length = tables.length
+    s = length * prof.sigma
+    sd = (length * prof.dsigma / tf)[:, None]
+    sdd = (length * prof.ddsigma / tf**2)[:, None]
+    f = interpolate(tables, s)
+    tau = f[:, _A] * sdd + f[:, _B] * sd**2 + f[:, _G]
+    return PathTrajectory(u * tf, s, f[:, _QP] * sd, tau)
+
+
+@dataclasses.dataclass(frozen=True)
+class PathEvaluator:
+    """A population evaluator on prebuilt tables: ``evaluator(index_m [B], tf [B]) -> Summary [B]``."""
+
+    tables: PathTables
+    robot: Robot
+    samples: int = DEFAULT_SAMPLES
+    profile: str = "octic"
+
+    def __call__(self, index_m, tf) -> Summary:
+        return path_summary(self.tables, self.robot, index_m, tf, samples=self.samples, profile=self.profile)
+
+    def tf_min(self, index_m):
+        """``tf_min`` on these tables: index_m [...] -> [...] s."""
+        return tf_min(self.tables, self.robot, index_m, samples=self.samples, profile=self.profile)
+
+    def trajectory(self, index_m, tf) -> PathTrajectory:
+        return path_trajectory(self.tables, index_m, tf, samples=self.samples, profile=self.profile)
+
+
+def make_path_evaluator(robot: Robot, route: Route, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
+                        branch: Branch = Branch(), grid: int = DEFAULT_GRID) -> PathEvaluator:
+    """Build the route's tables once and return the population evaluator on them."""
+    tables = build_tables(robot, route, grid=grid, branch=branch)
+    return PathEvaluator(tables, robot, samples, profile)
