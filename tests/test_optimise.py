@@ -175,3 +175,30 @@ def test_bad_values_exit_2(tmp_path, capsys, text, message):
     err = capsys.readouterr().err.strip()
     assert message in err and len(err.splitlines()) == 1, err
     assert not out.exists()
+
+
+@pytest.fixture(scope="module")
+def exact_times():
+    from trajax.exact import exact_min_time
+    from trajax.path_dynamics import make_path_evaluator
+
+    return {n: exact_min_time(make_path_evaluator(ROBOT, thesis_route(n), samples=N)) for n in (1, 2, 3)}
+
+
+@pytest.mark.parametrize("route_no", [1, 2, 3])
+def test_ga_bisection_lands_near_the_exact_minimum_time(exact_times, route_no):
+    """Issue 5's certificate: the thesis's GA + bisection (on the path evaluator) within 0.002 s of the exact
+    optimum over all 2^20 genomes, and never below it (the exact one is a lower bound on the GA's grid)."""
+    route = thesis_route(route_no)
+    calls = []
+
+    def ratio_ga(tf):
+        res = ga_search(ROBOT, route, jax.random.PRNGKey(len(calls)), jnp.asarray(tf), jnp.asarray(20, jnp.int32),
+                        objective="ratio", ga_cfg=GA, samples=N, profile="octic", branch=Branch(), evaluator="path")
+        calls.append(tf)
+        return float(res.best_index_m), float(res.best_objective)
+
+    bis = bisect_min_time(ratio_ga, 1.0)
+    exact = exact_times[route_no]
+    assert bis.feasible
+    assert exact.value <= bis.tf <= exact.value + 2e-3

@@ -26,8 +26,11 @@ def make_population_evaluator(robot, route, *, samples: int = DEFAULT_SAMPLES, p
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, route, samples=samples, profile=profile, branch=branch)
     elif evaluator == "path":
-        from trajax.path_dynamics import make_path_evaluator  # tables built once per route, here
-        fn = make_path_evaluator(robot, route, samples=samples, profile=profile, branch=branch)
+        from trajax.path_dynamics import build_tables, path_summary
+
+        # Tables built once per route, here; passed to the sharded call as operands, not constants.
+        tables = build_tables(robot, route, branch=branch)
+        fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile)
     else:
         raise ConfigError(f"trajectory.evaluator: unknown evaluator {evaluator!r}")
     from trajax.parallel import shard_batched  # the one sharding step (all local devices)
@@ -36,7 +39,7 @@ def make_population_evaluator(robot, route, *, samples: int = DEFAULT_SAMPLES, p
 
 
 # Kinds whose population evaluation uses the path-dynamics tables when the config leaves the choice open.
-PATH_DEFAULT_KINDS = ()
+PATH_DEFAULT_KINDS = ("energy", "time", "exhaustive", "sweep")
 
 
 def resolve_evaluator(choice: str, kind: str) -> str:

@@ -84,14 +84,14 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
         raise ConfigError(f"trajectory.profile: the optimisers act on the octic profile, got {cfg.profile!r}")
     obj = cfg.objective
     if cfg.kind == "energy":
-        method = obj.string("method", "ga", ("ga",))
+        method = obj.string("method", "ga", ("ga", "exact"))
         if cfg.tf is None:
             raise ConfigError("trajectory.tf: missing (the travel time for kind = \"energy\")")
         ga_cfg, seed = parse_ga(cfg.tables["ga"], 200)
+        plan = {"method": method, "certify": obj.boolean("certify", False)}
         obj.finish()
-        plan = {"method": method}
     else:
-        method = obj.string("method", "ga-bisection", ("ga-bisection",))
+        method = obj.string("method", "ga-bisection", ("ga-bisection", "exact"))
         tf_hi = cfg.tf if cfg.tf is not None else 1.0
         tf_lo = obj.number("tf_lo", 0.2, gt=0.0)
         if tf_lo >= tf_hi:
@@ -106,19 +106,26 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
         if plan["tf_max_cap"] < tf_hi:
             raise ConfigError(f"objective.tf_max_cap: must be >= trajectory.tf = {tf_hi}")
         ga_cfg, seed = parse_ga(cfg.tables["ga"], plan["generations"])
+        plan["certify"] = obj.boolean("certify", False)
         obj.finish()
-    for name in ("sweep", "polish"):
-        if cfg.tables.get(name) is not None:
-            raise ConfigError(f"{name}: this table is not used by kind = \"{cfg.kind}\"")
+    polish_t = Table(cfg.tables.get("polish"), "polish")
+    plan["polish_steps"] = polish_t.number("steps", 50, integer=True, ge=0)
+    polish_t.finish()
+    if cfg.tables.get("sweep") is not None:
+        raise ConfigError(f"sweep: this table is not used by kind = \"{cfg.kind}\"")
     robot, route = model_and_route(cfg)
     evaluator = resolve_evaluator(cfg.evaluator, cfg.kind)
     population_eval = make_population_evaluator(robot, route, samples=cfg.samples, profile=cfg.profile,
                                                 branch=cfg.branch, evaluator=evaluator)
     key = jax.random.PRNGKey(seed)
-    if cfg.kind == "energy":
+    if method == "exact":
+        result = _run_exact(cfg, robot, route, plan, out)
+    elif cfg.kind == "energy":
         result = _run_energy(cfg, robot, route, evaluator, ga_cfg, key, out)
     else:
         result = _run_time(cfg, robot, route, population_eval, evaluator, ga_cfg, key, plan, out)
+    if method != "exact":
+        _polish_and_certify(cfg, robot, route, plan, result)
     result.update({"seed": seed, "evaluator": evaluator,
                    "ga": {k: (float(v) if isinstance(v, float) else v) for k, v in ga_cfg._asdict().items()}})
     files = write_answer(out, cfg, robot, route, result.pop("_answer"),
@@ -161,6 +168,103 @@ def _run_energy(cfg, robot, route, evaluator, ga_cfg, key, out) -> dict:
         ("compute time", f"{ga_wall:.3f} s (+ {compile_s:.2f} s compile)"),
     ])
     return result
+
+
+def _path(cfg, robot, route):
+    from trajax.path_dynamics import make_path_evaluator
+
+    return make_path_evaluator(robot, route, samples=cfg.samples, profile=cfg.profile, branch=cfg.branch)
+
+
+def _exact(cfg, path, tf=None):
+    from trajax.exact import exact_min_energy, exact_min_time
+
+    try:
+        return exact_min_energy(path, tf, progress=True) if cfg.kind == "energy" else exact_min_time(path, progress=True)
+    except ValueError as exc:  # no feasible genome: an answer, reported as such
+        return str(exc)
+
+
+def _run_exact(cfg, robot, route, plan, out) -> dict:
+    """method = "exact": the objective on all 2^20 genomes of the GA's grid (its whole search space), the best
+    refined between its grid neighbours (issue: beyond the thesis)."""
+    t0 = time.perf_counter()
+    path = _path(cfg, robot, route)
+    ex = _exact(cfg, path, cfg.tf)
+    wall = time.perf_counter() - t0
+    if isinstance(ex, str):
+        raise ConfigError(f"objective.method: \"exact\" found no feasible trajectory ({ex})")
+    answer = evaluate_answer(cfg, robot, route, ex.index_m, ex.tf)
+    fields = summary_fields(answer)
+    result = {"kind": cfg.kind, "objective": cfg.kind, **base_result(cfg), "method": "exact",
+              "index_m": ex.index_m, "tf": ex.tf, **fields, "generations": 0, "evaluations": 2**ex.bits,
+              "wall_s": wall, "compile_s": 0.0, "exact": _exact_fields(ex), "_answer": answer, "_files": []}
+    if cfg.kind == "time":
+        result["tf_min"] = ex.value
+    print(f"trajax {cfg.kind} (exact over 2^{ex.bits} genomes): {cfg.name}")
+    print_table([("index_m", f"{ex.index_m:.9f}"),
+                 ("tf" if cfg.kind == "energy" else "tf_min", f"{ex.tf:.9f} s"),
+                 ("energy", f"{fields['energy_J']:.9f} J"),
+                 ("max torque ratio", f"{fields['max_torque_ratio']:.9f} (joint {fields['max_torque_joint']})"),
+                 ("max speed ratio", f"{fields['max_speed_ratio']:.9f} (joint {fields['max_speed_joint']})"),
+                 ("feasible", str(fields["feasible"])), ("compute time", f"{wall:.2f} s")])
+    return result
+
+
+def _exact_fields(ex) -> dict:
+    return {"index_m": ex.index_m, "tf": ex.tf, "value": ex.value, "grid_index": ex.grid_index,
+            "grid_index_m": ex.grid_index_m, "grid_value": ex.grid_value, "bits": ex.bits}
+
+
+def _polish_and_certify(cfg, robot, route, plan, result) -> None:
+    """[polish] steps > 0: refine the GA's index_m by gradients on the smooth objective (energy at tf; for
+    time, the closed-form tf_min(index_m)); the polished point is the answer when it is feasible and better.
+    ``certify = true``: the exact optimum over all genomes and the GA answer's gaps to it."""
+    if plan["polish_steps"] == 0 and not plan["certify"]:
+        return
+    from trajax.exact import TF_MARGIN, certificate
+    from trajax.optimisers.polish import polish
+    from trajax.path_dynamics import path_summary, tf_min
+
+    path = _path(cfg, robot, route)
+    ga_m, ga_tf = result["index_m"], result["tf"]
+    if plan["polish_steps"] > 0 and result["feasible"]:
+        if cfg.kind == "energy":
+            tf = jnp.asarray(cfg.tf)
+            objective = lambda m: path_summary(path.tables, robot, m[None], tf[None], samples=cfg.samples,
+                                               profile=cfg.profile).energy[0]
+        else:
+            objective = lambda m: tf_min(path.tables, robot, m, samples=cfg.samples, profile=cfg.profile)
+        t0 = time.perf_counter()
+        pol = polish(objective, ga_m, steps=plan["polish_steps"])
+        x = float(pol.x)
+        new_tf = cfg.tf if cfg.kind == "energy" else float(pol.value) * (1.0 + TF_MARGIN)
+        answer = evaluate_answer(cfg, robot, route, x, new_tf)
+        fields = summary_fields(answer)
+        ga_value = result["energy_J"] if cfg.kind == "energy" else ga_tf
+        new_value = fields["energy_J"] if cfg.kind == "energy" else new_tf
+        better = fields["feasible"] and new_value <= ga_value
+        result["polish"] = {"steps": plan["polish_steps"], "index_m": x, "tf": new_tf, "value": new_value,
+                            "ga_index_m": ga_m, "ga_tf": ga_tf, "ga_value": ga_value, "used": bool(better),
+                            "wall_s": time.perf_counter() - t0}
+        print(f"  polish ({plan['polish_steps']} gradient steps): index_m {ga_m:.9f} -> {x:.9f}, "
+              f"{'energy' if cfg.kind == 'energy' else 'tf'} {ga_value:.9f} -> {new_value:.9f}"
+              + ("" if better else " (kept the GA answer)"))
+        if better:
+            result.update({"index_m": x, "tf": new_tf, **fields, "_answer": answer})
+            if cfg.kind == "time":
+                result["tf_min"] = new_tf
+    if plan["certify"]:
+        ex = _exact(cfg, path, cfg.tf)
+        if isinstance(ex, str):
+            result["certificate"] = {"note": ex}
+        else:
+            value = result["polish"]["ga_value"] if "polish" in result else (
+                result["energy_J"] if cfg.kind == "energy" else ga_tf)
+            cert = certificate(ex, ga_m, ga_tf, value)
+            result["certificate"] = {"exact": _exact_fields(ex), "ga_gaps": dict(cert._asdict())}
+            print(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
+                  f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
 
 
 def _ratios(population_eval, pairs):
