@@ -9,6 +9,8 @@ Built-in robot, thesis route 2 (it crosses the wrist singularity), N = 1001 samp
   vmap     one jitted call for the whole population (``trajax.evaluate.batch_summary``)
   sharded  the same through ``trajax.parallel.shard_batched`` over all local devices (on a CPU the script
            asks XLA for one host device per core, ``--host-devices``; with one device it is the vmap call)
+  path     the population evaluator the GA, sweeps and exhaustive search use by default: the route's
+           path-dynamics tables (built once, timed separately) interpolated at every sample, sharded
   peer     NumPy closed-form IK + ``np.gradient`` rates + ``pin.rnea`` per sample (experiments/_pin_chain.py),
            float64 only (Pinocchio's Python bindings are double precision)
 
@@ -85,6 +87,7 @@ from trajax.evaluate import batch_summary, path_samples, summarize  # noqa: E402
 from trajax.outputs import device_description, write_json  # noqa: E402
 from trajax.parallel import shard_batched  # noqa: E402
 from trajax.plots import plot_speedup  # noqa: E402
+from trajax.population import make_population_evaluator  # noqa: E402
 from trajax.robot import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
@@ -159,7 +162,12 @@ def bench_precision(args, dtype_name: str, log) -> dict:
     n_dev = len(jax.local_devices())
     per_traj_bytes = BYTES_PER_SAMPLE_F64 * n * np.dtype(dtype).itemsize / 8
     max_batch = max(n_dev, int(args.memory_fraction * mem_available() / per_traj_bytes) // n_dev * n_dev)
-    out = {"serial": [], "vmap": [], "sharded": [], "peer": []}
+    out = {"serial": [], "vmap": [], "sharded": [], "path": [], "peer": []}
+    # path: the population evaluator the GA, sweeps and exhaustive search use (path-dynamics tables,
+    # built once per route; the build is timed separately)
+    t0 = time.perf_counter()
+    path_fn = make_population_evaluator(robot, route, samples=n, evaluator="path")
+    out["path_tables_build_s"] = time.perf_counter() - t0
 
     # serial: one jitted single-trajectory call per individual
     k = min(max(args.populations), args.serial_max)
@@ -184,7 +192,7 @@ def bench_precision(args, dtype_name: str, log) -> dict:
         log(f"  {dtype_name} serial  P={pop:>6}: {out['serial'][-1]['traj_per_s']:10.1f} traj/s"
             + (" (extrapolated)" if tp != pop else ""))
 
-    for name, fn in (("vmap", batched), ("sharded", sharded)):
+    for name, fn in (("vmap", batched), ("sharded", sharded), ("path", path_fn)):
         for pop in args.populations:
             m_np, tf_np = population(pop)
             sub = min(pop, max_batch)
@@ -198,7 +206,7 @@ def bench_precision(args, dtype_name: str, log) -> dict:
 
             first, steady, reps = timed(call, args.min_time, args.max_reps)
             out[name].append(entry(pop, n_sub * sub, steady, first, reps, n, extrapolated=False,
-                                   sub_batches=n_sub, devices=n_dev if name == "sharded" else 1))
+                                   sub_batches=n_sub, devices=n_dev if name in ("sharded", "path") else 1))
             log(f"  {dtype_name} {name:<7} P={pop:>6}: {out[name][-1]['traj_per_s']:10.1f} traj/s "
                 f"(compile {out[name][-1]['compile_s']:.1f} s" + (f", {n_sub} sub-batches" if n_sub > 1 else "")
                 + ")")
@@ -275,11 +283,13 @@ def main(args) -> int:
         for i, pop in enumerate(args.populations):
             s = res["serial"][i]["traj_per_s"]
             row = {"vmap/serial": res["vmap"][i]["traj_per_s"] / s,
-                   "sharded/serial": res["sharded"][i]["traj_per_s"] / s}
+                   "sharded/serial": res["sharded"][i]["traj_per_s"] / s,
+                   "path/serial": res["path"][i]["traj_per_s"] / s}
             if peer_res:
                 pr = peer_res[i]["traj_per_s"]
                 row.update({"serial/peer": s / pr, "vmap/peer": res["vmap"][i]["traj_per_s"] / pr,
-                            "sharded/peer": res["sharded"][i]["traj_per_s"] / pr})
+                            "sharded/peer": res["sharded"][i]["traj_per_s"] / pr,
+                            "path/peer": res["path"][i]["traj_per_s"] / pr})
             r[str(pop)] = row
         ratios[prec] = r
     bd = None if args.no_breakdown else breakdown(args, log)
@@ -288,23 +298,26 @@ def main(args) -> int:
     # table
     log("")
     log("trajectories/s (* = extrapolated from a timed subset) and ratios")
-    log(f"{'prec':<8}{'P':>6} {'serial':>10} {'vmap':>10} {'sharded':>10} {'peer':>10}  {'vmap/ser':>8} "
-        f"{'shrd/ser':>8} {'vmap/peer':>9} {'shrd/peer':>9}")
+    log(f"{'prec':<8}{'P':>6} {'serial':>10} {'vmap':>10} {'sharded':>10} {'path':>10} {'peer':>10}  {'vmap/ser':>8} "
+        f"{'shrd/ser':>8} {'path/ser':>8} {'vmap/peer':>9} {'path/peer':>9}")
     for prec, res in results.items():
         peer_res = results.get("float64", {}).get("peer") or []
         for i, pop in enumerate(args.populations):
             cell = lambda e: f"{e['traj_per_s']:9.1f}{'*' if e['extrapolated'] else ' '}"
             pr = cell(peer_res[i]) if peer_res else f"{'-':>10}"
             rr = ratios[prec][str(pop)]
-            log(f"{prec:<8}{pop:>6} {cell(res['serial'][i])} {cell(res['vmap'][i])} {cell(res['sharded'][i])} {pr}"
-                f"  {rr['vmap/serial']:8.2f} {rr['sharded/serial']:8.2f} {rr.get('vmap/peer', float('nan')):9.2f} "
-                f"{rr.get('sharded/peer', float('nan')):9.2f}")
+            log(f"{prec:<8}{pop:>6} {cell(res['serial'][i])} {cell(res['vmap'][i])} {cell(res['sharded'][i])} "
+                f"{cell(res['path'][i])} {pr}"
+                f"  {rr['vmap/serial']:8.2f} {rr['sharded/serial']:8.2f} {rr['path/serial']:8.2f} "
+                f"{rr.get('vmap/peer', float('nan')):9.2f} {rr.get('path/peer', float('nan')):9.2f}")
 
     at100 = ratios.get("float64", {}).get("100")
     targets = None
     if at100:
         targets = {"vmap_over_serial_at_100": at100["vmap/serial"], "target_vmap_over_serial": 20.0,
-                   "batched_over_peer_at_100": max(at100.get("vmap/peer", 0), at100.get("sharded/peer", 0)),
+                   "path_over_serial_at_100": at100["path/serial"],
+                   "batched_over_peer_at_100": max(at100.get("vmap/peer", 0), at100.get("sharded/peer", 0),
+                                                   at100.get("path/peer", 0)),
                    "target_batched_over_peer": 1.0, "aim_batched_over_peer": 3.0}
         targets["met"] = bool(targets["vmap_over_serial_at_100"] >= 20 and targets["batched_over_peer_at_100"] >= 1)
     doc = {"benchmark": "bench_throughput", "route": ROUTE, "samples": args.samples,
@@ -318,7 +331,7 @@ def main(args) -> int:
     series = {}
     for prec, res in results.items():
         short = "f64" if prec == "float64" else "f32"
-        for name in ("serial", "vmap", "sharded"):
+        for name in ("serial", "vmap", "sharded", "path"):
             series[f"{name} {short}"] = [e["traj_per_s"] for e in res[name]]
     if results.get("float64", {}).get("peer"):
         series["pinocchio f64"] = [e["traj_per_s"] for e in results["float64"]["peer"]]
