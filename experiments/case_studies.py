@@ -77,20 +77,21 @@ def main(argv=None) -> int:
             rows.append(row)
     machine = f"{platform.processor() or platform.machine()}, {jax.local_device_count()} x {jax.devices()[0].platform}"
     lines = [f"# Thesis case studies re-run with trajax ({machine})", "",
-             "| case | thesis index_m | thesis value | thesis time (GA / parallel GA / exhaustive) | "
-             "trajax GA index_m | trajax GA value | generations | evaluations | GA wall (compile) | "
-             "exhaustive index_m | exhaustive value | exhaustive wall |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "| case | thesis index_m | thesis value | thesis time (GA / parallel GA / exhaustive) | GA index_m | "
+             "GA value | polished index_m | polished value | generations | evaluations | GA wall (compile) | "
+             "exhaustive index_m | exhaustive value | exhaustive search |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         th, tr = row["thesis"], row["trajax"]
         unit = "J" if row["kind"] == "energy" else "s"
         value = tr["energy_J"] if row["kind"] == "energy" else tr["tf"]
+        ga = tr.get("polish", {"ga_index_m": tr["index_m"], "ga_value": value})
         times = f"{th['ga_s']:.1f} / {th['par_s']:.1f}" + (f" / {th['exh_s']:.0f}" if "exh_s" in th else "") + " s"
         ex = row.get("exhaustive")
-        ex_cols = (f"{ex['index_m']:.6f} | {ex['energy_J']:.6f} J | {ex['wall_s']:.1f} s" if ex else "— | — | —")
+        ex_cols = (f"{ex['index_m']:.6f} | {ex['energy_J']:.6f} J | {ex['search_s']:.1f} s" if ex else "— | — | —")
         lines.append(f"| route {row['route']} {row['kind']} | {th['index_m']:.6f} | {th['value']:.6f} {unit} | {times} | "
-                     f"{tr['index_m']:.6f} | {value:.6f} {unit} | {tr['generations']} | {tr['evaluations']} | "
-                     f"{tr['wall_s']:.2f} s ({tr['compile_s']:.1f} s) | {ex_cols} |")
+                     f"{ga['ga_index_m']:.6f} | {ga['ga_value']:.6f} {unit} | {tr['index_m']:.6f} | {value:.6f} {unit} | "
+                     f"{tr['generations']} | {tr['evaluations']} | {tr['wall_s']:.2f} s ({tr['compile_s']:.1f} s) | {ex_cols} |")
     lines += ["", WHY, ""]
     (out / "case_studies.md").write_text("\n".join(lines))
     (out / "case_studies.json").write_text(json.dumps(rows, indent=2, default=str))
