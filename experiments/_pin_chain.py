@@ -37,21 +37,10 @@ def chain_of(robot) -> Chain:
 
 
 def build_model(robot) -> pin.Model:
-    """Pinocchio model of the same serial chain: joint i placed at SE3(Rx(alpha_{i-1}),
-    [a_{i-1}, -sin(alpha_{i-1}) d_i, cos(alpha_{i-1}) d_i]), revolute about its z axis; link inertia
-    ``pin.Inertia(mass, com, inertia about the CoM)`` in the joint frame; gravity in frame {0}."""
-    model = pin.Model()
-    parent = 0
-    alpha, a, d = (np.asarray(x, np.float64) for x in (robot.alpha, robot.a, robot.d))
-    mass, com, inertia = (np.asarray(x, np.float64) for x in (robot.mass, robot.com, robot.inertia))
-    for i in range(robot.n_joints):
-        ca, sa = np.cos(alpha[i]), np.sin(alpha[i])
-        rot = np.array([[1.0, 0.0, 0.0], [0.0, ca, -sa], [0.0, sa, ca]])
-        placement = pin.SE3(rot, np.array([a[i], -sa * d[i], ca * d[i]]))
-        parent = model.addJoint(parent, pin.JointModelRZ(), placement, f"joint{i + 1}")
-        model.appendBodyToJoint(parent, pin.Inertia(float(mass[i]), com[i], inertia[i]), pin.SE3.Identity())
-    model.gravity.linear = np.asarray(robot.gravity, np.float64)
-    return model
+    """Pinocchio model of the same chain (``trajax.pinocchio_model.build_model``, shared with the tests)."""
+    from trajax.pinocchio_model import build_model as _build
+
+    return _build(robot)
 
 
 def octic(u, m):
