@@ -35,6 +35,7 @@ Functions and the thesis figures they reproduce
 
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import uuid
@@ -99,19 +100,27 @@ def _tight(fig: Figure, **kw) -> None:
         fig.tight_layout(**kw)
 
 
-def _save(fig: Figure, path) -> Path:
-    """Save ``fig`` atomically to ``path`` and release it."""
-    path = Path(path)
-    suffix = path.suffix if path.suffix else ".png"
+@contextlib.contextmanager
+def _atomic(fig: Figure, path: Path, suffix: str):
+    """Yield a hidden temp path beside ``path``; on success rename it over ``path``, on any error remove it.
+    The figure is released either way."""
     tmp = _tmp_path(path, suffix)
     try:
-        fig.savefig(tmp, dpi=DPI, format=suffix[1:].lower())
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         _remove_quietly(tmp)
         raise
     finally:
         fig.clear()
+
+
+def _save(fig: Figure, path) -> Path:
+    """Save ``fig`` atomically to ``path`` and release it."""
+    path = Path(path)
+    suffix = path.suffix if path.suffix else ".png"
+    with _atomic(fig, path, suffix) as tmp:
+        fig.savefig(tmp, dpi=DPI, format=suffix[1:].lower())
     return path
 
 
@@ -635,25 +644,17 @@ def animate_arm(path, frames_xyz, route_start, route_end, fps: int = 20, max_fra
     fig.subplots_adjust(left=0.02, right=0.98, bottom=0.06, top=0.93)
 
     path = Path(path)
-    tmp = _tmp_path(path, ".gif")
     writer = PillowWriter(fps=fps)
-    try:
-        with writer.saving(fig, str(tmp), dpi=DPI):
-            for n, i in enumerate(sel):
-                pts = P[i]
-                arm.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
-                tr = P[: i + 1, -1]
-                trace.set_data_3d(tr[:, 0], tr[:, 1], tr[:, 2])
-                tool.set_data_3d(pts[-1:, 0], pts[-1:, 1], pts[-1:, 2])
-                cap = f"frame {n + 1}/{sel.size} (sample {i + 1}/{F})"
-                if tt is not None:
-                    cap = f"t = {tt[i]:.2f} s\n" + cap
-                caption.set_text(cap)
-                writer.grab_frame()
-        os.replace(tmp, path)
-    except BaseException:
-        _remove_quietly(tmp)
-        raise
-    finally:
-        fig.clear()
+    with _atomic(fig, path, ".gif") as tmp, writer.saving(fig, str(tmp), dpi=DPI):
+        for n, i in enumerate(sel):
+            pts = P[i]
+            arm.set_data_3d(pts[:, 0], pts[:, 1], pts[:, 2])
+            tr = P[: i + 1, -1]
+            trace.set_data_3d(tr[:, 0], tr[:, 1], tr[:, 2])
+            tool.set_data_3d(pts[-1:, 0], pts[-1:, 1], pts[-1:, 2])
+            cap = f"frame {n + 1}/{sel.size} (sample {i + 1}/{F})"
+            if tt is not None:
+                cap = f"t = {tt[i]:.2f} s\n" + cap
+            caption.set_text(cap)
+            writer.grab_frame()
     return path
