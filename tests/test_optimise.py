@@ -202,3 +202,32 @@ def test_ga_bisection_lands_near_the_exact_minimum_time(exact_times, route_no):
     exact = exact_times[route_no]
     assert bis.feasible
     assert exact.value <= bis.tf <= exact.value + 2e-3
+
+
+def test_objective_terms_rank_constraints_and_bad_samples():
+    from trajax.evaluate import Summary
+    from trajax.objectives import energy_terms, ratio_terms
+
+    s = Summary(energy=jnp.array([1.0, 2.0, 3.0]), work=jnp.zeros(3), max_torque_ratio=jnp.array([0.5, 1.2, 0.9]),
+                max_torque_joint=jnp.ones(3, int), max_speed_ratio=jnp.array([0.1, 0.1, 1.5]),
+                max_speed_joint=jnp.ones(3, int), feasible=jnp.array([True, False, False]),
+                ok=jnp.array([True, True, False]))
+    obj, viol = energy_terms(s)
+    np.testing.assert_allclose(obj, [1.0, 2.0, np.inf])
+    np.testing.assert_allclose(viol, [-0.5, 0.2, np.inf])
+    obj, viol = ratio_terms(s)
+    np.testing.assert_allclose(obj, [0.5, 1.2, np.inf])
+    np.testing.assert_allclose(viol, [0.0, 0.0, np.inf])
+
+
+def test_infeasible_tf_gives_the_least_violating_answer():
+    """Route 2 at tf = 0.5 s has no feasible index_m (N = 101): the GA says so and returns the trajectory
+    that violates the limits least (compared with a 400-point grid)."""
+    route = thesis_route(2)
+    res = search("energy", route, 0.5)
+    assert not bool(res.feasible) and float(res.best_violation) > 0
+    m = jnp.linspace(INDEX_M_MIN, INDEX_M_MAX, 400)
+    s = batch_summary(ROBOT, route, m, jnp.full_like(m, 0.5), samples=N)
+    least = float(np.min(np.asarray(max_ratio(s)))) - 1.0
+    assert not np.any(np.asarray(s.feasible))
+    assert float(res.best_violation) <= least + 1e-3
