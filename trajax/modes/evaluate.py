@@ -6,6 +6,7 @@ import time
 from pathlib import Path
 
 from trajax.config import RunConfig
+from trajax.errors import ConfigError
 from trajax.modes.common import (base_result, evaluate_answer, model_and_route, print_table, summary_fields,
                                  write_answer)
 from trajax.outputs import write_json
@@ -15,7 +16,6 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
     cfg.objective.finish()
     for name, table in cfg.tables.items():
         if table is not None:
-            from trajax.errors import ConfigError
             raise ConfigError(f"{name}: this table is not used by kind = \"evaluate\"")
     robot, route = model_and_route(cfg)
     t0 = time.perf_counter()

@@ -115,14 +115,15 @@ def run(cfg: RunConfig, out: Path, args) -> dict:
         raise ConfigError(f"sweep: this table is not used by kind = \"{cfg.kind}\"")
     robot, route = model_and_route(cfg)
     evaluator = resolve_evaluator(cfg.evaluator, cfg.kind)
-    population_eval = make_population_evaluator(robot, route, samples=cfg.samples, profile=cfg.profile,
-                                                branch=cfg.branch, evaluator=evaluator)
     key = jax.random.PRNGKey(seed)
     if method == "exact":
         result = _run_exact(cfg, robot, route, plan, out)
     elif cfg.kind == "energy":
         result = _run_energy(cfg, robot, route, evaluator, ga_cfg, key, out)
     else:
+        # the time mode also evaluates the perturbed answers (thesis Tables 6.7, 6.8) outside the GA
+        population_eval = make_population_evaluator(robot, route, samples=cfg.samples, profile=cfg.profile,
+                                                    branch=cfg.branch, evaluator=evaluator)
         result = _run_time(cfg, robot, route, population_eval, evaluator, ga_cfg, key, plan, out)
     if method != "exact":
         _polish_and_certify(cfg, robot, route, plan, result)
