@@ -175,10 +175,11 @@ def _exact(cfg, path, tf=None):
     from trajax.exact import NoFeasibleTrajectory, exact_min_energy, exact_min_time
 
     bar = Progress(f"exact min {'energy' if cfg.kind == 'energy' else 'time'}")
+    bits = cfg.ga.config.bits  # the GA's genome grid: [ga] bits (default 20)
     try:
         if cfg.kind == "energy":
-            return exact_min_energy(path, tf, on_progress=bar)
-        return exact_min_time(path, on_progress=bar)
+            return exact_min_energy(path, tf, bits=bits, on_progress=bar)
+        return exact_min_time(path, bits=bits, on_progress=bar)
     except NoFeasibleTrajectory as exc:  # an answer, reported as such
         return str(exc)
     finally:
@@ -396,7 +397,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
 
 
 def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
-    """method = "exact": the objective on all 2^20 genomes of the GA's grid (its whole search space), the best
+    """method = "exact": the objective on all 2^bits genomes of the GA's grid (its whole search space), the best
     refined between its grid neighbours. No feasible genome: the least-violating point (smallest max ratio r on
     a 2^14-point genome grid at tf; for time, at tf_max_cap) is the answer, with ``"feasible": false``."""
     from trajax.exact import exhaustive_search, genome_grid
