@@ -45,8 +45,8 @@ def test_config_runs(path, tmp_path):
     text = path.read_text()
     if "[ga]" in text:
         assert text.rstrip().splitlines()[-1].startswith("seed"), "small() appends to the last table, [ga]"
-    cfg = tmp_path / path.name
-    cfg.write_text(small(text))
+    cfg = tmp_path / path.name  # a robot file named relative to experiments/ stays the same file
+    cfg.write_text(small(text).replace('model = "../', f'model = "{EXPERIMENTS.parent.as_posix()}/'))
     out = tmp_path / "out"
     assert main([str(cfg), "--out", str(out), "--no-animation"]) == 0
     result = json.loads((out / "result.json").read_text())
