@@ -55,7 +55,7 @@ tf = 1.0
 kind = "evaluate"
 """
 
-TOP_TABLES = ("robot", "route", "trajectory", "objective", "ga", "sweep", "polish")
+TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish")
 KINDS = ("evaluate", "energy", "time", "exhaustive", "sweep")
 # The optional tables each kind reads; any other one present is an error (written once for every kind).
 KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish"), "time": ("ga", "polish"), "exhaustive": (),
@@ -204,6 +204,7 @@ class TrajectorySpec(NamedTuple):
     tf: float | None  # s; None when not given (the kind decides whether that is allowed)
     precision: str  # "float64" or "float32"
     evaluator: str  # "default", "direct" or "path" (as written)
+    cycle_time: float | None = None  # s, [[moves]] with kind = "energy": the cycle's motion time
 
     @property
     def shape_name(self) -> str | None:
@@ -220,6 +221,8 @@ class TrajectorySpec(NamedTuple):
                "evaluator": self.evaluator}
         if self.shape_name is not None and self.shape is not None:
             out[self.shape_name] = self.shape
+        if self.cycle_time is not None:
+            out["cycle_time"] = self.cycle_time
         return out
 
 
@@ -347,12 +350,19 @@ class RunConfig:
     ga: GASpec | None = None  # energy, time
     polish: PolishSpec | None = None  # energy, time
     robot_warnings: tuple = ()  # one line each (placeholder inertias, unlimited joints, ...)
+    moves: tuple | None = None  # [[moves]]: the cycle's MoveSpecs (trajax.app.cycle_config); route is None
+    cycle: Any = None  # [[moves]]: the CycleSpec
 
     def resolved(self) -> dict:
         """Every setting of this run, defaults filled in (written to result.json so that a run can be redone)."""
-        out = {"robot": {"model": self.robot_model}, "route": self.route.to_json(),
-               "trajectory": self.trajectory.to_json(), "objective": self.objective.to_json()}
-        out["route"].pop("length_m", None)
+        out = {"robot": {"model": self.robot_model}, "trajectory": self.trajectory.to_json(),
+               "objective": self.objective.to_json()}
+        if self.moves is not None:
+            out["moves"] = [m.to_json() for m in self.moves]
+            out["cycle"] = self.cycle.to_json()
+        else:
+            out["route"] = self.route.to_json()
+            out["route"].pop("length_m", None)
         if self.ga is not None:
             out["ga"] = self.ga.to_json(self.kind)
         if self.polish is not None:
@@ -416,8 +426,22 @@ def _limits(value: Any) -> dict | None:
     return out
 
 
-def _trajectory(data, kind: str) -> TrajectorySpec:
+def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     t = Table(data, "trajectory")
+    cycle_time = t.number("cycle_time", None, allow_none=True, gt=0.0)
+    if cycle_time is not None and not (cycle and kind == "energy"):
+        raise ConfigError(f"trajectory.cycle_time: not used by kind = \"{kind}\"" +
+                          (" (only kind = \"energy\" over [[moves]] takes a cycle time)" if cycle else
+                           " (a [route] is one move; give [[moves]] for a cycle)"))
+    if cycle:
+        for key, why in (("tf", "each [[moves]] table gives its own tf" if kind == "evaluate" else
+                          "use trajectory.cycle_time" if kind == "energy" else "the search chooses each move's tf"),
+                         ("index_m", "each [[moves]] table gives its own index_m" if kind == "evaluate" else
+                          "the search chooses each move's index_m")):
+            t.reject(key, f"not used by a cycle of [[moves]] ({why})")
+        if kind == "energy" and cycle_time is None:
+            raise ConfigError("trajectory.cycle_time: missing (required for kind = \"energy\" over [[moves]]: "
+                              "the cycle's motion time, dwells excluded)")
     profile = t.string("profile", "octic", PROFILES)
     samples = t.number("samples", 1001, integer=True, ge=3)
     precision = t.string("precision", "float64", ("float64", "float32"))
@@ -444,6 +468,10 @@ def _trajectory(data, kind: str) -> TrajectorySpec:
     if kind in OCTIC_KINDS and shape is not None:
         where = "the grid is [sweep] index_m" if kind == "sweep" else "the search chooses it"
         raise ConfigError(f"trajectory.index_m: not used by kind = \"{kind}\" ({where})")
+    if cycle:
+        if profile != "octic":
+            raise ConfigError(f"trajectory.profile: a cycle of [[moves]] uses the octic profile, got {profile!r}")
+        return TrajectorySpec(profile, samples, None, None, precision, evaluator, cycle_time)
     if kind == "evaluate" and profile == "octic" and shape is None:
         raise ConfigError("trajectory.index_m: missing (required for kind = \"evaluate\")")
     if kind in ("evaluate", "energy", "exhaustive") and tf is None:
@@ -636,6 +664,8 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
         except UnicodeDecodeError as exc:
             raise ConfigError(f"robot.model: {robot_model!r} is not UTF-8 text ({exc.reason} at byte "
                               f"{exc.start})") from None
+    if data.get("moves") is not None:
+        return _cycle_config(data, objective, kind, text, name, base_dir, robot_model, robot, warnings)
     route = _route(data.get("route"), robot.n_joints)
     traj = _trajectory(data.get("trajectory"), kind)
     spec = _objective(objective, kind, traj)
@@ -648,6 +678,26 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot,
                      route=route, trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
                      robot_warnings=tuple(warnings))
+
+
+def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot_model, robot, warnings):
+    """A config with [[moves]] (``trajax.app.cycle_config``) instead of [route]."""
+    from trajax.app.cycle_config import parse_cycle_objective, parse_moves
+
+    if data.get("route") is not None:
+        raise ConfigError("route: give either [route] (one move) or [[moves]] (a cycle), not both")
+    moves = parse_moves(data["moves"], robot.n_joints, kind)
+    traj = _trajectory(data.get("trajectory"), kind, cycle=True)
+    cyc = parse_cycle_objective(objective, data.get("sweep"), kind)
+    spec = _time(objective, None) if kind == "time" else cyc
+    objective.finish(("method", "t_steps", "index_m_num"))
+    ga = polish = None
+    if kind in ("energy", "time"):
+        ga = _ga(data.get("ga"), kind, spec.generations if kind == "time" else None)
+        polish = _polish(data.get("polish"))
+    return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,
+                     trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
+                     robot_warnings=tuple(warnings), moves=moves, cycle=cyc)
 
 
 def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:

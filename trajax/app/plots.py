@@ -900,3 +900,34 @@ def animate_arm(path, frames_xyz, route_start, route_end, fps: int = 20, max_fra
     finally:
         fig.clear()
     return Path(path)
+
+
+# --------------------------------------------------------------------------- #
+# 7. work cycles
+# --------------------------------------------------------------------------- #
+def build_cycle_energy(cycle_time, energy, min_cycle_time: float, title: str = "") -> Figure:
+    """The energy-cycle-time trade-off: least cycle energy E*(T) (J) against the cycle time T (s), with the
+    minimum cycle time marked (no feasible cycle to its left, hatched). ``cycle_time`` [J], ``energy`` [J]."""
+    t, e = _f(cycle_time).reshape(-1), _f(energy).reshape(-1)
+    if t.shape != e.shape:
+        raise ValueError(f"cycle_time {t.shape} and energy {e.shape} must have the same shape")
+    fig = _new_figure((8, 4.8))
+    ax = fig.add_subplot()
+    ax.plot(t, e, color="C0", lw=1.6, gid="E*(T)", label="least energy E*(T)")
+    ax.axvline(min_cycle_time, color="k", lw=2.0, gid="min cycle time",
+               label=f"minimum cycle time {_fmt(min_cycle_time)} s")
+    lo = min(float(t.min()) if t.size else min_cycle_time, min_cycle_time)
+    ax.axvspan(lo - 0.05 * max(min_cycle_time, 1e-9), min_cycle_time, facecolor="none", edgecolor="0.5",
+               hatch="///", lw=0, label="infeasible")
+    ax.set_xlabel("cycle time T (s)")
+    ax.set_ylabel("energy (J)")
+    ax.set_title(title or "least cycle energy against the cycle time")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    _tight(fig)
+    return fig
+
+
+def plot_cycle_energy(path, cycle_time, energy, min_cycle_time: float, title: str = "") -> Path:
+    """:func:`build_cycle_energy`, saved atomically to ``path``."""
+    return save_figure(build_cycle_energy(cycle_time, energy, min_cycle_time, title=title), path)

@@ -33,6 +33,7 @@ _MODULES = {
     "time": "trajax.app.modes.optimise",
     "exhaustive": "trajax.app.modes.exhaustive",
     "sweep": "trajax.app.modes.sweep",
+    "cycle": "trajax.app.modes.cycle",  # any kind over [[moves]]
 }
 
 
@@ -51,7 +52,7 @@ def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = 
     files = OutputDir(out)
     try:
         try:
-            result = get_mode(cfg.kind).run(cfg, files, opts)
+            result = get_mode("cycle" if getattr(cfg, "moves", None) else cfg.kind).run(cfg, files, opts)
         except InfeasibleMove as exc:  # an answer found before any search: the path leaves a joint's limits
             result = InfeasibleMoveRun(cfg, exc.limits)
             print(f"trajax {cfg.kind}: {cfg.name}: INFEASIBLE: {exc.limits['note']}")

@@ -1,0 +1,322 @@
+"""A config with ``[[moves]]``: a work cycle of rest-to-rest moves (``trajax.cycle``), for every kind that
+runs cycles.
+
+* ``evaluate``: each move at its own (index_m, tf).
+* ``time``: the minimum cycle time, sum_k min over index_m of tf_min_k plus the dwells, by the thesis's GA +
+  bisection per move (default) or ``method = "exact"`` (closed-form tf_min over all 2^20 genomes per move).
+* ``energy``: the least energy at ``[trajectory] cycle_time`` T (motion time): ``method = "exact"`` (tables
+  E_k*(t) and a min-plus convolution, then the L-BFGS polish keeping sum t_k = T) or the GA over the cycle
+  genome (default); the equal-marginal condition is reported, and the energy saved against an equal split
+  of T at the middle of the index_m range. T below the minimum cycle time: ``feasible: false``.
+* ``sweep``: the E*(T) curve from the minimum cycle time to ``[sweep] cycle_time_max`` (cycle_energy.png).
+
+Files: result.json (totals and a per-move table); for evaluate / time / energy: trajectory.csv (the whole
+cycle: a ``move`` column, continuous time with the dwells as rests), torques_speeds.png (move boundaries
+marked), animation.gif; for sweep: cycle_energy.png. Under the thesis's objective (eq. 5.2) a dwell costs no
+energy.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from trajax import cycle as C
+from trajax.app import plots
+from trajax.app.errors import ConfigError, config_key
+from trajax.app.modes.common import (ANIMATION_FRAMES, ANIMATION_NOTE, Point, dtype_of, evaluate_answer, note,
+                                     position_limit_note, print_table)
+from trajax.app.outputs import device_description, trajectory_columns, write_csv
+from trajax.errors import TrajaxError
+from trajax.kinematics import chain_points, fk
+from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
+
+INDEX_M_MID = 0.5 * (INDEX_M_MIN + INDEX_M_MAX)
+
+
+def build_paths(cfg):
+    """The moves' joint paths (float64), each continued from the previous end; a gap or a jump is a
+    ConfigError naming the move."""
+    from trajax.joint_path import closed_form_path, joint_line_path, numerical_ik_path
+    from trajax.kinematics import check_route_reachable
+
+    robot = cfg.robot
+    paths, prev_q = [], None
+    for mv in cfg.moves:
+        with config_key(mv.label):
+            if mv.kind == "joint":
+                q0 = None if mv.q_start_deg is None else np.radians(mv.q_start_deg)
+                if prev_q is not None and q0 is not None:
+                    gap = float(np.max(np.abs(C.wrapped(q0 - prev_q))))
+                    if gap > C.MEET_Q_TOL:
+                        raise ConfigError(f"{mv.label}.q_start_deg: a jump of {np.degrees(gap):.6g} deg from where "
+                                          f"move {mv.number - 1} ends (leave it out to start there)")
+                path = joint_line_path(robot, prev_q if q0 is None else q0, np.radians(mv.q_end_deg))
+            elif prev_q is None:
+                route = make_route(mv.start, mv.end, mv.rpy_deg, mv.rpy_deg_end)
+                if robot.ik_family == "puma":
+                    check_route_reachable(robot, route)
+                    path = closed_form_path(robot, route, mv.branch or Branch())
+                else:
+                    seed = None if mv.q_seed_deg is None else np.radians(mv.q_seed_deg)
+                    path = numerical_ik_path(robot, route, seed)
+            else:
+                pos, rot = C.pose_of(robot, prev_q)
+                if mv.start is not None:
+                    gap = float(np.linalg.norm(np.subtract(mv.start, pos)))
+                    if gap > C.MEET_POSE_TOL:
+                        raise ConfigError(f"{mv.label}.start: a gap of {gap:.6g} m from where move {mv.number - 1} "
+                                          "ends (leave it out to start there)")
+                rotation = rot if mv.rpy_deg is None else rpy_to_matrix(mv.rpy_deg)
+                if mv.rpy_deg is not None:
+                    turn = float(np.linalg.norm(rotation_log(rot.T @ rotation)))
+                    if turn > C.MEET_POSE_TOL:
+                        raise ConfigError(f"{mv.label}.rpy_deg: the tool turns by {np.degrees(turn):.6g} deg from "
+                                          f"where move {mv.number - 1} ends (leave it out to start there)")
+                rot_end = None if mv.rpy_deg_end is None else rpy_to_matrix(mv.rpy_deg_end)
+                route = C.line_from(pos, rot, mv.end, rot_end)
+                path = C.continue_line(robot, route, prev_q, mv.branch)
+        paths.append(path)
+        _, prev_q = C.path_end_configurations(path)
+    try:
+        meetings = C.check_meeting(robot, paths, [m.label for m in cfg.moves])
+    except TrajaxError as exc:
+        raise ConfigError(f"{exc.field}: {exc}") from None
+    for mv, path in zip(cfg.moves, paths):
+        lim = position_limit_note(robot, path)
+        if lim is not None:
+            raise ConfigError(f"{mv.label}: {lim['note']}")
+    return paths, meetings
+
+
+def _point(ev, m, t) -> Point:
+    return Point.of(m, t, ev(jnp.asarray([m]), jnp.asarray([t])), 0)
+
+
+def move_rows(cfg, points, extra=None) -> list[dict]:
+    rows = []
+    for k, (mv, p) in enumerate(zip(cfg.moves, points)):
+        binding, joint = p.binding
+        rows.append({"move": mv.number, **p.to_json(), "binding": binding, "binding_joint": joint,
+                     "dwell_s": mv.dwell_s, **({} if extra is None else extra[k])})
+    return rows
+
+
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation) -> list:
+    """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move)."""
+    results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
+    cols, t0, bounds = {}, 0.0, []
+    parts = []
+    for k, (mv, res) in enumerate(zip(cfg.moves, results)):
+        c = trajectory_columns(res)
+        c["t"] = c["t"] + t0
+        c = {"move": np.full(res.t.size, mv.number, float), **c}
+        parts.append(c)
+        t0 += float(res.t[-1])
+        bounds.append(t0)
+        if mv.dwell_s > 0:  # the rest: the end sample held (q fixed, qd = qdd = 0, tau = the holding torque)
+            rest = {key: v[-1:].copy() for key, v in c.items()}
+            rest["t"] = rest["t"] + mv.dwell_s
+            parts.append(rest)
+            t0 += mv.dwell_s
+            bounds.append(t0)
+    for key in parts[0]:
+        cols[key] = np.concatenate([p[key] for p in parts])
+    write_csv(files.path("trajectory.csv"), cols)
+    n = robot.n_joints
+    tau = np.stack([cols[f"tau{j + 1}"] for j in range(n)], 1)
+    qd = np.stack([cols[f"qd{j + 1}"] for j in range(n)], 1)
+    fig = plots.build_torques_speeds(cols["t"], tau, qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
+                                     title=title)
+    for ax in fig.axes:
+        for b in bounds[:-1]:
+            ax.axvline(b, color="0.4", lw=0.8, ls=":", gid="move boundary")
+    plots.save_figure(fig, files.path("torques_speeds.png"))
+    if animation:
+        note(ANIMATION_NOTE)
+        q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
+        idx = np.unique(np.linspace(0, q.shape[0] - 1, min(q.shape[0], ANIMATION_FRAMES)).round().astype(int))
+        frames = jnp.asarray(q[idx])
+        pts = np.asarray(jax.vmap(lambda qq: chain_points(robot, qq))(frames))
+        tool = np.asarray(jax.vmap(lambda qq: fk(robot, qq).rotation)(frames))
+        plots.animate_arm(files.path("animation.gif"), pts, np.asarray(paths[0].tool_position(0.0)),
+                          np.asarray(paths[-1].tool_position(paths[-1].length)), max_frames=ANIMATION_FRAMES,
+                          title=title, t=cols["t"][idx], tool_rotations=tool)
+    return results
+
+
+@dataclasses.dataclass(frozen=True)
+class CycleRun:
+    doc: dict
+    writes_result = True
+
+    def to_json(self) -> dict:
+        return self.doc
+
+
+def _head(cfg, meetings) -> dict:
+    return {"kind": cfg.kind, "cycle": True, "robot": cfg.robot.name, "robot_model": cfg.robot_model,
+            "moves": [m.to_json() for m in cfg.moves], "n_moves": len(cfg.moves),
+            "profile": cfg.trajectory.profile, "samples": cfg.trajectory.samples,
+            "precision": cfg.trajectory.precision, "device": device_description(), "config": cfg.resolved(),
+            "meetings": [m._asdict() for m in meetings],
+            "dwell_time_s": float(sum(m.dwell_s for m in cfg.moves)),
+            "note": "rest-to-rest moves (no blending through the waypoints); dwells cost no energy under the "
+                    "thesis's objective (eq. 5.2)",
+            **({"robot_warnings": list(cfg.robot_warnings)} if cfg.robot_warnings else {})}
+
+
+def run(cfg, files, opts):
+    if dtype_of(cfg) != jnp.float64:
+        raise ConfigError("trajectory.precision: a cycle runs in float64")
+    t_start = time.perf_counter()
+    paths, meetings = build_paths(cfg)
+    robot = cfg.robot
+    traj = cfg.trajectory
+    cycle = C.make_cycle_evaluator(robot, paths, samples=traj.samples)
+    dwells = [m.dwell_s for m in cfg.moves]
+    head = _head(cfg, meetings)
+    fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
+    doc = fn(cfg, files, opts, robot, paths, cycle, dwells)
+    doc["search_s"] = time.perf_counter() - t_start
+    return CycleRun({**head, **doc})
+
+
+def _totals(points, dwells) -> dict:
+    motion = float(sum(p.tf for p in points))
+    return {"motion_time_s": motion, "cycle_time_s": motion + float(sum(dwells)),
+            "energy_J": float(sum(p.energy_J for p in points)), "feasible": all(p.feasible for p in points)}
+
+
+def _evaluate(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+    m = [mv.index_m for mv in cfg.moves]
+    t = [mv.tf for mv in cfg.moves]
+    results = write_cycle_answer(files, cfg, robot, paths, m, t, f"{cfg.name}: cycle of {len(paths)} moves",
+                                 opts.animation)
+    points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
+    tot = _totals(points, dwells)
+    print(f"trajax evaluate: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, direct evaluator")
+    _print_moves(points, dwells)
+    print_table([("cycle time", f"{tot['cycle_time_s']:.6f} s (motion {tot['motion_time_s']:.6f} s)"),
+                 ("energy", f"{tot['energy_J']:.6f} J"), ("feasible", str(tot["feasible"]))])
+    return {"objective": "evaluate", "evaluator": "direct", **tot, "per_move": move_rows(cfg, points)}
+
+
+def _print_moves(points, dwells) -> None:
+    rows = []
+    for k, (p, d) in enumerate(zip(points, dwells), start=1):
+        b, j = p.binding
+        rows.append((f"move {k}", f"index_m {p.shape:.6f}, tf {p.tf:.6f} s, E {p.energy_J:.6f} J, r {p.ratio:.6f} "
+                                  f"({b}, joint {j})" + (f", dwell {d:g} s" if d else "")))
+    print_table(rows)
+
+
+def _min_time(cfg, robot, paths, cycle, dwells, method):
+    spec = cfg.objective
+    if method == "exact":
+        return C.min_cycle_time_exact(cycle, dwells)
+    return C.min_cycle_time_ga(robot, paths, dwells, jax.random.PRNGKey(cfg.ga.seed), cycle=cycle,
+                               tf_init=spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
+                               max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap, generations=spec.generations,
+                               ga_cfg=cfg.ga.config, samples=cfg.trajectory.samples)
+
+
+def _time(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+    ct = _min_time(cfg, robot, paths, cycle, dwells, cfg.objective.method)
+    m = [mt.index_m for mt in ct.moves]
+    t = [mt.tf for mt in ct.moves]
+    results = write_cycle_answer(files, cfg, robot, paths, m, t,
+                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation)
+    points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
+    print(f"trajax time: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, {ct.method}")
+    _print_moves(points, dwells)
+    print_table([("min cycle time", f"{ct.cycle_time:.6f} s (motion {ct.motion_time:.6f} s + dwells "
+                                    f"{ct.dwell_time:g} s)"), ("feasible", str(ct.feasible))])
+    return {"objective": "time", "method": ct.method, "feasible": ct.feasible,
+            "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
+            **{k: v for k, v in _totals(points, dwells).items() if k not in ("feasible",)},
+            "per_move": move_rows(cfg, points)}
+
+
+def equal_split_reference(cycle, total) -> dict:
+    """The cycle at the equal time split t_k = T / K with index_m at the middle of its range."""
+    k = cycle.n_moves
+    s = C.evaluate_split(cycle, np.full(k, INDEX_M_MID), np.full(k, total / k))
+    return {"index_m": INDEX_M_MID, "tf_s": total / k, "energy_J": s.total, "feasible": s.feasible,
+            "per_move_energy_J": s.energy.tolist(), "per_move_ratio": s.ratio.tolist()}
+
+
+def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+    spec = cfg.cycle
+    total = cfg.trajectory.cycle_time
+    ct = C.min_cycle_time_exact(cycle, dwells, bits=16)  # the floors (exact on 2^16 genomes, refined)
+    grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, spec.index_m_num)
+    if spec.method == "exact":
+        res = C.exact_cycle_energy(cycle, total, ct.motion_time, t_steps=spec.t_steps, index_m_grid=grid_m,
+                                   polish_steps=cfg.polish.steps)
+    else:
+        g = cfg.ga.config
+        gcfg = C.cycle_ga_config(cycle.n_moves, population=g.population, max_generations=g.max_generations,
+                                 tol=g.tol, converge_count=g.converge_count, elitism=g.elitism,
+                                 mutation_rate=g.mutation_bits / (g.population * g.bits))
+        res = C.ga_cycle_energy(cycle, total, [m.tf for m in ct.moves], jax.random.PRNGKey(cfg.ga.seed), gcfg)
+    doc = {"objective": "energy", "method": spec.method, "cycle_time_s": total + float(sum(dwells)),
+           "motion_time_s": total, "min_motion_time_s": ct.motion_time,
+           "min_cycle_time_s": ct.cycle_time, "feasible": bool(res.feasible)}
+    print(f"trajax energy: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, motion time {total:g} s, "
+          f"{spec.method}")
+    if not res.feasible:
+        msg = (f"INFEASIBLE: the motion time {total:g} s is below the minimum {ct.motion_time:.6f} s "
+               f"(minimum cycle time {ct.cycle_time:.6f} s with the dwells)")
+        print(f"  {msg}")
+        return {**doc, "note": msg}
+    split = res.split
+    results = write_cycle_answer(files, cfg, robot, paths, split.index_m, split.tf,
+                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation)
+    points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
+    ref = equal_split_reference(cycle, total)
+    mg = res.marginals
+    extra = [{"dE_dt_J_per_s": float(mg.dE_dt[k]), "limits_inactive": bool(mg.interior[k])}
+             for k in range(len(points))]
+    doc.update({"energy_J": float(sum(p.energy_J for p in points)), "per_move": move_rows(cfg, points, extra),
+                "equal_marginal": {"dE_dt_J_per_s": mg.dE_dt.tolist(), "relative_spread": mg.spread,
+                                   "interior": mg.interior.tolist(),
+                                   "condition": "dE_k/dt_k equal over the moves whose limits are inactive"},
+                "equal_split_mid_index_m": ref,
+                "energy_saved_J": ref["energy_J"] - split.total,
+                "energy_saved_relative": (ref["energy_J"] - split.total) / ref["energy_J"]})
+    if res.grid_split is not None:
+        doc["grid_optimum_J"] = res.grid_split.total
+    if res.ga is not None:
+        doc["ga"] = {"generations": int(res.ga.generations), "evaluations": int(res.ga.evaluations),
+                     "converged": bool(res.ga.converged)}
+    _print_moves(points, dwells)
+    print_table([("energy", f"{doc['energy_J']:.6f} J"),
+                 ("equal split", f"{ref['energy_J']:.6f} J at index_m {INDEX_M_MID:.6f} "
+                                 f"({'feasible' if ref['feasible'] else 'infeasible'}): saved "
+                                 f"{100 * doc['energy_saved_relative']:.2f} %"),
+                 ("marginals dE/dt", ", ".join(f"{v:.6g}" for v in mg.dE_dt) + f" J/s (spread {mg.spread:.2e})"),
+                 ("min cycle time", f"{ct.cycle_time:.6f} s")])
+    return doc
+
+
+def _sweep(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+    spec = cfg.cycle
+    ct = C.min_cycle_time_exact(cycle, dwells, bits=16)
+    grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, spec.index_m_num)
+    curve = C.energy_curve(cycle, spec.cycle_time_max, spec.t_steps, grid_m)
+    ok = np.isfinite(curve.energy)
+    dwell = float(sum(dwells))
+    plots.plot_cycle_energy(files.path("cycle_energy.png"), curve.motion_time[ok] + dwell, curve.energy[ok],
+                            ct.cycle_time, title=f"{cfg.name}: least energy against the cycle time")
+    print(f"trajax sweep: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves: E*(T) on {spec.t_steps} steps")
+    print_table([("min cycle time", f"{ct.cycle_time:.6f} s"),
+                 ("points", f"{int(ok.sum())} feasible cycle times up to {spec.cycle_time_max + dwell:g} s")])
+    return {"objective": "sweep", "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
+            "curve": {"cycle_time_s": (curve.motion_time[ok] + dwell).tolist(), "energy_J": curve.energy[ok].tolist(),
+                      "t_step_s": curve.tables.h, "index_m_num": int(grid_m.size)}}
