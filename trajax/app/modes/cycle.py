@@ -178,7 +178,8 @@ def run(cfg, files, opts):
     paths, meetings = build_paths(cfg)
     robot = cfg.robot
     traj = cfg.trajectory
-    cycle = C.make_cycle_evaluator(robot, paths, samples=traj.samples)
+    # evaluate needs no tables (the direct evaluator per move)
+    cycle = None if cfg.kind == "evaluate" else C.make_cycle_evaluator(robot, paths, samples=traj.samples)
     dwells = [m.dwell_s for m in cfg.moves]
     head = _head(cfg, meetings)
     fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
