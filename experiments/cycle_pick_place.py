@@ -82,12 +82,13 @@ def study(cfg, *, bits: int, t_steps: int, m_num: int, grid: int, out: Path) -> 
     rows = []
     for f in FACTORS:
         total = f * ct.motion_time
-        ex = C.exact_cycle_energy(cycle, total, ct.motion_time, t_steps=t_steps, index_m_grid=m_grid)
+        ex = C.exact_cycle_energy(cycle, total, ct, t_steps=t_steps, index_m_grid=m_grid)
         ref = equal_split_reference(cycle, total)
         rows.append({"T_over_Tmin": f, "motion_time_s": total, "cycle_time_s": total + dwell,
                      "energy_J": ex.split.total, "grid_energy_J": ex.grid_split.total,
                      "tf_s": ex.split.tf.tolist(), "index_m": ex.split.index_m.tolist(),
-                     "marginal_spread": ex.marginals.spread, "dE_dt": ex.marginals.dE_dt.tolist(),
+                     "marginal_spread": ex.marginals.spread, "common_marginal": ex.marginals.common,
+                     "optimality": ex.marginals.to_json(),
                      "equal_split_J": ref["energy_J"], "equal_split_feasible": ref["feasible"],
                      "saved_relative": (ref["energy_J"] - ex.split.total) / ref["energy_J"]})
     return {"robot": cfg.robot.name, "moves": len(paths), "samples": cfg.trajectory.samples, "bits": bits,
@@ -103,11 +104,13 @@ def report(res: dict) -> None:
           f"{res['wall_s']:.0f} s")
     for m in res["per_move_min"]:
         print(f"  move tf_min {m['tf']:.4f} s at index_m {m['index_m']:.4f} ({m['binding']}, joint {m['joint']})")
-    print("  | T / T_min | cycle time (s) | E* (J) | equal split, index_m mid (J) | saved | marginal spread |")
+    print("  | T / T_min | cycle time (s) | grid E (J) | E* (J) | equal split, index_m mid (J) | saved | at bound | common dE*/dt (J/s) | spread |")
     for r in res["at"]:
         eq = f"{r['equal_split_J']:.3f}" + ("" if r["equal_split_feasible"] else " (infeasible)")
-        print(f"  | {r['T_over_Tmin']:.2f} | {r['cycle_time_s']:.4f} | {r['energy_J']:.3f} | {eq} | "
-              f"{100 * r['saved_relative']:.1f} % | {r['marginal_spread']:.1e} |")
+        bound = ", ".join(str(k + 1) for k, b in enumerate(r["optimality"]["at_bound"]) if b) or "none"
+        print(f"  | {r['T_over_Tmin']:.2f} | {r['cycle_time_s']:.4f} | {r['grid_energy_J']:.4f} | "
+              f"{r['energy_J']:.4f} | {eq} | {100 * r['saved_relative']:.1f} % | {bound} | "
+              f"{r['common_marginal']:.4g} | {r['marginal_spread']:.1e} |")
 
 
 def main(argv=None) -> int:

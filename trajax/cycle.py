@@ -24,9 +24,11 @@ Pieces:
 * ``cycle_energy_tables`` + ``min_plus_split``: E_k*(t) = min_m E_k(m, t) tabulated on a uniform t grid
   t_j = j h and an index_m grid, then min_{sum t_k = T} sum_k E_k*(t_k) by a min-plus convolution of the
   tables (exact on the grid, every T = j h at once: the E*(T) trade-off curve).
-* ``polish_split``: continuous refinement of (m_k, t_k) from the grid optimum with optax's L-BFGS on
-  m_k = lo + (hi - lo) sigmoid(a_k), t = T softmax(z) (so sum_k t_k = T exactly), and the optimality check:
-  at an interior optimum the marginal energies dE_k/dt_k are equal across moves (a Lagrange multiplier).
+* ``polish_split``: continuous refinement of (m_k, t_k) from the grid optimum by a safeguarded projected
+  method (constrained Newton steps on the moves' 2 x 2 models, projected gradient, compass moves, moves put
+  at their bound tmin_k; every iterate feasible with sum_k t_k = T exactly), and ``marginals``, the KKT
+  condition of min sum_k E_k*(t_k) s.t. sum_k t_k = T, t_k >= tmin_k: the interior moves share one marginal
+  dE_k/dt_k = -lambda, a move at its bound may have dE_k/dt_k >= -lambda.
 * ``ga_cycle_energy``: the thesis's binary GA over a genome of K index_m genes and K - 1 time-fraction
   genes (20 bits each), one batched evaluation of the whole population x K moves per generation.
 
@@ -43,7 +45,6 @@ from typing import NamedTuple, Optional, Sequence
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from trajax.errors import RouteError
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
@@ -400,97 +401,225 @@ def evaluate_split(cycle: CycleEvaluator, index_m, tf) -> Split:
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
-def _energy_and_marginals(stacked, robot, index_m, tf, *, samples, profile):
-    """Per move E_k, dE_k/dt_k, dE_k/dm_k at (index_m [K], tf [K])."""
+def _local_model(stacked, robot, index_m, tf, *, samples, profile):
+    """Per move at (index_m [K], tf [K]): E_k [K] J, its gradient [K, 2] over (index_m, tf) (J, J/s), its
+    Hessian [K, 2, 2] and the gradient [K, 2] of the max ratio r_k (one compiled program for the polish's
+    steps and the optimality report)."""
     def one(tab, m, t):
-        fn = lambda mm, tt: path_summary(tab, robot, mm, tt, samples=samples, profile=profile).energy
-        e, (dm, dt) = jax.value_and_grad(fn, argnums=(0, 1))(m, t)
-        return e, dt, dm
+        fn = lambda x: path_summary(tab, robot, x[0], x[1], samples=samples, profile=profile).energy
+
+        def ratio(x):
+            s = path_summary(tab, robot, x[0], x[1], samples=samples, profile=profile)
+            return jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
+
+        x = jnp.stack([m, t])
+        return fn(x), jax.grad(fn)(x), jax.hessian(fn)(x), jax.grad(ratio)(x)
 
     return jax.vmap(one)(stacked, index_m, tf)
 
 
+def local_model(cycle: CycleEvaluator, index_m, tf):
+    """(E [K] J, grad [K, 2] over (index_m, tf), Hessian [K, 2, 2], grad r [K, 2]) of every move at
+    (index_m, tf)."""
+    out = _local_model(cycle.stacked, cycle.robot, jnp.asarray(index_m, jnp.float64), jnp.asarray(tf, jnp.float64),
+                       samples=cycle.samples, profile=cycle.profile)
+    return tuple(np.asarray(a) for a in out)
+
+
+BOUND_RTOL = 1e-9  # a move is at its bound when t_k <= tmin_k (1 + BOUND_RTOL)
+LIMIT_TOL = 1e-6  # ... and its limits are active inside its range when r_k >= 1 - LIMIT_TOL
+MARGINAL_RTOL = 1e-4  # the optimality condition's stated tolerance (relative to the common marginal)
+
+
 class Marginals(NamedTuple):
-    """The optimality condition of a split: at an interior optimum, dE_k/dt_k = lambda for every move whose
-    limits are inactive (r_k < 1), and dE_k/dm_k = 0 where index_m is inside its range."""
+    """The optimality (KKT) condition of min sum_k E_k*(t_k) s.t. sum_k t_k = T, t_k >= tmin_k, with
+    E_k*(t) = min over feasible index_m of E_k(index_m, t):
 
-    dE_dt: np.ndarray  # [K] J/s
-    dE_dm: np.ndarray  # [K] J
-    interior: np.ndarray  # [K] bool: r_k < 1 - 1e-6 (the move's limits inactive)
-    spread: float  # (max - min) / max |.| of dE_k/dt_k over the interior moves (0 with fewer than 2)
+    every interior move (t_k > tmin_k) has the same marginal dE_k*/dt_k = -lambda; a move at its bound
+    t_k = tmin_k may have dE_k*/dt_k >= -lambda (more time saves it less than it costs the others: a vertical
+    lift whose energy is the potential-energy gain has dE/dt = 0 and sits at its bound). dE_k*/dt_k is
+    dE_k/dt_k where the move's limits are inactive (r_k < 1; index_m inside its range with dE_k/dm_k = 0, or
+    held at an end of it: the envelope theorem), and the derivative along the limit r_k = 1 where they are
+    active (index_m then moves with t_k: dE*/dt = dE/dt - dE/dm (dr/dt) / (dr/dm))."""
+
+    dE_dt: np.ndarray  # [K] J/s, dE_k*/dt_k as above
+    dE_dm: np.ndarray  # [K] J, dE_k/dm_k
+    interior: np.ndarray  # [K] bool: t_k above its bound
+    limited: np.ndarray  # [K] bool: interior with its limits active (r_k >= 1 - LIMIT_TOL)
+    at_bound: np.ndarray  # [K] bool: t_k <= tmin_k (1 + BOUND_RTOL) (False for every move without bounds)
+    common: float  # J/s, the mean dE_k*/dt_k over the interior moves (-lambda; NaN without one)
+    spread: float  # (max - min) / |common| of dE_k*/dt_k over the interior moves (0 with fewer than 2)
+    bound_ok: bool  # every move at its bound has dE_k/dt_k >= common - MARGINAL_RTOL |common|
+    holds: bool  # spread <= MARGINAL_RTOL and bound_ok
+
+    def to_json(self) -> dict:
+        return {"dE_dt_J_per_s": self.dE_dt.tolist(), "dE_dm_J": self.dE_dm.tolist(),
+                "interior": self.interior.tolist(), "limits_active": self.limited.tolist(),
+                "at_bound": self.at_bound.tolist(), "common_marginal_J_per_s": self.common,
+                "relative_spread": self.spread, "bound_moves_ok": self.bound_ok, "holds": self.holds,
+                "tolerance": MARGINAL_RTOL,
+                "condition": "dE_k*/dt_k equal (= -lambda) over the interior moves (t_k > tmin_k); "
+                             "dE_k*/dt_k >= -lambda at a move's bound t_k = tmin_k"}
 
 
-def marginals(cycle: CycleEvaluator, split: Split) -> Marginals:
-    _, dt, dm = _energy_and_marginals(cycle.stacked, cycle.robot, jnp.asarray(split.index_m),
-                                      jnp.asarray(split.tf), samples=cycle.samples, profile=cycle.profile)
-    dt, dm = np.asarray(dt), np.asarray(dm)
-    interior = split.ratio < 1.0 - 1e-6
+def _bounds(floors, k_moves):
+    if floors is None:
+        return np.zeros(k_moves), np.full(k_moves, np.nan)
+    return np.array([f.tf for f in floors], float), np.array([f.index_m for f in floors], float)
+
+
+def marginals(cycle: CycleEvaluator, split: Split, floors: Optional[Sequence[MoveTime]] = None) -> Marginals:
+    """The optimality condition at ``split``; floors: the moves' minimum-time answers (their tf are the
+    bounds tmin_k), or None (no move is then at a bound)."""
+    _, g, _, gr = local_model(cycle, split.index_m, split.tf)
+    dm, dt = g[:, 0], g[:, 1].copy()
+    tmin, _ = _bounds(floors, cycle.n_moves)
+    at_bound = (split.tf <= tmin * (1.0 + BOUND_RTOL)) if floors is not None else np.zeros(cycle.n_moves, bool)
+    interior = ~at_bound
+    limited = interior & (split.ratio >= 1.0 - LIMIT_TOL) & (np.abs(gr[:, 0]) > 0)
+    dt[limited] -= dm[limited] * gr[limited, 1] / gr[limited, 0]
     sel = dt[interior]
-    spread = float((sel.max() - sel.min()) / np.max(np.abs(sel))) if sel.size >= 2 else 0.0
-    return Marginals(dt, dm, interior, spread)
+    common = float(sel.mean()) if sel.size else float("nan")
+    spread = float((sel.max() - sel.min()) / abs(common)) if sel.size >= 2 and common != 0.0 else 0.0
+    scale = abs(common) if np.isfinite(common) else 0.0
+    bound_ok = bool(np.all(dt[at_bound] >= (common if np.isfinite(common) else -np.inf) - MARGINAL_RTOL * scale))
+    return Marginals(dt, dm, interior, limited, at_bound, common, spread, bound_ok,
+                     bool(spread <= MARGINAL_RTOL and bound_ok))
 
 
-POLISH_PENALTY = 1e4  # J per unit of (r - 1)^2 above the limits (the polish keeps feasible iterates only)
+POLISH_BATCH = 64  # candidates per batched evaluation of the polish (one compiled shape [64, K])
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile", "steps"))
-def _polish_split(stacked, robot, a0, z0, total, lo, hi, *, samples, profile, steps):
-    def unpack(x):
-        a, z = x
-        return lo + (hi - lo) * jax.nn.sigmoid(a), total * jax.nn.softmax(z)
-
-    def parts(x):
-        m, t = unpack(x)
-        fn = lambda tab, mm, tt: path_summary(tab, robot, mm, tt, samples=samples, profile=profile)
-        s = jax.vmap(fn)(stacked, m, t)
-        r = jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
-        return jnp.sum(s.energy), jnp.all(s.feasible), r
-
-    def loss(x):
-        e, _, r = parts(x)
-        return e + POLISH_PENALTY * jnp.sum(jnp.square(jnp.maximum(r - 1.0, 0.0)))
-
-    opt = optax.lbfgs()
-    x = (a0, z0)
-    e0, ok0, _ = parts(x)
-    best = (x, jnp.where(ok0, e0, jnp.inf))
-    value_and_grad = optax.value_and_grad_from_state(loss)
-
-    def body(carry, _):
-        x, state, best = carry
-        value, grad = value_and_grad(x, state=state)
-        updates, state = opt.update(grad, state, x, value=value, grad=grad, value_fn=loss)
-        x = optax.apply_updates(x, updates)
-        e, ok, _ = parts(x)
-        take = ok & (e < best[1])
-        best = jax.tree_util.tree_map(lambda n, o: jnp.where(take, n, o), (x, e), best)
-        return (x, state, best), None
-
-    (_, _, best), _ = jax.lax.scan(body, (x, opt.init(x), best), None, length=steps)
-    m, t = unpack(best[0])
-    return m, t, best[1]
+def _newton_direction(g, h, free, m_fixed):
+    """The step (dm [K], dt [K]) minimising the moves' quadratic models subject to sum_k dt_k = 0 over the
+    free moves (dt = dm = 0 elsewhere, dm = 0 where index_m is held at its range's end); each 2 x 2 Hessian
+    made positive definite (eigenvalues clamped)."""
+    k_moves = g.shape[0]
+    dm, dt = np.zeros(k_moves), np.zeros(k_moves)
+    inv = np.zeros((k_moves, 2, 2))
+    for k in np.flatnonzero(free):
+        hk = h[k].copy()
+        if m_fixed[k]:
+            hk[0, :] = hk[:, 0] = 0.0
+            hk[0, 0] = 1.0
+        w, v = np.linalg.eigh(0.5 * (hk + hk.T))
+        floor = 1e-8 * max(float(np.max(np.abs(w))), 1e-300)
+        inv[k] = (v / np.maximum(np.abs(w), floor)) @ v.T
+        if m_fixed[k]:
+            inv[k][0, :] = inv[k][:, 0] = 0.0
+    gi = np.einsum("kij,kj->ki", inv, g)  # H^-1 g per move
+    denom = float(np.sum(inv[free, 1, 1]))
+    lam = -float(np.sum(gi[free, 1])) / denom if denom > 0 else 0.0
+    step = -(gi + lam * inv[:, :, 1])
+    dm[free], dt[free] = step[free, 0], step[free, 1]
+    return dm, dt
 
 
-def _logit(p):
-    p = np.clip(p, 1e-12, 1.0 - 1e-12)
-    return np.log(p) - np.log1p(-p)
-
-
-def polish_split(cycle: CycleEvaluator, start: Split, steps: int = 60, *, lo: float = INDEX_M_MIN,
+def polish_split(cycle: CycleEvaluator, start: Split, steps: int = 60, *,
+                 floors: Optional[Sequence[MoveTime]] = None, lo: float = INDEX_M_MIN,
                  hi: float = INDEX_M_MAX) -> Split:
-    """Refine a feasible split continuously, keeping sum_k t_k = T: L-BFGS (optax) on
-    m_k = lo + (hi - lo) sigmoid(a_k), t_k = T softmax(z)_k, minimising sum_k E_k + a quadratic penalty on
-    r_k - 1 > 0; the best feasible iterate is kept, so the answer is never worse than ``start``."""
+    """Refine a feasible split continuously, keeping sum_k t_k = T exactly and every iterate feasible.
+
+    A safeguarded projected method on (index_m_k, t_k): each step evaluates, in one batched call, the
+    constrained Newton step of the moves' 2 x 2 quadratic models (sum dt_k = 0 over the free moves; index_m
+    held at its range's ends where the gradient points out) and the projected gradient, each on a ladder of
+    step lengths 1, 1/2, ..., a compass of time transfers between every pair of moves and of index_m moves
+    (sizes shrinking when nothing improves), and, with ``floors`` (the moves' minimum-time answers), each move
+    put at its bound (index_m*_k, tmin_k) with its spare time shared by the others. The best feasible
+    candidate that lowers the energy is taken, so the answer is never worse than ``start``; infeasible
+    candidates (a ratio above 1, t_k below tmin_k) are simply not taken."""
+    k_moves = cycle.n_moves
     total = float(np.sum(start.tf))
-    a0 = _logit((np.asarray(start.index_m) - lo) / (hi - lo))
-    z0 = np.log(np.asarray(start.tf) / total)
-    m, t, e = _polish_split(cycle.stacked, cycle.robot, jnp.asarray(a0), jnp.asarray(z0), jnp.asarray(total),
-                            jnp.asarray(lo), jnp.asarray(hi), samples=cycle.samples, profile=cycle.profile,
-                            steps=steps)
-    if not np.isfinite(float(e)):
-        return start
-    out = evaluate_split(cycle, np.asarray(m), np.asarray(t))
+    m, t, e = np.asarray(start.index_m, float).copy(), np.asarray(start.tf, float).copy(), start.total
+    tmin, mstar = _bounds(floors, k_moves)
+    step_t, step_m = 0.25 * float(np.min(t)), 0.05 * (hi - lo)
+    ladder = 2.0 ** -np.arange(24)
+    for _ in range(steps):
+        _, g, h, gr = local_model(cycle, m, t)
+        r = evaluate_split(cycle, m, t).ratio
+        at_bound = (t <= tmin * (1.0 + BOUND_RTOL)) if floors is not None else np.zeros(k_moves, bool)
+        free = ~at_bound
+        limited = free & (r >= 1.0 - LIMIT_TOL) & (np.abs(gr[:, 0]) > 0)
+        m_fixed = ((m <= lo) & (g[:, 0] > 0)) | ((m >= hi) & (g[:, 0] < 0))
+        cm, ct = [], []
+        for k in np.flatnonzero(limited):  # along its limit r_k = 1: index_m follows t_k, pulled inside
+            others = free & ~limited
+            if not others.any():
+                continue
+            v = -gr[k, 1] / gr[k, 0]  # dm/dt on r_k = const
+            pull = -np.sign(gr[k, 0]) * max(abs(v), 1e-3)
+            for sgn in (-1.0, 1.0):
+                for kappa in (0.0, 0.1, 1.0):
+                    d = sgn * step_t * ladder[:12]
+                    mm = np.repeat(m[None], d.size, 0)
+                    tt = np.repeat(t[None], d.size, 0)
+                    mm[:, k] += d * v + kappa * np.abs(d) * pull
+                    tt[:, k] += d
+                    tt[:, others] -= (d / others.sum())[:, None]
+                    cm.append(mm)
+                    ct.append(tt)
+        newton_free = free & ~limited
+        if newton_free.sum() >= 1:
+            dm, dt = _newton_direction(g, h, newton_free, m_fixed)
+            cm.append(m[None] + ladder[:, None] * dm[None])
+            ct.append(t[None] + ladder[:, None] * dt[None])
+            gm = np.where(newton_free & ~m_fixed, -g[:, 0], 0.0)
+            gt = np.where(newton_free, -(g[:, 1] - g[newton_free, 1].mean()), 0.0)
+            scale = max(np.max(np.abs(gt)) / step_t, np.max(np.abs(gm)) / step_m, 1e-300)
+            cm.append(m[None] + ladder[:16, None] * gm[None] / scale)
+            ct.append(t[None] + ladder[:16, None] * gt[None] / scale)
+        for i, j in itertools.permutations(range(k_moves), 2):
+            tt = t.copy()
+            tt[i] -= step_t
+            tt[j] += step_t
+            cm.append(m[None])
+            ct.append(tt[None])
+        for k in range(k_moves):
+            for s in (-step_m, step_m):
+                mm = m.copy()
+                mm[k] += s
+                cm.append(mm[None])
+                ct.append(t[None])
+        if floors is not None:
+            for k in np.flatnonzero(free):
+                others = free.copy()
+                others[k] = False
+                if not others.any():
+                    continue
+                mm, tt = m.copy(), t.copy()
+                mm[k], tt[k] = mstar[k], tmin[k]
+                tt[others] += (t[k] - tmin[k]) / others.sum()
+                cm.append(mm[None])
+                ct.append(tt[None])
+        cm, ct = np.concatenate(cm), np.concatenate(ct)
+        cm = np.clip(cm, lo, hi)
+        ct[:, -1] = total - np.sum(ct[:, :-1], axis=1)  # sum_k t_k = T to rounding
+        energy = _candidate_energies(cycle, cm, ct)
+        i = int(np.argmin(energy))
+        if energy[i] < e - 1e-15 * abs(e):
+            m, t, e = cm[i], ct[i], float(energy[i])
+        else:
+            step_t, step_m = step_t / 8.0, step_m / 8.0
+            if step_t < 1e-13 * total and step_m < 1e-13 * (hi - lo):
+                break
+    out = evaluate_split(cycle, m, t)
     return out if out.feasible and out.total <= start.total else start
+
+
+def _candidate_energies(cycle: CycleEvaluator, index_m, tf) -> np.ndarray:
+    """Total energy [P] of candidate cycles (index_m, tf [P, K]); +inf where a move is infeasible or some
+    t_k <= 0 (evaluated in batches of POLISH_BATCH rows)."""
+    p = index_m.shape[0]
+    pad = (-p) % POLISH_BATCH
+    mm = np.concatenate([index_m, np.repeat(index_m[:1], pad, 0)])
+    tt = np.concatenate([tf, np.repeat(tf[:1], pad, 0)])
+    out = []
+    for a in range(0, mm.shape[0], POLISH_BATCH):
+        tb = np.maximum(tt[a:a + POLISH_BATCH], 1e-9)
+        s = cycle(mm[a:a + POLISH_BATCH], tb)
+        ok = np.all(np.asarray(s.feasible), axis=1) & np.all(tt[a:a + POLISH_BATCH] > 0, axis=1)
+        out.append(np.where(ok, np.sum(np.asarray(s.energy), axis=1), np.inf))
+    return np.concatenate(out)[:p]
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -516,11 +645,15 @@ def _split_from_grid(cycle, tables: EnergyTables, steps_row) -> Split:
     return evaluate_split(cycle, m, steps_row * tables.h)
 
 
-def exact_cycle_energy(cycle: CycleEvaluator, total: float, min_motion_time: float, *, t_steps: int = 512,
+def exact_cycle_energy(cycle: CycleEvaluator, total: float, min_time, *, t_steps: int = 512,
                        index_m_grid: Optional[np.ndarray] = None, polish_steps: int = 60) -> CycleEnergy:
     """Minimum of sum_k E_k(m_k, t_k) subject to sum_k t_k = T = ``total`` and every move feasible: tables on
     t_j = j T / t_steps (the min-plus optimum is exact on that grid and on ``index_m_grid``, default 257 points),
-    then ``polish_split``. T below ``min_motion_time`` is an answer: feasible False."""
+    then ``polish_split``. min_time: the CycleTime of ``min_cycle_time_exact`` (its moves' (index_m, tf) are
+    the bounds t_k >= tmin_k of the polish and of the optimality condition) or just the minimum motion time
+    (no bounds). T below the minimum motion time is an answer: feasible False."""
+    floors = min_time.moves if isinstance(min_time, CycleTime) else None
+    min_motion_time = min_time.motion_time if isinstance(min_time, CycleTime) else float(min_time)
     if total < min_motion_time:
         return CycleEnergy("exact", False, float(total), float(min_motion_time), None, None, None)
     grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, 257) if index_m_grid is None else np.asarray(index_m_grid)
@@ -529,9 +662,9 @@ def exact_cycle_energy(cycle: CycleEvaluator, total: float, min_motion_time: flo
     if not np.isfinite(split.total[t_steps]):  # T above the minimum but finer than the grid can split
         return CycleEnergy("exact", False, float(total), float(min_motion_time), None, None, None)
     grid_split = _split_from_grid(cycle, tables, split.steps[t_steps])
-    best = polish_split(cycle, grid_split, polish_steps) if polish_steps else grid_split
+    best = polish_split(cycle, grid_split, polish_steps, floors=floors) if polish_steps else grid_split
     return CycleEnergy("exact", True, float(total), float(min_motion_time), best, grid_split,
-                       marginals(cycle, best))
+                       marginals(cycle, best, floors))
 
 
 class EnergyCurve(NamedTuple):
@@ -653,12 +786,13 @@ def cycle_ga_config(n_moves: int, population: int = 100, max_generations: int = 
                     converge_count=min(converge_count, population), lo=0.0, hi=1.0)
 
 
-def ga_cycle_energy(cycle: CycleEvaluator, total: float, floors: Sequence[float], key, cfg=None) -> CycleEnergy:
+def ga_cycle_energy(cycle: CycleEvaluator, total: float, floors, key, cfg=None) -> CycleEnergy:
     """Minimum cycle energy at motion time T by the binary GA over (m_1 .. m_K, K - 1 time fractions).
 
-    floors [K]: per-move lower bounds on tf (the moves' minimum times); T below their sum is an answer,
-    feasible False. cfg: ``cycle_ga_config(K, ...)`` (default)."""
-    floors = np.asarray(floors, float)
+    floors: the moves' minimum-time answers (K MoveTime, e.g. ``CycleTime.moves``) or K lower bounds on tf
+    (s); T below their sum is an answer, feasible False. cfg: ``cycle_ga_config(K, ...)`` (default)."""
+    moves = list(floors) if all(isinstance(f, MoveTime) for f in floors) else None
+    floors = np.asarray([f.tf for f in moves] if moves else floors, float)
     if total < floors.sum():
         return CycleEnergy("ga", False, float(total), float(floors.sum()), None, None, None)
     cfg = cycle_ga_config(cycle.n_moves) if cfg is None else cfg
@@ -666,4 +800,4 @@ def ga_cycle_energy(cycle: CycleEvaluator, total: float, floors: Sequence[float]
                     samples=cycle.samples, profile=cycle.profile)
     split = evaluate_split(cycle, np.asarray(res.index_m), np.asarray(res.tf))
     return CycleEnergy("ga", split.feasible, float(total), float(floors.sum()), split, None,
-                       marginals(cycle, split), res)
+                       marginals(cycle, split, moves), res)

@@ -5,8 +5,8 @@ runs cycles.
 * ``time``: the minimum cycle time, sum_k min over index_m of tf_min_k plus the dwells, by the thesis's GA +
   bisection per move (default) or ``method = "exact"`` (closed-form tf_min over all 2^20 genomes per move).
 * ``energy``: the least energy at ``[trajectory] cycle_time`` T (motion time): ``method = "exact"`` (tables
-  E_k*(t) and a min-plus convolution, then the L-BFGS polish keeping sum t_k = T) or the GA over the cycle
-  genome (default); the equal-marginal condition is reported, and the energy saved against an equal split
+  E_k*(t) and a min-plus convolution, then the polish keeping sum t_k = T) or the GA over the cycle
+  genome (default); the optimality (KKT) condition is reported, and the energy saved against an equal split
   of T at the middle of the index_m range. T below the minimum cycle time: ``feasible: false``.
 * ``sweep``: the E*(T) curve from the minimum cycle time to ``[sweep] cycle_time_max`` (cycle_energy.png).
 
@@ -258,14 +258,14 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
     ct = C.min_cycle_time_exact(cycle, dwells, bits=16)  # the floors (exact on 2^16 genomes, refined)
     grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, spec.index_m_num)
     if spec.method == "exact":
-        res = C.exact_cycle_energy(cycle, total, ct.motion_time, t_steps=spec.t_steps, index_m_grid=grid_m,
+        res = C.exact_cycle_energy(cycle, total, ct, t_steps=spec.t_steps, index_m_grid=grid_m,
                                    polish_steps=cfg.polish.steps)
     else:
         g = cfg.ga.config
         gcfg = C.cycle_ga_config(cycle.n_moves, population=g.population, max_generations=g.max_generations,
                                  tol=g.tol, converge_count=g.converge_count, elitism=g.elitism,
                                  mutation_rate=g.mutation_bits / (g.population * g.bits))
-        res = C.ga_cycle_energy(cycle, total, [m.tf for m in ct.moves], jax.random.PRNGKey(cfg.ga.seed), gcfg)
+        res = C.ga_cycle_energy(cycle, total, ct.moves, jax.random.PRNGKey(cfg.ga.seed), gcfg)
     doc = {"objective": "energy", "method": spec.method, "cycle_time_s": total + float(sum(dwells)),
            "motion_time_s": total, "min_motion_time_s": ct.motion_time,
            "min_cycle_time_s": ct.cycle_time, "feasible": bool(res.feasible)}
@@ -282,12 +282,10 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals
-    extra = [{"dE_dt_J_per_s": float(mg.dE_dt[k]), "limits_inactive": bool(mg.interior[k])}
-             for k in range(len(points))]
+    extra = [{"dE_dt_J_per_s": float(mg.dE_dt[k]), "interior": bool(mg.interior[k]),
+              "at_bound": bool(mg.at_bound[k]), "limits_active": bool(mg.limited[k])} for k in range(len(points))]
     doc.update({"energy_J": float(sum(p.energy_J for p in points)), "per_move": move_rows(cfg, points, extra),
-                "equal_marginal": {"dE_dt_J_per_s": mg.dE_dt.tolist(), "relative_spread": mg.spread,
-                                   "interior": mg.interior.tolist(),
-                                   "condition": "dE_k/dt_k equal over the moves whose limits are inactive"},
+                "optimality": mg.to_json(),
                 "equal_split_mid_index_m": ref,
                 "energy_saved_J": ref["energy_J"] - split.total,
                 "energy_saved_relative": (ref["energy_J"] - split.total) / ref["energy_J"]})
@@ -301,7 +299,10 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
                  ("equal split", f"{ref['energy_J']:.6f} J at index_m {INDEX_M_MID:.6f} "
                                  f"({'feasible' if ref['feasible'] else 'infeasible'}): saved "
                                  f"{100 * doc['energy_saved_relative']:.2f} %"),
-                 ("marginals dE/dt", ", ".join(f"{v:.6g}" for v in mg.dE_dt) + f" J/s (spread {mg.spread:.2e})"),
+                 ("marginals dE*/dt", ", ".join(f"{v:.6g}" + ("" if i else " (at bound)")
+                                                for v, i in zip(mg.dE_dt, mg.interior))
+                  + f" J/s; interior moves: common {mg.common:.6g} J/s, spread {mg.spread:.2e} "
+                    f"({'holds' if mg.holds else 'does NOT hold'} at {C.MARGINAL_RTOL:g})"),
                  ("min cycle time", f"{ct.cycle_time:.6f} s")])
     return doc
 
