@@ -30,36 +30,30 @@ def _csv(path):
     return rows[0], np.array(rows[1:], float)
 
 
-def test_one_move_cycle_reproduces_the_single_route(tmp_path):
+def test_a_cycle_move_reproduces_the_single_route_and_dwells_are_rests(tmp_path):
+    """One command-line run of a two-move cycle (route 1 with a dwell, then a line on) against one run of
+    route 1 alone: the cycle's first move is the single route exactly, the dwell is a held sample, time runs
+    on through the second move (two runs in all, to keep the suite's time)."""
     code, single = _run(tmp_path, "single", ROBOT + "[route]\n" + ROUTE1 + TRAJ + "index_m = 1.8\ntf = 1.0\n")
     assert code == 0
-    code, cyc = _run(tmp_path, "cycle", ROBOT + "[[moves]]\n" + ROUTE1 + "index_m = 1.8\ntf = 1.0\n" + TRAJ)
+    code, cyc = _run(tmp_path, "cycle", ROBOT + "[[moves]]\n" + ROUTE1 + "index_m = 1.8\ntf = 1.0\ndwell_s = 0.3\n"
+                     "[[moves]]\nend = [0.15, 0.25, 0.5]\nindex_m = 1.6\ntf = 0.7\n" + TRAJ)
     assert code == 0
     a, b = (json.loads((d / "result.json").read_text()) for d in (single, cyc))
-    assert b["energy_J"] == a["energy_J"] and b["per_move"][0]["energy_J"] == a["energy_J"]
+    assert b["per_move"][0]["energy_J"] == a["energy_J"]
     for key in ("max_torque_ratio", "max_speed_ratio", "work_J", "feasible"):
         assert b["per_move"][0][key] == a[key]
+    assert b["cycle_time_s"] == pytest.approx(1.0 + 0.3 + 0.7, rel=1e-14)
+    assert sum(m["energy_J"] for m in b["per_move"]) == pytest.approx(b["energy_J"], rel=1e-14)
     ha, ra = _csv(single / "trajectory.csv")
     hb, rb = _csv(cyc / "trajectory.csv")
-    assert hb == ["move"] + ha and np.array_equal(rb[:, 1:], ra) and np.all(rb[:, 0] == 1)
+    assert hb == ["move"] + ha and np.array_equal(rb[:51, 1:], ra) and np.all(rb[:51, 0] == 1)
+    t = rb[:, hb.index("t")]
+    assert np.all(np.diff(t) >= 0) and t[-1] == pytest.approx(2.0, rel=1e-12)
+    rest = rb[51]  # the held end of move 1, 0.3 s later
+    assert rest[0] == 1 and rest[hb.index("t")] == pytest.approx(1.3) and rest[hb.index("qd1")] == 0.0
+    assert rb[52][0] == 2 and rb[52][hb.index("t")] == pytest.approx(1.3) and np.all(rb[52:, 0] == 2)
     assert {"torques_speeds.png", "trajectory.csv", "result.json"} <= {p.name for p in cyc.iterdir()}
-
-
-def test_dwells_are_rests_in_the_cycle_csv(tmp_path):
-    text = (ROBOT + '[[moves]]\nkind = "joint"\nq_start_deg = [0, 0, 0, 0, 0, 0]\nq_end_deg = [20, 10, 0, 0, 0, 0]\n'
-            'dwell_s = 0.3\nindex_m = 1.8\ntf = 0.8\n[[moves]]\nkind = "joint"\nq_end_deg = [0, 0, 0, 0, 0, 0]\n'
-            'index_m = 1.6\ntf = 0.7\n' + TRAJ)
-    code, out = _run(tmp_path, "dwell", text)
-    assert code == 0
-    doc = json.loads((out / "result.json").read_text())
-    assert doc["cycle_time_s"] == pytest.approx(0.8 + 0.3 + 0.7, rel=1e-14)
-    head, rows = _csv(out / "trajectory.csv")
-    t = rows[:, head.index("t")]
-    assert np.all(np.diff(t) >= 0) and t[-1] == pytest.approx(1.8, rel=1e-12)
-    rest = rows[51]  # the held end of move 1, 0.3 s later
-    assert rest[0] == 1 and rest[head.index("t")] == pytest.approx(1.1) and rest[head.index("qd1")] == 0.0
-    assert rows[52][0] == 2 and rows[52][head.index("t")] == pytest.approx(1.1)
-    assert sum(m["energy_J"] for m in doc["per_move"]) == pytest.approx(doc["energy_J"], rel=1e-14)
 
 
 JOINT2 = '[[moves]]\nkind = "joint"\nq_start_deg = [0, 0, 0, 0, 0, 0]\nq_end_deg = [20, 10, 0, 0, 0, 0]\n'

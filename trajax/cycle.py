@@ -268,7 +268,8 @@ def _cycle_time(method, moves, dwells) -> CycleTime:
     return CycleTime(method, all(m.feasible for m in moves), motion, dwell, motion + dwell, tuple(moves))
 
 
-def min_cycle_time_exact(cycle: CycleEvaluator, dwells: Sequence[float], *, bits: int = 20) -> CycleTime:
+def min_cycle_time_exact(cycle: CycleEvaluator, dwells: Sequence[float], *, bits: int = 20,
+                         chunk: Optional[int] = None) -> CycleTime:
     """Exact minimum cycle time: per move the closed-form tf_min over all 2^bits genomes of index_m, refined
     (``trajax.exact.exact_min_time``); the sum plus the dwells. Raises NoFeasibleTrajectory (naming no move)
     when a move admits no finite time."""
@@ -276,7 +277,7 @@ def min_cycle_time_exact(cycle: CycleEvaluator, dwells: Sequence[float], *, bits
 
     moves = []
     for ev in cycle.moves:
-        ex = exact_min_time(ev, bits=bits)
+        ex = exact_min_time(ev, bits=bits) if chunk is None else exact_min_time(ev, bits=bits, chunk=chunk)
         moves.append(_move_time(ev, ex.index_m, ex.tf))
     return _cycle_time("exact", moves, dwells)
 
@@ -394,7 +395,8 @@ class Split(NamedTuple):
 
 def evaluate_split(cycle: CycleEvaluator, index_m, tf) -> Split:
     """The Split of given (index_m [K], tf [K]) on the tables."""
-    s = cycle(jnp.asarray(index_m)[None, :], jnp.asarray(tf)[None, :])
+    rows = lambda x: np.repeat(np.asarray(x, np.float64)[None, :], POLISH_BATCH, 0)  # the polish's one shape
+    s = cycle(rows(index_m), rows(tf))
     r = np.maximum(np.asarray(s.max_torque_ratio[0]), np.asarray(s.max_speed_ratio[0]))
     return Split(np.asarray(index_m, float), np.asarray(tf, float), np.asarray(s.energy[0]), r,
                  bool(np.all(np.asarray(s.feasible[0]))))
