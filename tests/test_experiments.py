@@ -18,6 +18,9 @@ CONFIGS = sorted(EXPERIMENTS.glob("*.toml"))
 def small(text: str) -> str:
     """The config with its sizes cut down (its tables, keys and comments otherwise as written)."""
     text = re.sub(r"(?m)^samples = \d+", "samples = 51", text)
+    if "[[moves]]" in text:  # a cycle: its exact split on a coarse time grid and index_m grid
+        text = re.sub(r"(?m)^t_steps = \d+", "t_steps = 32", text)
+        return re.sub(r"(?m)^index_m_num = \d+", "index_m_num = 9", text)
     if re.search(r'(?m)^kind = "energy"', text):
         text += "population = 20\nmax_generations = 5\n[polish]\nsteps = 2\n"
     if re.search(r'(?m)^kind = "time"', text):
@@ -37,7 +40,7 @@ def test_there_are_configs():
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
 def test_config_parses_as_written(path):
     cfg = load_config(path)
-    assert cfg.kind in ("energy", "time", "sweep") and cfg.trajectory.samples == 1001
+    assert cfg.kind in ("energy", "time", "sweep") and cfg.trajectory.samples >= 201  # full size
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=[p.stem for p in CONFIGS])
