@@ -1,8 +1,7 @@
 """The command line on robots a user brings: the UR5 from a URDF file (numerical IK on a Cartesian line with an
 orientation change, and a joint-space move) and the 7-joint Panda (a joint-space move).
 
-Every kind runs at 51 samples (the properties do not depend on the count; one compiled direct evaluator of
-the numerical IK serves the evaluate run and every search's answer). What ``trajectory.csv`` holds is
+Every kind runs at 51 samples on the UR5's joint move (the properties do not depend on the count). What ``trajectory.csv`` holds is
 checked against oracles: the tool pose of each row against the route (fk of the IK's q), the torques against
 ``rnea`` of the row's q, qd, qdd, and the work of the torques against the change in potential energy (rest to
 rest). Bad input (a missing tip link, a mimic joint, a zero effort limit, an unreachable seed, a route through
@@ -56,12 +55,9 @@ index_m = 1.8
 [objective]
 kind = "evaluate"
 """
-SMALL = {  # every kind at 51 samples, small GAs
-    "energy": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "energy"\n'
-              '[ga]\npopulation = 20\nmax_generations = 4\n[polish]\nsteps = 5\n',
+SMALL = {  # every kind at 51 samples, small GAs; the searches search a 2^12 genome grid
     "time": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "time"\ngenerations = 3\nmax_steps = 3\n'
             'certify = true\n[ga]\npopulation = 20\nbits = 12\n[polish]\nsteps = 5\n',
-    # the exact methods search the GA's 2^bits genome grid: 2^12 here
     "energy-exact": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "energy"\nmethod = "exact"\n'
                     '[ga]\nbits = 12\n',
     "time-exact": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "time"\nmethod = "exact"\n'
@@ -152,10 +148,12 @@ def test_panda_joint_move_torques_are_rnea_and_work_is_potential_energy(tmp_path
     check_csv_dynamics(builtin_robot("panda"), cols, 7)
 
 
-@pytest.mark.parametrize("route, kind", [("line", "energy"), ("line", "time"), ("line", "time-exact"),
-                                         ("joint", "energy-exact"), ("joint", "exhaustive"), ("joint", "sweep")])
-def test_every_kind_runs_on_a_urdf_robot(tmp_path, route, kind):
-    out, r = run(tmp_path, (LINE if route == "line" else JOINT) + SMALL[kind], name=kind)
+@pytest.mark.parametrize("kind", sorted(SMALL))
+def test_every_kind_runs_on_a_urdf_robot(tmp_path, kind):
+    """On the UR5 URDF's joint move (the line's numerical IK behind the path tables: the experiments'
+    ur5_line_*.toml runs in tests/test_experiments.py, the GA and polish on it included)."""
+    route = "joint"
+    out, r = run(tmp_path, JOINT + SMALL[kind], name=kind)
     assert r["robot"] == "ur5" and r["route"]["kind"] == route
     names = {p.name for p in out.iterdir()}
     assert sorted(r["files"]) == sorted(names)
