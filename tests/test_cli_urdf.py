@@ -217,3 +217,17 @@ q_seed_deg = [17.0, -69.0, 86.0, -109.0, 10.0, 23.0]
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"trajax: error: {key}: ") and message in err, err
     assert not out.exists()
+
+
+def test_ur5_line_path_evaluator_equals_the_direct_one(ur5_line, tmp_path):
+    """The path-dynamics tables of the numerical IK's path against IK + RNEA at every sample (evaluate mode)."""
+    out, direct = ur5_line
+    text = LINE + EVALUATE.replace("index_m = 1.8", 'index_m = 1.8\nevaluator = "path"')
+    tables_out, tables = run(tmp_path, text, name="path")
+    assert tables["evaluator"] == "path" and direct["evaluator"] == "direct"
+    for key in ("energy_J", "work_J", "max_torque_ratio", "max_speed_ratio"):
+        np.testing.assert_allclose(tables[key], direct[key], rtol=1e-9, err_msg=key)
+    a, b = read_csv(out, 6), read_csv(tables_out, 6)
+    for name in ("q1", "q4", "qd2", "qd6", "tau2", "tau3"):
+        scale = max(np.abs(a[name]).max(), 1e-3)
+        np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-9 * scale, err_msg=name)

@@ -38,8 +38,12 @@ _LAST_TABLES: list = []  # [(robot, path, tables)] of the last concrete pair (fr
 
 def _operand(robot, path, evaluator: str):
     """What the compiled search evaluates on: the path's tables (evaluator "path"), else the path itself."""
-    if evaluator != "path":
-        return path
+    return route_tables(robot, path) if evaluator == "path" else path
+
+
+def route_tables(robot, path):
+    """``build_tables(robot, path)``, kept for the last concrete (robot, path) pair: the searches, the polish
+    and the exact methods of one run share one build."""
     if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((robot, path))):
         return build_tables(robot, path)  # traced by a caller's jit: never cache tracers
     if _LAST_TABLES and _LAST_TABLES[0][0] is robot and _LAST_TABLES[0][1] is path:

@@ -165,9 +165,11 @@ def compile_search(cfg: RunConfig, robot, jpath, objective: str, evaluator: str)
 
 
 def _path(cfg, robot, jpath):
-    from trajax.evaluators.path_tables import make_path_evaluator
+    """The path evaluator on the tables the GA searched (built once per run: ``route_tables``)."""
+    from trajax.evaluators.path_tables import PathEvaluator
+    from trajax.optimisers.trajectory_ga import route_tables
 
-    return make_path_evaluator(robot, jpath, samples=cfg.trajectory.samples, profile=cfg.trajectory.profile)
+    return PathEvaluator(route_tables(robot, jpath), robot, cfg.trajectory.samples, cfg.trajectory.profile)
 
 
 def _exact(cfg, path, tf=None):
