@@ -190,9 +190,7 @@ def test_ga_within_1e4_of_the_exact_split(energy_answers):
     total, exact, ga = energy_answers
     assert ga.feasible and np.sum(ga.split.tf) == pytest.approx(total, rel=1e-12)
     assert exact.split.total <= ga.split.total * (1 + 1e-12)
-    # the issue asks 1e-4; on this asymmetric cycle the thesis's GA (default settings, seed 0) converges
-    # 1.42e-4 above the exact optimum (its time split 4 ms off along a flat valley): pinned here, flagged open
-    assert ga.split.total <= exact.split.total * (1 + 2e-4)
+    assert ga.split.total <= exact.split.total * (1 + 1e-4)  # with the cycle GA's 2 elites (seed 0: 5.9e-10)
 
 
 def test_below_min_cycle_time_is_an_infeasible_answer(there_and_back):

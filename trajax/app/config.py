@@ -526,8 +526,9 @@ def _objective(t: Table, kind: str, traj: TrajectorySpec) -> ObjectiveSpec:
     return spec
 
 
-def _ga(data, kind: str, generations: int | None) -> GASpec:
-    """[ga] -> GASpec. Types are checked here, ranges by the library's ``validate_ga_config`` (one check)."""
+def _ga(data, kind: str, generations: int | None, *, elitism_default: int = 0) -> GASpec:
+    """[ga] -> GASpec. Types are checked here, ranges by the library's ``validate_ga_config`` (one check).
+    elitism_default: 0 (the thesis's GA) for one move; a cycle's GA keeps ``CYCLE_ELITES`` by default."""
     t = Table(data, "ga")
     population = t.number("population", 100, integer=True)
     bits = t.number("bits", 20, integer=True)
@@ -540,7 +541,7 @@ def _ga(data, kind: str, generations: int | None) -> GASpec:
     else:
         max_generations = t.number("max_generations", 200, integer=True)
     seed = t.number("seed", 0, integer=True, ge=0)
-    elitism = t.number("elitism", 0, integer=True)
+    elitism = t.number("elitism", elitism_default, integer=True)
     converge_count = t.number("converge_count", min(96, population), integer=True)
     t.finish(("max_generations",))
     cfg = GAConfig(population=population, bits=bits, mutation_bits=mutation_bits, tol=tol,
@@ -698,7 +699,9 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
     objective.finish(("method", "t_steps", "index_m_num"))
     ga = polish = None
     if kind in ("energy", "time"):
-        ga = _ga(data.get("ga"), kind, spec.generations if kind == "time" else None)
+        from trajax.cycle import CYCLE_ELITES
+
+        ga = _ga(data.get("ga"), kind, spec.generations if kind == "time" else None, elitism_default=CYCLE_ELITES)
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,
                      trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
