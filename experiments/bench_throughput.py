@@ -21,8 +21,20 @@ least disturbed by other processes on a shared machine). Serial and peer are tim
 populations (flagged ``extrapolated``); a batched call that would not fit in memory is run in equal
 sub-batches through one compiled function (flagged ``sub_batches``).
 
-Writes ``bench_throughput.json`` (machine, versions, settings, every timing, ratios, a stage breakdown) and
-``bench_throughput.png`` into ``--out``.
+Three more sections (each can be switched off):
+
+  roofline  this machine's measured float64 FMA peak and table-read (gather) bandwidth (experiments/_roofline.py),
+            and the path evaluator's achieved fraction of each (PATH_FMA_PER_SAMPLE, PATH_BYTES_PER_SAMPLE)
+  mjx       MuJoCo MJX (``pip install .[bench]``) as a batched inverse-dynamics peer: the thesis robot from its
+            URDF, ``jax.vmap(mjx.inverse)`` beside ``jax.vmap(trajax.dynamics.rnea)`` on the same states
+            (q, qd, qdd of the same trajectories), after a check that the torques agree
+            (experiments/_mjx_peer.py); without mujoco one line says so and only this section is skipped
+  tables    ``build_tables`` compile and run times for the thesis robot's closed-form route 1 and for the
+            UR5 on a Cartesian line with a turn through the numerical IK (the README's UR5 move, in the
+            DH base frame of trajax/robots/ur5.toml); in a fresh process, before anything else compiles
+
+Writes ``bench_throughput.json`` (machine, versions, settings, every timing, ratios, a stage breakdown, the
+three sections) and ``bench_throughput.png`` into ``--out``.
 """
 
 from __future__ import annotations
@@ -50,17 +62,26 @@ def parse_args(argv=None):
     p.add_argument("--peer-max", type=int, default=100, help="most individuals timed with the peer")
     p.add_argument("--host-devices", type=int,
                    help="CPU only: XLA host devices for 'sharded' (default: cores; 1 with --quick)")
-    p.add_argument("--min-time", type=float, default=1.0, help="repeat a timing until this many seconds")
-    p.add_argument("--max-reps", type=int, default=5, help="at most this many repetitions")
+    p.add_argument("--min-time", type=float, help="repeat a timing until this many seconds (1; quick 0)")
+    p.add_argument("--max-reps", type=int, help="at most this many repetitions (5; quick 2)")
     p.add_argument("--memory-fraction", type=float, default=0.4,
                    help="largest batched call: this fraction of MemAvailable")
     p.add_argument("--no-breakdown", action="store_true", help="skip the stage breakdown")
+    p.add_argument("--no-roofline", action="store_true", help="skip the FMA peak / gather bandwidth section")
+    p.add_argument("--no-mjx", action="store_true", help="skip the MuJoCo MJX peer")
+    p.add_argument("--no-tables", action="store_true", help="skip the table build timings")
+    p.add_argument("--mjx-populations", type=int, nargs="+",
+                   help="trajectories whose N samples each are the MJX / RNEA states (default 1 10 100; quick 1)")
+    p.add_argument("--mjx-chunk", type=int, default=10010, help="most states per vmapped MJX / RNEA call")
     a = p.parse_args(argv)
     a.samples = a.samples or (51 if a.quick else 1001)
     a.populations = a.populations or ([1, 4] if a.quick else [1, 10, 100, 1000, 10000])
     a.precisions = a.precisions or (["float64"] if a.quick else ["float64", "float32"])
+    a.mjx_populations = a.mjx_populations or ([1] if a.quick else [1, 10, 100])
     if a.quick:
-        a.max_reps, a.min_time, a.no_breakdown = 2, 0.0, True
+        a.no_breakdown = True
+    a.min_time = (0.0 if a.quick else 1.0) if a.min_time is None else a.min_time
+    a.max_reps = (2 if a.quick else 5) if a.max_reps is None else a.max_reps
     if a.host_devices is None:
         a.host_devices = 1 if a.quick else (os.cpu_count() or 1)
     return a
@@ -82,7 +103,9 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 import _pin_chain as peer  # noqa: E402
+import _roofline as roofline  # noqa: E402
 
+from trajax.dynamics import rnea  # noqa: E402
 from trajax.evaluators.common import time_samples  # noqa: E402
 from trajax.evaluators.direct import batch_summary, summarize  # noqa: E402
 from trajax.joint_path import closed_form_path  # noqa: E402
@@ -90,12 +113,29 @@ from trajax.app.outputs import device_description, write_json  # noqa: E402
 from trajax.evaluators.sharding import shard_batched  # noqa: E402
 from trajax.app.plots import plot_speedup  # noqa: E402
 from trajax.evaluators.population import make_population_evaluator  # noqa: E402
+from trajax.evaluators import path_tables  # noqa: E402
 from trajax.robot import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
 ROUTE = 2
 BYTES_PER_SAMPLE_F64 = 1536  # measured intermediates of the direct evaluator (trajax/sweep.py)
+N_JOINTS = 6
+# Floating-point operations of the path evaluator (path_tables.path_summary) per sample of one trajectory,
+# 6 joints, each a multiply, an add or a fused multiply-add, counted as one FMA-unit operation:
+#   profile sigma, sigma', sigma'' = term0 + m term1                         3
+#   s = L sigma; x = s (G - 1) / L; t = x - floor(x)                         3
+#   Horner step of the cubic for 4 n = 24 functions, 3 FMA each            72
+#   s_dot = (L / tf) sigma', s_ddot = (L / tf^2) sigma'', s_dot^2            3
+#   tau = a s_ddot + b s_dot^2 + g: 2 FMA x 6                               12
+#   qd = q' s_dot: 6
+#   power sum_k |tau_k| |qd_k| and rate sum_k tau_k qd_k: 6 FMA each        12
+#   energy += w power, work += w rate                                        2
+#                                                                    total 113
+# (abs and max, 30 per sample, are not counted). The issue's "about 100" is this count rounded.
+PATH_FMA_PER_SAMPLE = 3 + 3 + 3 * 4 * N_JOINTS + 3 + 2 * N_JOINTS + N_JOINTS + 2 * N_JOINTS + 2
+# Bytes per sample of one trajectory: one gathered row of the cubic coefficients, 16 n float64 = 96 doubles.
+PATH_BYTES_PER_SAMPLE = 16 * N_JOINTS * 8
 summarize_jit = jax.jit(summarize, static_argnames=("samples", "profile"))
 
 
@@ -241,10 +281,161 @@ def bench_precision(args, dtype_name: str, log) -> dict:
     return out
 
 
+# the UR5 move of the README (start, end and tool orientations given there in the URDF's base_link frame,
+# which is the DH base turned by pi about z), in ur5.toml's DH base frame: x, y and the yaw turned by pi
+UR5_ROUTE = dict(start=(-0.5337, -0.3104, 0.1228), end=(-0.40, -0.10, 0.30), rpy_deg=(180.0, 0.0, 100.0),
+                 rpy_deg_end=(170.0, 15.0, 120.0))
+UR5_SEED_DEG = (20.0, -60.0, 100.0, -130.0, -90.0, 10.0)
+
+
+def _build_timing(robot, path, min_time: float, max_reps: int) -> dict:
+    """``build_tables`` on its default grid, called exactly as ``make_population_evaluator`` calls it (no grid
+    argument: a different call signature would compile again), so that the path evaluator reuses this compile.
+    The first call traces, compiles and runs; compile_s = first call - best later run."""
+    first, steady, reps = timed(lambda: jax.block_until_ready(path_tables.build_tables(robot, path)),
+                                min_time, max_reps)
+    tables = path_tables.build_tables(robot, path)
+    return {"grid": path_tables.DEFAULT_GRID, "first_call_s": first, "compile_s": max(0.0, first - steady), "run_s": steady,
+            "reps": reps, "reachable": bool(tables.reachable), "finite": bool(jnp.all(jnp.isfinite(tables.coeffs)))}
+
+
+def tables_section(args, log) -> dict:
+    """Table build times: thesis robot, closed-form route 1; UR5, numerical IK (skipped with --quick)."""
+    from trajax.joint_path import numerical_ik_path
+    from trajax.route import make_route
+
+    grid = path_tables.DEFAULT_GRID
+    out = {"grid": grid}
+    robot = builtin_robot("thesis")
+    t0 = time.perf_counter()
+    path = closed_form_path(robot, thesis_route(1))
+    out["thesis_route1_closed_form"] = {"path_setup_s": time.perf_counter() - t0,
+                                        **_build_timing(robot, path, args.min_time, args.max_reps)}
+    if args.quick:
+        out["ur5_numerical_ik"] = {"skipped": "--quick (its first compile alone takes longer than the smoke test)"}
+    else:
+        ur5 = builtin_robot("ur5")
+        t0 = time.perf_counter()
+        route = make_route(**UR5_ROUTE)
+        path = numerical_ik_path(ur5, route, np.radians(UR5_SEED_DEG))  # start solve + continuation check
+        out["ur5_numerical_ik"] = {"path_setup_s": time.perf_counter() - t0, "route": UR5_ROUTE,
+                                   "length_m": float(route.length),
+                                   **_build_timing(ur5, path, args.min_time, args.max_reps)}
+    for name in ("thesis_route1_closed_form", "ur5_numerical_ik"):
+        e = out[name]
+        if "skipped" in e:
+            log(f"  tables {name:<26} skipped: {e['skipped']}")
+        else:
+            log(f"  tables {name:<26} G={grid}: path set-up {e['path_setup_s']:6.2f} s, first call "
+                f"{e['first_call_s']:6.2f} s = compile {e['compile_s']:6.2f} s + run {e['run_s']:.4f} s")
+    return out
+
+
+def roofline_section(args, results, log) -> dict:
+    """Measured FMA peak and gather bandwidth; the path evaluator's fraction of each (float64)."""
+    grid = path_tables.DEFAULT_GRID
+    if args.quick:
+        fma = roofline.fma_peak(width=256, steps=20, shapes=((8, 8),), min_time=0.0, max_reps=1)
+        gather = roofline.gather_bandwidth(tables=(65, 257), batch=64, samples=11, min_time=0.0, max_reps=1)
+    else:
+        fma = roofline.fma_peak(min_time=args.min_time, max_reps=args.max_reps)
+        gather = roofline.gather_bandwidth(tables=sorted({1025, 4097, grid}), min_time=args.min_time,
+                                           max_reps=args.max_reps)
+    # the measured table nearest the evaluator's grid
+    bw_nodes = min(gather["tables"], key=lambda k: abs(int(k) - grid))
+    bw = gather["tables"][bw_nodes]
+    log(f"  roofline FMA peak {fma['fma_per_s'] / 1e9:7.2f} G FMA/s ({fma['devices']} devices, float64)")
+    for k, v in gather["tables"].items():
+        log(f"  roofline gather G={k:>5} ({v['table_bytes'] / 2**20:5.2f} MiB): random "
+            f"{v['random']['bytes_per_s'] / 1e9:6.2f} GB/s, sequential {v['sequential']['bytes_per_s'] / 1e9:6.2f} GB/s")
+    path = []
+    for e in results.get("float64", {}).get("path", []):
+        sps = e["samples_per_s"]
+        fma_rate, read_rate = sps * PATH_FMA_PER_SAMPLE, sps * PATH_BYTES_PER_SAMPLE
+        path.append({"population": e["population"], "traj_per_s": e["traj_per_s"], "fma_per_s": fma_rate,
+                     "read_bytes_per_s": read_rate, "fraction_of_fma_peak": fma_rate / fma["fma_per_s"],
+                     "fraction_of_random_read": read_rate / bw["random"]["bytes_per_s"],
+                     "fraction_of_sequential_read": read_rate / bw["sequential"]["bytes_per_s"]})
+    return {"fma": fma, "gather": gather, "path_fma_per_sample": PATH_FMA_PER_SAMPLE,
+            "path_bytes_per_sample": PATH_BYTES_PER_SAMPLE, "path_grid": grid, "bandwidth_table_nodes": int(bw_nodes),
+            "path_float64": path}
+
+
+def trajectory_states(robot, route, m, tf, n):
+    """q, qd, qdd [P, N, 6] of the trajectories (index_m [P], tf [P]) at N samples: the evaluators' states."""
+    def one(a, b):
+        _, s, sd, sdd = time_samples(route.length, a, b, n, "octic")
+        p = route.sample(s)
+        return p.q, p.dq * sd[:, None], p.dq * sdd[:, None] + p.ddq * (sd**2)[:, None]
+
+    return jax.jit(jax.vmap(one))(m, tf)
+
+
+rnea_states = jax.jit(jax.vmap(rnea, in_axes=(None, 0, 0, 0)))  # (robot, q [B, 6], qd, qdd) -> tau [B, 6]
+
+
+def mjx_section(args, log) -> dict:
+    """MuJoCo MJX's vmapped mjx.inverse beside trajax's vmapped RNEA on the same states (float64)."""
+    if args.no_mjx:
+        return {"available": False, "skipped": "--no-mjx"}
+    try:
+        import _mjx_peer as mj
+    except ImportError as exc:  # the bench extra is not installed
+        log(f"  mjx: skipped, MuJoCo MJX is not importable ({exc}); pip install .[bench]")
+        return {"available": False, "skipped": f"not importable: {exc}"}
+    robot = builtin_robot("thesis")
+    route = closed_form_path(robot, thesis_route(ROUTE))
+    model = mj.mujoco_model(robot)
+    out = {"available": True, "versions": mj.versions(), "model_check": mj.model_check(model, robot),
+           "route": ROUTE, "samples": args.samples, "chunk": args.mjx_chunk}
+    t0 = time.perf_counter()
+    mjx_fn = mj.batched_inverse(model)
+    out["put_model_s"] = time.perf_counter() - t0
+    # agreement first, on the largest population's states
+    m_np, tf_np = population(max(args.mjx_populations))
+    q, qd, qdd = (x.reshape(-1, N_JOINTS) for x in trajectory_states(robot, route, jnp.asarray(m_np),
+                                                                     jnp.asarray(tf_np), args.samples))
+    k = min(len(q), args.mjx_chunk)
+    t0 = time.perf_counter()
+    got = np.asarray(mjx_fn(q[:k], qd[:k], qdd[:k]))
+    t1 = time.perf_counter()
+    want = np.asarray(rnea_states(robot, q[:k], qd[:k], qdd[:k]))
+    out["first_call_s"] = {"mjx": t1 - t0, "trajax_rnea": time.perf_counter() - t1, "states": k}
+    c_idx = np.linspace(0, k - 1, min(k, 200)).astype(int)
+    c_got = mj.cpu_inverse(model, *(np.asarray(x[:k])[c_idx] for x in (q, qd, qdd)))
+    scale = float(np.max(np.abs(want)))
+    out["agreement"] = {"states": k, "max_abs_diff_Nm": float(np.max(np.abs(got - want))),
+                        "max_rel_diff": float(np.max(np.abs(got - want)) / scale), "max_abs_torque_Nm": scale,
+                        "mujoco_c_states": len(c_idx),
+                        "mujoco_c_max_abs_diff_Nm": float(np.max(np.abs(c_got - want[c_idx])))}
+    log(f"  mjx torques vs trajax rnea on {k} states: max |diff| {out['agreement']['max_abs_diff_Nm']:.2e} N m "
+        f"(max |tau| {scale:.1f} N m); MuJoCo C: {out['agreement']['mujoco_c_max_abs_diff_Nm']:.2e} N m")
+    timings = []
+    for pop in args.mjx_populations:
+        m_np, tf_np = population(pop)
+        states = [x.reshape(-1, N_JOINTS) for x in trajectory_states(robot, route, jnp.asarray(m_np),
+                                                                     jnp.asarray(tf_np), args.samples)]
+        total = len(states[0])
+        sub = min(total, args.mjx_chunk)
+        n_sub = math.ceil(total / sub)
+        chunks = [tuple(jnp.asarray(np.resize(np.asarray(x), (n_sub * sub, N_JOINTS)))[j * sub:(j + 1) * sub]
+                        for x in states) for j in range(n_sub)]
+        row = {"population": pop, "states": n_sub * sub, "sub_batches": n_sub}
+        for name, fn in (("mjx", lambda c: mjx_fn(*c)), ("trajax_rnea", lambda c: rnea_states(robot, *c))):
+            first, steady, reps = timed(lambda: [jax.block_until_ready(fn(c)) for c in chunks],
+                                        args.min_time, args.max_reps)
+            row[name] = {"states_per_s": n_sub * sub / steady, "traj_per_s": n_sub * sub / steady / args.samples,
+                         "wall_s": steady, "compile_s": max(0.0, first - steady), "reps": reps}
+        row["trajax_rnea/mjx"] = row["trajax_rnea"]["states_per_s"] / row["mjx"]["states_per_s"]
+        timings.append(row)
+        log(f"  mjx P={pop:>4} ({row['states']} states): mjx.inverse {row['mjx']['states_per_s']:11.0f} states/s, "
+            f"trajax rnea {row['trajax_rnea']['states_per_s']:11.0f} states/s, ratio {row['trajax_rnea/mjx']:.1f}")
+    out["timings"] = timings
+    return out
+
+
 def breakdown(args, log) -> dict:
     """ms per trajectory of trajax's stages at P = min(100, largest population), float64."""
-    from trajax.dynamics import rnea
-
     robot = builtin_robot("thesis")
     route = closed_form_path(robot, thesis_route(ROUTE))
     n = args.samples
@@ -282,7 +473,11 @@ def main(args) -> int:
     info = machine()
     log(f"bench_throughput: route {ROUTE}, N = {args.samples}, populations {args.populations}, "
         f"{info['device']}, {info['cpu']} ({info['cores']} cores), load {info['load_average'][0]:.1f}")
+    # first: the table builds' compile times are only honest in a process that has compiled nothing yet
+    tables = None if args.no_tables else tables_section(args, log)
     results = {p: bench_precision(args, p, log) for p in args.precisions}
+    mjx_res = mjx_section(args, log)
+    roof = None if args.no_roofline else roofline_section(args, results, log)
     ratios = {}
     for prec, res in results.items():
         peer_res = results.get("float64", {}).get("peer") or []
@@ -318,6 +513,25 @@ def main(args) -> int:
                 f"  {rr['vmap/serial']:8.2f} {rr['sharded/serial']:8.2f} {rr['path/serial']:8.2f} "
                 f"{rr.get('vmap/peer', float('nan')):9.2f} {rr.get('path/peer', float('nan')):9.2f}")
 
+    if roof:
+        log("")
+        log(f"path evaluator (float64, G = {roof['path_grid']}) against this machine: "
+            f"{roof['path_fma_per_sample']} FMA and {roof['path_bytes_per_sample']} B per sample; FMA peak "
+            f"{roof['fma']['fma_per_s'] / 1e9:.1f} G/s, gather G={roof['bandwidth_table_nodes']} random "
+            f"{roof['gather']['tables'][str(roof['bandwidth_table_nodes'])]['random']['bytes_per_s'] / 1e9:.2f} GB/s, "
+            f"sequential {roof['gather']['tables'][str(roof['bandwidth_table_nodes'])]['sequential']['bytes_per_s'] / 1e9:.2f} GB/s")
+        log(f"{'P':>6} {'traj/s':>10} {'G FMA/s':>8} {'of peak':>8} {'GB/s':>7} {'of rand':>8} {'of seq':>8}")
+        for e in roof["path_float64"]:
+            log(f"{e['population']:>6} {e['traj_per_s']:10.1f} {e['fma_per_s'] / 1e9:8.2f} "
+                f"{100 * e['fraction_of_fma_peak']:7.2f}% {e['read_bytes_per_s'] / 1e9:7.2f} "
+                f"{100 * e['fraction_of_random_read']:7.2f}% {100 * e['fraction_of_sequential_read']:7.2f}%")
+    if mjx_res.get("timings"):
+        log("")
+        log(f"MuJoCo MJX {mjx_res['versions'].get('mujoco_mjx', '?')} vs trajax rnea (float64, states/s)")
+        for row in mjx_res["timings"]:
+            log(f"{row['population']:>6} {row['states']:>8} states {row['mjx']['states_per_s']:12.0f} "
+                f"{row['trajax_rnea']['states_per_s']:12.0f}  trajax/mjx {row['trajax_rnea/mjx']:7.1f}")
+
     at100 = ratios.get("float64", {}).get("100")
     targets = None
     if at100:
@@ -333,6 +547,7 @@ def main(args) -> int:
                         "local_devices": len(jax.local_devices()), "min_time_s": args.min_time,
                         "max_reps": args.max_reps, "statistic": "best of reps"},
            "results": results, "ratios": ratios, "breakdown_ms_per_traj": bd, "targets": targets,
+           "roofline": roof, "mjx": mjx_res, "table_build": tables,
            "wall_s": time.perf_counter() - t_start}
     write_json(out_dir / "bench_throughput.json", json.loads(json.dumps(doc, default=float)))
     series = {}
