@@ -1,10 +1,12 @@
 """Two ceilings of this machine for the roofline of ``bench_throughput.py``, both measured with XLA itself.
 
-* ``fma_peak``: float64 fused multiply-adds per second. Each device runs ``chains`` independent arrays of
-  ``width`` doubles (small enough to stay in L1/L2) through ``steps`` iterations of a ``fori_loop`` whose body
-  applies x <- a x + b ``unroll`` times to every chain. XLA fuses the body into one vectorised loop over the
-  elements; the independent chains give each element ``chains`` FMAs in flight, which hides the FMA latency
-  (one chain alone is latency bound). Several (chains, unroll) shapes are tried and the best is the peak.
+* ``fma_peak``: float64 fused multiply-adds per second as XLA's CPU backend emits them (its default vector
+  width, 256 bits here, not necessarily the silicon's AVX-512). Each device runs ``chains`` arrays of ``width``
+  doubles (small enough to stay in L1/L2) through ``steps`` iterations of a ``fori_loop`` whose body applies
+  x <- a x + b ``unroll`` times to every chain. The optimised HLO has one vectorised loop fusion per chain
+  and step (XLA does not merge them): ``unroll`` dependent FMAs per element for one load and one store, and the
+  out-of-order core overlaps the chains of consecutive elements. Several (chains, unroll) shapes are tried
+  and the best is the peak.
 * ``gather_bandwidth``: bytes of table rows read per second by the access pattern of the path evaluator
   (``trajax.evaluators.path_tables.path_summary``): a ``lax.scan`` over samples, each step gathering one
   ``row_width``-double row per trajectory of a batch from a [rows, row_width] table and consuming it at once
@@ -51,7 +53,7 @@ def _fma_kernel(chains: int, unroll: int, steps: int):
     return jax.pmap(kernel, in_axes=(0, None, None))
 
 
-def fma_peak(*, width: int = 2048, steps: int = 2000, shapes=((8, 8), (16, 8), (8, 16)),
+def fma_peak(*, width: int = 2048, steps: int = 2000, shapes=((8, 8), (16, 8), (8, 16), (4, 32)),
              min_time: float = 0.5, max_reps: int = 5) -> dict:
     """Measured float64 FMA/s over all local devices: the best of the (chains, unroll) ``shapes``."""
     n_dev = jax.local_device_count()
