@@ -374,19 +374,24 @@ def trajectory_states(robot, route, m, tf, n):
 rnea_states = jax.jit(jax.vmap(rnea, in_axes=(None, 0, 0, 0)))  # (robot, q [B, 6], qd, qdd) -> tau [B, 6]
 
 
+MJX_AGREEMENT_REL = 1e-9  # torques of the same rigid-body model: both float64, differences are rounding
+
+
 def mjx_section(args, log) -> dict:
     """MuJoCo MJX's vmapped mjx.inverse beside trajax's vmapped RNEA on the same states (float64)."""
     if args.no_mjx:
         return {"available": False, "skipped": "--no-mjx"}
+    t0 = time.perf_counter()
     try:
-        import _mjx_peer as mj
+        import _mjx_peer as mj  # imports mujoco and mujoco.mjx
     except ImportError as exc:  # the bench extra is not installed
         log(f"  mjx: skipped, MuJoCo MJX is not importable ({exc}); pip install .[bench]")
         return {"available": False, "skipped": f"not importable: {exc}"}
     robot = builtin_robot("thesis")
     route = closed_form_path(robot, thesis_route(ROUTE))
     model = mj.mujoco_model(robot)
-    out = {"available": True, "versions": mj.versions(), "model_check": mj.model_check(model, robot),
+    import_s = time.perf_counter() - t0
+    out = {"available": True, "import_s": import_s, "versions": mj.versions(), "model_check": mj.model_check(model, robot),
            "route": ROUTE, "samples": args.samples, "chunk": args.mjx_chunk}
     t0 = time.perf_counter()
     mjx_fn = mj.batched_inverse(model)
@@ -407,7 +412,12 @@ def mjx_section(args, log) -> dict:
     out["agreement"] = {"states": k, "max_abs_diff_Nm": float(np.max(np.abs(got - want))),
                         "max_rel_diff": float(np.max(np.abs(got - want)) / scale), "max_abs_torque_Nm": scale,
                         "mujoco_c_states": len(c_idx),
-                        "mujoco_c_max_abs_diff_Nm": float(np.max(np.abs(c_got - want[c_idx])))}
+                        "mujoco_c_max_abs_diff_Nm": float(np.max(np.abs(c_got - want[c_idx]))),
+                        "tolerance_rel": MJX_AGREEMENT_REL}
+    out["agreement"]["agree"] = bool(out["agreement"]["max_rel_diff"] <= MJX_AGREEMENT_REL)
+    if not out["agreement"]["agree"]:
+        log(f"  mjx WARNING: torques differ from trajax's by {out['agreement']['max_rel_diff']:.1e} of max |tau| "
+            f"(> {MJX_AGREEMENT_REL:g}): the timings below are not of the same dynamics")
     log(f"  mjx torques vs trajax rnea on {k} states: max |diff| {out['agreement']['max_abs_diff_Nm']:.2e} N m "
         f"(max |tau| {scale:.1f} N m); MuJoCo C: {out['agreement']['mujoco_c_max_abs_diff_Nm']:.2e} N m")
     timings = []
