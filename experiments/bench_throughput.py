@@ -24,7 +24,10 @@ sub-batches through one compiled function (flagged ``sub_batches``).
 Three more sections (each can be switched off):
 
   roofline  this machine's measured float64 FMA peak and table-read (gather) bandwidth (experiments/_roofline.py),
-            and the path evaluator's achieved fraction of each (PATH_FMA_PER_SAMPLE, PATH_BYTES_PER_SAMPLE)
+            measured before and after the throughput runs (the best of the two: other processes only slow a
+            kernel down), and the path evaluator's achieved fraction of each (PATH_FMA_PER_SAMPLE,
+            PATH_BYTES_PER_SAMPLE). At one sample the evaluator's rows lie in a band (s is linear in index_m),
+            so its reads fall between the random and the sequential patterns
   mjx       MuJoCo MJX (``pip install .[bench]``) as a batched inverse-dynamics peer: the thesis robot from its
             URDF, ``jax.vmap(mjx.inverse)`` beside ``jax.vmap(trajax.dynamics.rnea)`` on the same states
             (q, qd, qdd of the same trajectories), after a check that the torques agree
@@ -331,16 +334,35 @@ def tables_section(args, log) -> dict:
     return out
 
 
-def roofline_section(args, results, log) -> dict:
-    """Measured FMA peak and gather bandwidth; the path evaluator's fraction of each (float64)."""
-    grid = path_tables.DEFAULT_GRID
+def measure_ceilings(args) -> dict:
+    """One measurement of the FMA peak and the gather bandwidth (tiny sizes with --quick)."""
     if args.quick:
         fma = roofline.fma_peak(width=256, steps=20, shapes=((8, 8),), min_time=0.0, max_reps=1)
         gather = roofline.gather_bandwidth(tables=(65, 257), batch=64, samples=11, min_time=0.0, max_reps=1)
     else:
         fma = roofline.fma_peak(min_time=args.min_time, max_reps=args.max_reps)
-        gather = roofline.gather_bandwidth(tables=sorted({1025, 4097, grid}), min_time=args.min_time,
-                                           max_reps=args.max_reps)
+        gather = roofline.gather_bandwidth(tables=sorted({1025, 4097, path_tables.DEFAULT_GRID}),
+                                           min_time=args.min_time, max_reps=args.max_reps)
+    return {"fma": fma, "gather": gather, "load_average": list(os.getloadavg())}
+
+
+def best_ceilings(measurements) -> tuple[dict, dict]:
+    """The least disturbed of several measurements (a shared machine only ever slows a kernel down):
+    the largest FMA rate, and per table and pattern the largest bandwidth."""
+    fma = max((m["fma"] for m in measurements), key=lambda f: f["fma_per_s"])
+    gather = json.loads(json.dumps(measurements[0]["gather"]))
+    for m in measurements[1:]:
+        for nodes, table in m["gather"]["tables"].items():
+            for pattern in ("random", "sequential"):
+                if table[pattern]["bytes_per_s"] > gather["tables"][nodes][pattern]["bytes_per_s"]:
+                    gather["tables"][nodes][pattern] = table[pattern]
+    return fma, gather
+
+
+def roofline_section(args, results, measurements, log) -> dict:
+    """Measured FMA peak and gather bandwidth; the path evaluator's fraction of each (float64)."""
+    grid = path_tables.DEFAULT_GRID
+    fma, gather = best_ceilings(measurements)
     # the measured table nearest the evaluator's grid
     bw_nodes = min(gather["tables"], key=lambda k: abs(int(k) - grid))
     bw = gather["tables"][bw_nodes]
@@ -356,7 +378,7 @@ def roofline_section(args, results, log) -> dict:
                      "read_bytes_per_s": read_rate, "fraction_of_fma_peak": fma_rate / fma["fma_per_s"],
                      "fraction_of_random_read": read_rate / bw["random"]["bytes_per_s"],
                      "fraction_of_sequential_read": read_rate / bw["sequential"]["bytes_per_s"]})
-    return {"fma": fma, "gather": gather, "path_fma_per_sample": PATH_FMA_PER_SAMPLE,
+    return {"fma": fma, "gather": gather, "measurements": measurements, "path_fma_per_sample": PATH_FMA_PER_SAMPLE,
             "path_bytes_per_sample": PATH_BYTES_PER_SAMPLE, "path_grid": grid, "bandwidth_table_nodes": int(bw_nodes),
             "path_float64": path}
 
@@ -485,9 +507,13 @@ def main(args) -> int:
         f"{info['device']}, {info['cpu']} ({info['cores']} cores), load {info['load_average'][0]:.1f}")
     # first: the table builds' compile times are only honest in a process that has compiled nothing yet
     tables = None if args.no_tables else tables_section(args, log)
+    # the ceilings before and after the throughput runs (once with --quick); the best of them is used
+    ceilings = [] if args.no_roofline or args.quick else [measure_ceilings(args)]
     results = {p: bench_precision(args, p, log) for p in args.precisions}
     mjx_res = mjx_section(args, log)
-    roof = None if args.no_roofline else roofline_section(args, results, log)
+    if not args.no_roofline:
+        ceilings.append(measure_ceilings(args))
+    roof = roofline_section(args, results, ceilings, log) if ceilings else None
     ratios = {}
     for prec, res in results.items():
         peer_res = results.get("float64", {}).get("peer") or []
