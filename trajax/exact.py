@@ -33,6 +33,7 @@ import numpy as np
 
 from trajax.batching import map_chunks
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tf_min
+from trajax.objectives import ENERGY_MODELS, energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 GENOME_BITS = 20
@@ -72,9 +73,10 @@ class ExactResult(NamedTuple):
     grid_index_m: float
     grid_value: float
     tf_min: float  # s, tf_min at index_m (both kinds; inf where infeasible)
-    energy: float  # J at (index_m, tf)
+    energy: float  # J at (index_m, tf), eq. 5.2
     max_ratio: float  # max(torque, speed) ratio at (index_m, tf), path evaluator
     bits: int
+    energy_electrical: float = float("nan")  # J at (index_m, tf), E_elec (trajax.drives)
 
 
 class Certificate(NamedTuple):
@@ -147,10 +149,10 @@ def _time_objective(tables, robot, index_m, *, samples, profile):
     return (tf_min(tables, robot, index_m, samples=samples, profile=profile),)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
-def _energy_objective(tables, robot, index_m, tf, *, samples, profile):
+@functools.partial(jax.jit, static_argnames=("samples", "profile", "energy"))
+def _energy_objective(tables, robot, index_m, tf, *, samples, profile, energy="thesis"):
     s = path_summary(tables, robot, index_m, jnp.full(index_m.shape, tf), samples=samples, profile=profile)
-    return (jnp.where(s.feasible, s.energy, jnp.inf),)
+    return (jnp.where(s.feasible, energy_value(s, energy), jnp.inf),)
 
 
 def _zoom(objective, centre: float, half_width: float, lo: float, hi: float) -> tuple[float, float]:
@@ -184,7 +186,7 @@ def _finish(kind, evaluator: PathEvaluator, index_m, tf, value, k, grid, grid_va
     t_min = float(np.asarray(evaluator.tf_min(jnp.asarray([index_m])))[0])
     ratio = max(float(s.max_torque_ratio[0]), float(s.max_speed_ratio[0]))
     return ExactResult(kind, float(index_m), float(tf), float(value), k, float(grid[k]), float(grid_values[k]),
-                       t_min, float(s.energy[0]), ratio, bits)
+                       t_min, float(s.energy[0]), ratio, bits, float(s.energy_electrical[0]))
 
 
 def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: float = INDEX_M_MIN,
@@ -206,12 +208,16 @@ def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: flo
 
 def exact_min_energy(evaluator: PathEvaluator, tf: float, *, bits: int = GENOME_BITS, lo: float = INDEX_M_MIN,
                      hi: float = INDEX_M_MAX, chunk: int = DEFAULT_CHUNK,
-                     on_progress: Optional[Callable[[int, int], None]] = None) -> ExactResult:
+                     on_progress: Optional[Callable[[int, int], None]] = None,
+                     energy: str = "thesis") -> ExactResult:
     """The minimum energy at travel time ``tf`` over feasible index_m: all 2^bits genomes, then refined between
-    the best genome's neighbours (infeasible points count as +inf)."""
+    the best genome's neighbours (infeasible points count as +inf). ``energy``: "thesis" (eq. 5.2) or
+    "electrical" (E_elec, ``trajax.drives``); ``value`` is that energy."""
     tables, robot = evaluator.tables, evaluator.robot
+    if energy not in ENERGY_MODELS:
+        raise ValueError(f"exact_min_energy: energy must be one of {ENERGY_MODELS}, got {energy!r}")
     objective = functools.partial(_energy_objective, tables, robot, tf=jnp.asarray(tf, jnp.float64),
-                                  samples=evaluator.samples, profile=evaluator.profile)
+                                  samples=evaluator.samples, profile=evaluator.profile, energy=energy)
     grid = genome_grid(bits, lo, hi)
     k, values = _grid_minimum(objective, grid, chunk, on_progress)
     if k < 0:

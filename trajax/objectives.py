@@ -18,10 +18,24 @@ def max_ratio(summary: Summary):
     return jnp.maximum(summary.max_torque_ratio, summary.max_speed_ratio)
 
 
-def energy_terms(summary: Summary):
-    """Minimum energy subject to the torque and speed limits: (E, r - 1)."""
+ENERGY_MODELS = ("thesis", "electrical")
+
+
+def energy_value(summary: Summary, energy: str = "thesis"):
+    """The energy an optimiser minimises: "thesis" (eq. 5.2, ``summary.energy``, with the drive torques where
+    the robot has drives) or "electrical" (E_elec at the drives' bus, ``summary.energy_electrical``)."""
+    if energy == "thesis":
+        return summary.energy
+    if energy == "electrical":
+        return summary.energy_electrical
+    raise ValueError(f"energy must be one of {ENERGY_MODELS}, got {energy!r}")
+
+
+def energy_terms(summary: Summary, energy: str = "thesis"):
+    """Minimum energy subject to the torque and speed limits: (E, r - 1); ``energy`` selects E
+    (``energy_value``)."""
     bad = ~summary.ok
-    objective = jnp.where(bad, jnp.inf, summary.energy)
+    objective = jnp.where(bad, jnp.inf, energy_value(summary, energy))
     violation = jnp.where(bad, jnp.inf, max_ratio(summary) - 1.0)
     return objective, violation
 
@@ -33,11 +47,16 @@ def ratio_terms(summary: Summary):
     return objective, jnp.where(bad, jnp.inf, 0.0)
 
 
-def energy_objective(population_eval):
-    """GA objective ``(index_m [P], tf) -> (E [P], r - 1 [P])`` at one travel time."""
+def energy_objective(population_eval, energy: str = "thesis"):
+    """GA objective ``(index_m [P], tf) -> (E [P], r - 1 [P])`` at one travel time (E: ``energy_value``)."""
     def fn(index_m, tf):
-        return energy_terms(population_eval(index_m, jnp.full_like(index_m, tf)))
+        return energy_terms(population_eval(index_m, jnp.full_like(index_m, tf)), energy)
     return fn
+
+
+def electrical_energy_objective(population_eval):
+    """``energy_objective`` minimising the electrical energy E_elec (``trajax.drives``)."""
+    return energy_objective(population_eval, "electrical")
 
 
 def ratio_objective(population_eval):

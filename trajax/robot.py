@@ -64,8 +64,14 @@ class Robot:
       gravity [3] m/s^2 in {0}; base_rot [3, 3], base_xyz [3] m ({0} in the world);
       tool_rot [3, 3], tool_xyz [3] m (tool frame in {n});
       alpha, a, d [n] (rad, m, m): the modified-DH table when the robot was loaded from one, else None.
+      Drives (``trajax.drives``; defaults in brackets give the thesis's rigid-body model exactly):
+      gear_ratio [n] N [1], rotor_inertia [n] J_m kg m^2 motor side [0], viscous [n] b N m s/rad joint side
+      [0], coulomb [n] f N m joint side [0], resistance [n] R ohm [0], torque_constant [n] k_t N m/A motor
+      side [1, unused while R = 0], regen_efficiency () eta in [0, 1] [0] (one DC bus for all drives).
     Static: name, n_joints, ik_family ("puma" when the closed-form IK applies, else "none"), joint_names,
-      z_axes (every axis is exactly +z: the kinematics and RNEA take their cheaper fast path).
+      z_axes (every axis is exactly +z: the kinematics and RNEA take their cheaper fast path),
+      has_drives (some J_m, b, f or R is non-zero: the evaluators add the drive terms; False keeps the
+      thesis's arithmetic bit for bit).
     """
 
     joint_rot: jax.Array
@@ -87,11 +93,19 @@ class Robot:
     alpha: jax.Array | None = None
     a: jax.Array | None = None
     d: jax.Array | None = None
+    gear_ratio: jax.Array | None = None
+    rotor_inertia: jax.Array | None = None
+    viscous: jax.Array | None = None
+    coulomb: jax.Array | None = None
+    resistance: jax.Array | None = None
+    torque_constant: jax.Array | None = None
+    regen_efficiency: jax.Array | None = None
     name: str = "robot"
     n_joints: int = 6
     ik_family: str = "none"
     joint_names: tuple[str, ...] = ()
     z_axes: bool = True
+    has_drives: bool = False
 
     def astype(self, dtype) -> "Robot":
         """The same robot with every array leaf cast to ``dtype`` (float32 for accelerators)."""
@@ -103,8 +117,9 @@ jax.tree_util.register_dataclass(
     data_fields=[
         "joint_rot", "joint_xyz", "axis", "theta_offset", "tau_max", "qd_max", "mass", "com", "inertia",
         "gravity", "base_xyz", "tool_xyz", "base_rot", "tool_rot", "q_min", "q_max", "alpha", "a", "d",
+        "gear_ratio", "rotor_inertia", "viscous", "coulomb", "resistance", "torque_constant", "regen_efficiency",
     ],
-    meta_fields=["name", "n_joints", "ik_family", "joint_names", "z_axes"],
+    meta_fields=["name", "n_joints", "ik_family", "joint_names", "z_axes", "has_drives"],
 )
 
 
@@ -183,14 +198,53 @@ def _check_rotation(where: str, rot: np.ndarray) -> None:
         raise ModelError(f"{where}: not a proper rotation matrix (R R^T != I or det R < 0)")
 
 
+# Drive parameters (``trajax.drives``): key -> (default, lower bound, whether the bound is strict).
+DRIVE_KEYS = {"gear_ratio": (1.0, 0.0, True), "rotor_inertia": (0.0, 0.0, False), "viscous": (0.0, 0.0, False),
+              "coulomb": (0.0, 0.0, False), "resistance": (0.0, 0.0, False),
+              "torque_constant": (1.0, 0.0, True)}
+# Parameters whose non-zero value changes the torques or the energy (N and k_t alone change nothing).
+_ACTIVE_DRIVE_KEYS = ("rotor_inertia", "viscous", "coulomb", "resistance")
+
+
+def check_drives(source: str, n: int, drives: dict | None, names=None) -> dict:
+    """Validate drive arrays and fill the defaults: ``drives`` maps keys of ``DRIVE_KEYS`` to [n] arrays (or
+    scalars) and optionally ``regen_efficiency`` to a number; returns every key as float64 numpy arrays.
+
+    Each bad value raises ModelError naming the joint and the key (``joint 2: drive.viscous: must be >= 0``).
+    ``torque_constant`` must be given (or come from a file) for every joint with a resistance > 0.
+    """
+    drives = dict(drives or {})
+    unknown = set(drives) - set(DRIVE_KEYS) - {"regen_efficiency"}
+    if unknown:
+        raise ModelError(f"{source}: unknown drive parameter '{sorted(unknown)[0]}'")
+    label = (lambda i: f"joint {i + 1}") if names is None else (lambda i: f"joint {i + 1} ({names[i]})")
+    out = {}
+    for key, (default, low, strict) in DRIVE_KEYS.items():
+        value = drives.get(key)
+        arr = np.full(n, default) if value is None else np.broadcast_to(np.asarray(value, np.float64), (n,)).copy()
+        for i, v in enumerate(arr):
+            where = f"{source}: {label(i)}: drive.{key}"
+            if not np.isfinite(v):
+                raise ModelError(f"{where}: must be finite, got {v}")
+            if (v <= low) if strict else (v < low):
+                raise ModelError(f"{where}: must be {'>' if strict else '>='} {low:g}, got {v}")
+        out[key] = arr
+    eta = drives.get("regen_efficiency", 0.0)
+    eta = float(np.asarray(eta, np.float64))
+    if not (np.isfinite(eta) and 0.0 <= eta <= 1.0):
+        raise ModelError(f"{source}: regen_efficiency: must be in [0, 1], got {eta}", field="regen_efficiency")
+    out["regen_efficiency"] = np.asarray(eta)
+    return out
+
+
 def make_robot(*, name: str, joint_rot, joint_xyz, axis, theta_offset, mass, com, inertia, tau_max, qd_max,
                gravity, q_min=None, q_max=None, base_rot=None, base_xyz=None, tool_rot=None, tool_xyz=None,
-               dh=None, joint_names=None, source: str = "<robot>") -> Robot:
+               dh=None, joint_names=None, drives: dict | None = None, source: str = "<robot>") -> Robot:
     """Validate the general-chain arrays (numpy, any n >= 1) and build the Robot pytree (float64 leaves).
 
     ``dh``: optional (alpha, a, d) modified-DH table that the origins came from (kept for the closed-form
     IK). ``gravity`` here is already in frame {0}. Inertias are not checked here (the loaders check them
-    with the link's name).
+    with the link's name). ``drives``: optional drive parameters (``check_drives``; absent: no drives).
     """
     f64 = lambda x: np.asarray(x, dtype=np.float64)
     joint_rot, joint_xyz, axis = f64(joint_rot), f64(joint_xyz), f64(axis)
@@ -237,6 +291,8 @@ def make_robot(*, name: str, joint_rot, joint_xyz, axis, theta_offset, mass, com
         alpha, a, d = (f64(x) for x in dh)
         if z_axes and n == 6:
             ik_family = ik_family_of(alpha, a, d)
+    drive = check_drives(source, n, drives)
+    has_drives = bool(any(np.any(drive[k] != 0.0) for k in _ACTIVE_DRIVE_KEYS))
     j = lambda x: None if x is None else jnp.asarray(x)
     return Robot(
         joint_rot=j(joint_rot), joint_xyz=j(joint_xyz), axis=j(axis), theta_offset=j(shapes["theta_offset"][0]),
@@ -244,7 +300,23 @@ def make_robot(*, name: str, joint_rot, joint_xyz, axis, theta_offset, mass, com
         com=j(shapes["com"][0]), inertia=j(shapes["inertia"][0]), gravity=j(shapes["gravity"][0]),
         base_xyz=j(base_xyz), tool_xyz=j(tool_xyz), base_rot=j(base_rot), tool_rot=j(tool_rot),
         q_min=j(q_min), q_max=j(q_max), alpha=j(alpha), a=j(a), d=j(d), name=name, n_joints=n,
-        ik_family=ik_family, joint_names=names, z_axes=z_axes)
+        ik_family=ik_family, joint_names=names, z_axes=z_axes, has_drives=has_drives,
+        **{k: j(v) for k, v in drive.items()})
+
+
+def drive_parameters(robot: Robot) -> dict:
+    """The robot's drive parameters as numpy arrays (keys of ``DRIVE_KEYS`` [n] and ``regen_efficiency``)."""
+    return {k: np.asarray(getattr(robot, k), np.float64) for k in (*DRIVE_KEYS, "regen_efficiency")}
+
+
+def with_drives(robot: Robot, **params) -> Robot:
+    """``robot`` with drive parameters replaced (keys of ``DRIVE_KEYS``: [n] arrays or scalars broadcast to
+    every joint; ``regen_efficiency``: a number), validated, with ``has_drives`` recomputed."""
+    drive = {**drive_parameters(robot), **params}
+    drive = check_drives(robot.name, robot.n_joints, drive, robot.joint_names)
+    has_drives = bool(any(np.any(drive[k] != 0.0) for k in _ACTIVE_DRIVE_KEYS))
+    dtype = robot.mass.dtype
+    return dataclasses.replace(robot, has_drives=has_drives, **{k: jnp.asarray(v, dtype) for k, v in drive.items()})
 
 
 def with_modified_dh(robot: Robot, **table) -> Robot:
@@ -265,7 +337,8 @@ def with_modified_dh(robot: Robot, **table) -> Robot:
         com=np_(robot.com), inertia=np_(robot.inertia), tau_max=np_(robot.tau_max), qd_max=np_(robot.qd_max),
         gravity=np_(robot.gravity), q_min=np_(robot.q_min), q_max=np_(robot.q_max),
         base_rot=np_(robot.base_rot), base_xyz=np_(robot.base_xyz), tool_rot=np_(robot.tool_rot),
-        tool_xyz=np_(robot.tool_xyz), dh=(alpha, a, d), joint_names=robot.joint_names)
+        tool_xyz=np_(robot.tool_xyz), dh=(alpha, a, d), joint_names=robot.joint_names,
+        drives=drive_parameters(robot))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -273,10 +346,10 @@ def with_modified_dh(robot: Robot, **table) -> Robot:
 # ----------------------------------------------------------------------------------------------------------
 
 _TOP_KEYS = {"name": True, "convention": True, "gravity": True, "base_xyz": True, "tool_xyz": False,
-             "base_rpy_deg": False, "tool_rpy_deg": False, "joints": True}
+             "base_rpy_deg": False, "tool_rpy_deg": False, "joints": True, "regen_efficiency": False}
 _JOINT_KEYS = {"alpha_deg": True, "a": True, "d": True, "theta_offset_deg": False, "tau_max": True,
                "qd_max": True, "mass": True, "com": True, "inertia": True, "q_min_deg": False,
-               "q_max_deg": False}
+               "q_max_deg": False, "drive": False}
 CONVENTIONS = ("modified-dh", "standard-dh")
 
 
@@ -325,6 +398,38 @@ def check_inertia(where: str, inertia: np.ndarray) -> None:
             "I1 + I2 >= I3: no physical body has this inertia")
 
 
+def parse_drive_table(where: str, table: Any) -> dict:
+    """One joint's ``drive`` table -> {key: float} (keys of ``DRIVE_KEYS``; ranges checked by
+    ``check_drives``, types and unknown keys here). ``torque_constant`` is required when ``resistance`` > 0."""
+    if not isinstance(table, dict):
+        raise ModelError(f"{where}: drive: expected a table")
+    out = {}
+    for key, value in table.items():
+        if key not in DRIVE_KEYS:
+            raise ModelError(f"{where}: drive: unknown key '{key}' (expected one of {', '.join(DRIVE_KEYS)})",
+                             field="drive")
+        out[key] = _number(f"{where}: drive.{key}", value)
+    if out.get("resistance", 0.0) > 0.0 and "torque_constant" not in out:
+        raise ModelError(f"{where}: drive.torque_constant: required when drive.resistance > 0",
+                         field="drive.torque_constant")
+    return out
+
+
+def drive_columns(where_of, tables: list) -> dict:
+    """Per-joint drive tables (dicts from ``parse_drive_table``, or None) -> {key: [n] array} with defaults,
+    every value range-checked with the joint named (``where_of(i)``: the prefix for joint i, 0-based)."""
+    n = len(tables)
+    cols = {k: np.full(n, DRIVE_KEYS[k][0]) for k in DRIVE_KEYS}
+    for i, table in enumerate(tables):
+        for key, value in (table or {}).items():
+            cols[key][i] = value
+            default, low, strict = DRIVE_KEYS[key]
+            if (value <= low) if strict else (value < low):
+                raise ModelError(f"{where_of(i)}: drive.{key}: must be {'>' if strict else '>='} {low:g}, "
+                                 f"got {value}")
+    return cols
+
+
 def _rpy(where: str, value: Any) -> np.ndarray:
     """[roll, pitch, yaw] deg -> R = Rz(yaw) Ry(pitch) Rx(roll) (exact at multiples of 90 deg)."""
     from trajax.route import rpy_to_matrix
@@ -361,6 +466,7 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         n = len(joints) if isinstance(joints, list) else type(joints).__name__
         raise ModelError(f"{source}: joints: expected 1 to 64 [[joints]] tables (revolute), got {n}")
     cols = {k: [] for k in _JOINT_KEYS}
+    drive_tables = []
     for j, joint in enumerate(joints, start=1):
         where = f"{source}: joint {j}"
         if not isinstance(joint, dict):
@@ -385,7 +491,14 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         inertia = _matrix3(f"{where}: inertia", joint["inertia"])
         check_inertia(f"{where}: inertia", inertia)
         cols["inertia"].append(inertia)
+        drive_tables.append(parse_drive_table(where, joint["drive"]) if "drive" in joint else None)
     n = len(joints)
+    drives = drive_columns(lambda i: f"{source}: joint {i + 1}", drive_tables)
+    if "regen_efficiency" in data:
+        eta = _number(f"{source}: regen_efficiency", data["regen_efficiency"])
+        if not 0.0 <= eta <= 1.0:
+            raise ModelError(f"{source}: regen_efficiency: must be in [0, 1], got {eta}", field="regen_efficiency")
+        drives["regen_efficiency"] = eta
     alpha = np.radians(np.array(cols["alpha_deg"]))
     a = np.array(cols["a"])
     d = np.array(cols["d"])
@@ -403,7 +516,7 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         theta_offset=np.radians(cols["theta_offset_deg"]), mass=cols["mass"], com=com, inertia=inertia,
         tau_max=cols["tau_max"], qd_max=cols["qd_max"], gravity=base_rot.T @ gravity,
         q_min=np.radians(cols["q_min_deg"]), q_max=np.radians(cols["q_max_deg"]), base_rot=base_rot,
-        base_xyz=base_xyz, tool_rot=tool_rot, tool_xyz=tool_xyz, dh=dh, source=source)
+        base_xyz=base_xyz, tool_rot=tool_rot, tool_xyz=tool_xyz, dh=dh, drives=drives, source=source)
 
 
 def _resolve(spec: str | Path, relative_to: Path | None) -> Path:

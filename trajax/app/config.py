@@ -61,7 +61,7 @@ KINDS = ("evaluate", "energy", "time", "exhaustive", "sweep")
 KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish"), "time": ("ga", "polish"), "exhaustive": (),
                "sweep": ("sweep",)}
 # The [objective] keys of each kind besides ``kind``.
-KIND_KEYS = {"evaluate": (), "energy": ("method", "certify"),
+KIND_KEYS = {"evaluate": (), "energy": ("method", "certify", "energy"),
              "time": ("method", "tf_lo", "tol_tf", "tol_r", "max_steps", "tf_max_cap", "generations", "certify"),
              "exhaustive": ("target", "step", "chunk"), "sweep": ()}
 # Kinds that search the octic profile's index_m (the one profile with a searchable shape).
@@ -235,6 +235,7 @@ class EnergySpec(NamedTuple):
 
     method: str  # "ga" or "exact"
     certify: bool
+    energy: str = "thesis"  # what is minimised: "thesis" (eq. 5.2) or "electrical" (E_elec, trajax.drives)
 
     def to_json(self) -> dict:
         return {"kind": "energy", **self._asdict()}
@@ -479,7 +480,8 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
 
 def _objective(t: Table, kind: str, traj: TrajectorySpec) -> ObjectiveSpec:
     if kind == "energy":
-        spec = EnergySpec(t.string("method", "ga", ("ga", "exact")), t.boolean("certify", False))
+        spec = EnergySpec(t.string("method", "ga", ("ga", "exact")), t.boolean("certify", False),
+                          t.string("energy", "thesis", ("thesis", "electrical")))
     elif kind == "time":
         spec = _time(t, traj.tf)
     elif kind == "exhaustive":

@@ -105,13 +105,16 @@ def device_description() -> str:
 
 
 def trajectory_columns(result) -> dict[str, np.ndarray]:
-    """The trajectory CSV's columns: t, s, x, y, z, q1..q6, qd1..qd6, qdd1..qdd6, tau1..tau6 (SI, rad)."""
+    """The trajectory CSV's columns: t, s, x, y, z, q1..q6, qd1..qd6, qdd1..qdd6, tau1..tau6 (the drive
+    torques tau_d where the robot has drives) and P, the bus power in W (``trajax.drives``; SI, rad)."""
     cols = {"t": result.t, "s": result.s, "x": result.position[:, 0], "y": result.position[:, 1],
             "z": result.position[:, 2]}
     for name, arr in (("q", result.q), ("qd", result.qd), ("qdd", result.qdd), ("tau", result.tau)):
         arr = np.asarray(arr)
         for j in range(arr.shape[1]):
             cols[f"{name}{j + 1}"] = arr[:, j]
+    if getattr(result, "power", None) is not None:
+        cols["P"] = result.power
     return {k: np.asarray(v) for k, v in cols.items()}
 
 

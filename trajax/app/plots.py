@@ -900,3 +900,58 @@ def animate_arm(path, frames_xyz, route_start, route_end, fps: int = 20, max_fra
     finally:
         fig.clear()
     return Path(path)
+
+
+# Energy breakdown bar of power.png: (key of the breakdown, label, colour); the drawn energy goes to these.
+POWER_BAR = (("delta_pe", "ΔPE", "C0"), ("friction", "friction", "C1"), ("copper", "copper (R i²)", "C3"),
+             ("regenerated", "regenerated", "C2"), ("resistor", "brake resistor", "C7"))
+
+
+def build_power(t, power, breakdown: Mapping[str, float], title: str = "") -> Figure:
+    """Bus power P (W) against time (s), regeneration (P < 0) shaded, and the energy breakdown as a bar.
+
+    ``t``, ``power`` [N]; ``breakdown``: J, keys of ``trajax.drives.EnergyBreakdown`` (electrical, thesis,
+    drawn, delta_pe, friction, copper, regenerated, resistor, ...). The bar stacks what the drawn energy
+    pays for (ΔPE, friction, copper) and what came back (regenerated, burnt in the resistor), each labelled
+    with its value; E_elec and eq. 5.2 are written in its title.
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    p = np.asarray(power, dtype=float).reshape(-1)
+    if p.shape != t.shape:
+        raise ValueError(f"power {p.shape} must have the shape of t {t.shape}")
+    fig = _new_figure((10, 4.2), layout="constrained")
+    ax, bar = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 1]})
+    ax.plot(t, p, color="k", lw=1.3, label="bus power P", gid="bus power")
+    ax.fill_between(t, p, 0.0, where=p > 0, color="C0", alpha=0.25, lw=0, label="drawn", gid="drawn")
+    ax.fill_between(t, p, 0.0, where=p < 0, color="C2", alpha=0.45, lw=0, label="regeneration (P < 0)",
+                    gid="regeneration")
+    ax.axhline(0.0, color="0.5", lw=0.8)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("bus power (W)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    bottom_pos, bottom_neg = 0.0, 0.0
+    for key, label, colour in POWER_BAR:
+        v = float(breakdown.get(key, 0.0))
+        if not np.isfinite(v) or v == 0.0:
+            continue
+        if v >= 0:
+            bar.bar(0, v, bottom=bottom_pos, color=colour, label=f"{label} {v:.3g} J", gid=key)
+            bottom_pos += v
+        else:
+            bar.bar(0, v, bottom=bottom_neg, color=colour, label=f"{label} {v:.3g} J", gid=key)
+            bottom_neg += v
+    bar.axhline(0.0, color="0.5", lw=0.8)
+    bar.set_xticks([])
+    bar.set_ylabel("energy (J)")
+    e, th = float(breakdown.get("electrical", np.nan)), float(breakdown.get("thesis", np.nan))
+    bar.set_title(f"E_elec {e:.4g} J\neq. 5.2 {th:.4g} J", fontsize=9)
+    bar.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02), frameon=False)
+    if title:
+        fig.suptitle(title, gid="title")
+    return fig
+
+
+def plot_power(path, t, power, breakdown: Mapping[str, float], title: str = "") -> Path:
+    """:func:`build_power`, saved atomically to ``path``."""
+    return save_figure(build_power(t, power, breakdown, title=title), path)

@@ -7,7 +7,8 @@ is sampled at N points uniform in normalised time u = t / tf, so tf is a traced 
 recompiles.
 
 Objectives (per trajectory):
-  energy E = sum_i int |tau_i| |qd_i| dt  (eq. 5.2, trapezoid rule over the samples), J
+  energy E = sum_i int |tau_i| |qd_i| dt  (eq. 5.2, trapezoid rule over the samples), J (tau = tau_d with drives)
+  electrical energy E_elec = int max(P, 0) dt - eta int max(-P, 0) dt, P the bus power (``trajax.drives``), J
   work W = int tau . qd dt (signed), J
   max torque ratio max_{i,t} |tau_i| / tau_max_i (eq. 5.7) and its joint (1-based)
   max speed ratio  max_{i,t} |qd_i| / qd_max_i and its joint
@@ -36,20 +37,26 @@ class Summary(NamedTuple):
     max_speed_joint: jnp.ndarray  # () int, 1-based
     feasible: jnp.ndarray  # () bool: both ratios <= 1 and ok
     ok: jnp.ndarray  # () bool: every sample solved and all values finite
+    # () J, E_elec of trajax.drives (bus energy, regeneration credited); None only in Summaries built by hand
+    energy_electrical: jnp.ndarray | None = None
 
 
-def make_summary(robot, energy, work, tau_peak, qd_peak, valid) -> Summary:
+def make_summary(robot, energy, work, tau_peak, qd_peak, valid, energy_electrical=None) -> Summary:
     """The Summary from accumulated quantities: energy [...] J, work [...] J, tau_peak [..., n] = max_t |tau|
-    (N m), qd_peak [..., n] = max_t |qd| (rad/s), valid [...] bool (the joint path solved everywhere)."""
+    (N m), qd_peak [..., n] = max_t |qd| (rad/s), valid [...] bool (the joint path solved everywhere),
+    energy_electrical [...] J (``trajax.drives``). Torques are the drive torques tau_d where the robot has
+    drives (the limits apply to them), else the rigid-body torques."""
     torque = tau_peak / robot.tau_max
     speed = qd_peak / robot.qd_max
     ok = (valid & jnp.isfinite(energy) & jnp.isfinite(work) & jnp.all(jnp.isfinite(tau_peak), axis=-1)
           & jnp.all(jnp.isfinite(qd_peak), axis=-1))
+    if energy_electrical is not None:
+        ok = ok & jnp.isfinite(energy_electrical)
     max_torque = jnp.max(torque, axis=-1)
     max_speed = jnp.max(speed, axis=-1)
     feasible = ok & (max_torque <= 1.0) & (max_speed <= 1.0)
     return Summary(energy, work, max_torque, jnp.argmax(torque, axis=-1) + 1, max_speed,
-                   jnp.argmax(speed, axis=-1) + 1, feasible, ok)
+                   jnp.argmax(speed, axis=-1) + 1, feasible, ok, energy_electrical)
 
 
 def unit_samples(samples: int, dtype):

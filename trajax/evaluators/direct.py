@@ -4,6 +4,8 @@
 The joint path (``trajax.joint_path``) is sampled at the trajectory's own N path parameters s_i = L sigma(u_i),
 and the joint rates are exact along it:
   qd = q'(s) s_dot,  qdd = q'(s) s_ddot + q''(s) s_dot^2.
+Where the robot has drives (``trajax.drives``) the torques are the drive torques tau_d = tau_rnea + N^2 J_m qdd
++ b qd + f sign(qd): the limits, eq. 5.2 and the work use them; the bus power gives E_elec.
 
 ``evaluate`` returns one trajectory in full; ``summarize`` only the scalars, and ``batch_summary`` is
 ``jit(vmap(summarize))`` over a population of (shape, tf) pairs.
@@ -17,6 +19,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
 from trajax.robot import Robot
@@ -31,8 +34,9 @@ class EvalResult(NamedTuple):
     q: jnp.ndarray  # [N, n] rad
     qd: jnp.ndarray  # [N, n] rad/s
     qdd: jnp.ndarray  # [N, n] rad/s^2
-    tau: jnp.ndarray  # [N, n] N m
+    tau: jnp.ndarray  # [N, n] N m, the drive torque tau_d (the rigid-body torque when the robot has no drives)
     summary: Summary
+    power: jnp.ndarray | None = None  # [N] W, bus power P = sum_i (tau_d qd + R i^2) (trajax.drives)
 
 
 def _trapezoid(y, dt):
@@ -48,13 +52,15 @@ def evaluate(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
     qd = pts.dq * sd[:, None]
     qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
     tau = jax.vmap(lambda a, b, c: rnea(robot, a, b, c))(pts.q, qd, qdd)
+    tau = drive_torque(robot, tau, qd, qdd)
     position = jax.vmap(path.tool_position)(s)
     dt = tf / (samples - 1)
     energy = _trapezoid(jnp.sum(jnp.abs(tau) * jnp.abs(qd), axis=1), dt)
     work = _trapezoid(jnp.sum(tau * qd, axis=1), dt)
+    power = bus_power(robot, tau, qd)
     summary = make_summary(robot, energy, work, jnp.max(jnp.abs(tau), axis=0), jnp.max(jnp.abs(qd), axis=0),
-                           pts.valid)
-    return EvalResult(t, s, position, pts.q, qd, qdd, tau, summary)
+                           pts.valid, electrical_energy(robot, power, dt))
+    return EvalResult(t, s, position, pts.q, qd, qdd, tau, summary, power)
 
 
 def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> Summary:

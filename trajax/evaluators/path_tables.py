@@ -31,6 +31,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from trajax.drives import bus_power
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
 from trajax.profiles import octic
@@ -44,8 +45,13 @@ from trajax.robot import Robot
 DEFAULT_GRID = 4097
 
 def columns(n: int):
-    """Slices of q', a, b, g (n each) in a row f [4 n] of the tables, for n joints."""
+    """Slices of q', a, b, g (n each) in a row f [4 n] (or [5 n] with drives) of the tables, for n joints."""
     return slice(0, n), slice(n, 2 * n), slice(2 * n, 3 * n), slice(3 * n, 4 * n)
+
+
+def drive_column(n: int):
+    """Slice of the s_dot-linear column c = b_visc q' in a row f [5 n] of the tables of a robot with drives."""
+    return slice(4 * n, 5 * n)
 
 
 class PathTables(NamedTuple):
@@ -77,6 +83,17 @@ def _node_row(robot: Robot, q, q1, q2, q3):
     return jnp.concatenate([q1, tau[1] - g, tau[2] - g, g, q2, dtau[1] - dg, dtau[2] - dg, dg])
 
 
+def _drive_nodes(robot: Robot, nodes, q3):
+    """Rows [q', a, b, g, q'', a', b', g'] [G, 8 n] -> [q', a_d, b_d, g, c, q'', a_d', b_d', g', c'] [G, 10 n]
+    for a robot with drives: a_d = a + N^2 J_m q', b_d = b + N^2 J_m q'', c = b_visc q' (the s_dot-linear
+    term); the Coulomb term f sign(q' s_dot) is added at evaluation (it needs no table)."""
+    n = robot.n_joints
+    q1, a, b, g, q2, da, db, dg = (nodes[:, k * n:(k + 1) * n] for k in range(8))
+    n2jm = robot.gear_ratio**2 * robot.rotor_inertia
+    return jnp.concatenate([q1, a + n2jm * q1, b + n2jm * q2, g, robot.viscous * q1,
+                            q2, da + n2jm * q2, db + n2jm * q3, dg, robot.viscous * q2], axis=1)
+
+
 def hermite_coefficients(nodes, h):
     """Cubic Hermite coefficients per interval: nodes [G, 2W] ([f, df/ds]) -> [G - 1, 4W] ([c0, c1, c2, c3]),
     f(s_j + t h) = c0 + c1 t + c2 t^2 + c3 t^3 for t in [0, 1]."""
@@ -97,6 +114,8 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     s = jnp.linspace(0.0, 1.0, grid, dtype=jnp.result_type(length)) * length
     pts = path.sample(s, order=3)
     nodes = jax.vmap(lambda q, q1, q2, q3: _node_row(robot, q, q1, q2, q3))(pts.q, pts.dq, pts.ddq, pts.dddq)
+    if robot.has_drives:
+        nodes = _drive_nodes(robot, nodes, pts.dddq)
     coeffs = hermite_coefficients(nodes, length / (grid - 1))
     return PathTables(s, pts.q, nodes, coeffs, length, pts.valid)
 
@@ -178,31 +197,45 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     sd_scale = length / tf
     sdd_scale = sd_scale / tf
 
+    eta = robot.regen_efficiency
+    drives = robot.has_drives
+    c_ = drive_column(n)
+
     def body(carry, xs):
-        tmax, smax, energy, work = carry
+        tmax, smax, energy, work, elec = carry
         u_i, w_i, term_i = xs
         sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
         f = interpolate(tables, length * sig)
         sd = (sd_scale * dsig)[..., None]
         sdd = (sdd_scale * ddsig)[..., None]
-        tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         qd = f[..., qp_] * sd
+        if drives:
+            tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., c_] * sd + f[..., g_]
+                   + robot.coulomb * jnp.sign(qd))
+        else:
+            tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
         power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
         # Joint sums written out: a reduce here would be a separate (slower) kernel.
         power = sum(power[..., k] for k in range(n))
         rate = sum(rate[..., k] for k in range(n))
+        bus = rate
+        if drives:
+            copper = robot.resistance * jnp.square(tau / (robot.gear_ratio * robot.torque_constant))
+            bus = rate + sum(copper[..., k] for k in range(n))
+        drawn = jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
         return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
-                energy + w_i * power, work + w_i * rate), None
+                energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
 
     zeros = jnp.zeros(index_m.shape, dtype)
     zeros_n = jnp.zeros(index_m.shape + (n,), dtype)
-    (tmax, smax, energy, work), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros), (u, weight, terms))
+    (tmax, smax, energy, work, elec), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros, zeros),
+                                                       (u, weight, terms))
     dt = tf / (samples - 1)
     energy = energy * dt
     work = work * dt
-    return make_summary(robot, energy, work, tmax, smax, tables.reachable)
+    return make_summary(robot, energy, work, tmax, smax, tables.reachable, elec * dt)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
@@ -219,6 +252,8 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
     Piecewise smooth in index_m (a max of smooth functions); differentiable almost everywhere.
     """
     index_m = _as_population(tables, index_m)
+    if robot.has_drives:
+        return _tf_min_drives(tables, robot, index_m, samples=samples, profile=profile)
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     dtype = index_m.dtype
@@ -250,19 +285,157 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
 
 
+# x = 1 / tf passes of the fixed-point iteration of ``_tf_min_drives`` (2 when the binding constraint's feasible
+# set is an interval, as on every route measured; each further pass steps down one gap of a non-interval set).
+_TF_MIN_PASSES = 64
+# A quadratic constraint h(x) <= 0 counts as met where h(x) <= _TF_MIN_TOL (|A| x^2 + |C| x + |D|): round-off
+# at a computed root, ~1e-16 relative, is met; the evaluators' ratio there is 1 within ~1e-12.
+_TF_MIN_TOL = 1e-12
+_X_CAP = 1e6  # 1/s: tf >= 1 microsecond (only binds when no joint moves)
+
+
+def largest_feasible(alpha, beta, gamma, x):
+    """max {y in [0, x]: alpha y^2 + beta y + gamma <= 0} (element-wise; 0 where there is none).
+
+    x itself where h(x) <= tol (see _TF_MIN_TOL), else the largest real root below x (h is continuous, so
+    going down from x the first point with h <= 0 is a root), roots by the cancellation-free formula
+    r1 = qq / alpha, r2 = gamma / qq, qq = -(beta + sign(beta) sqrt(beta^2 - 4 alpha gamma)) / 2."""
+    hx = (alpha * x + beta) * x + gamma
+    scale = (jnp.abs(alpha) * x + jnp.abs(beta)) * x + jnp.abs(gamma)
+    met = hx <= _TF_MIN_TOL * scale
+    disc = beta * beta - 4.0 * alpha * gamma
+    sq = jnp.where(disc > 0, jnp.sqrt(jnp.where(disc > 0, disc, 1.0)), 0.0)  # NaN-free gradients
+    qq = -0.5 * (beta + jnp.where(beta >= 0, sq, -sq))
+    safe = lambda d: jnp.where(d == 0, 1.0, d)
+    quad = alpha != 0
+    r1 = jnp.where(quad & (disc >= 0), qq / safe(alpha), -1.0)
+    r2 = jnp.where(disc >= 0, jnp.where(quad, gamma / safe(qq), -gamma / safe(beta)), -1.0)
+    r2 = jnp.where((~quad & (beta == 0)) | (quad & (qq == 0)), jnp.where(quad & (gamma == 0), 0.0, -1.0), r2)
+    below = lambda r: jnp.where((r >= 0) & (r <= x), r, -1.0)
+    best = jnp.maximum(below(r1), below(r2))
+    return jnp.where(met, x, jnp.maximum(best, 0.0))
+
+
+def _nearest_root(alpha, beta, gamma, x):
+    """The real root of alpha y^2 + beta y + gamma nearest to x (inf where none): the active constraint's
+    root, through which tf_min is differentiated."""
+    disc = beta * beta - 4.0 * alpha * gamma
+    sq = jnp.where(disc > 0, jnp.sqrt(jnp.where(disc > 0, disc, 1.0)), 0.0)  # NaN-free gradients
+    qq = -0.5 * (beta + jnp.where(beta >= 0, sq, -sq))
+    safe = lambda d: jnp.where(d == 0, 1.0, d)
+    quad = alpha != 0
+    r1 = jnp.where(quad & (disc >= 0), qq / safe(alpha), jnp.inf)
+    r2 = jnp.where((disc >= 0) & (qq != 0), jnp.where(quad, gamma / safe(qq), -gamma / safe(beta)), jnp.inf)
+    r2 = jnp.where(~quad & (beta == 0), jnp.inf, r2)
+    return jnp.where(jnp.abs(r1 - x) < jnp.abs(r2 - x), r1, r2)
+
+
+def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
+    """At one sample, per joint: tau_d = A x^2 + C x + G with x = 1 / tf, and the speed |qd| = V x.
+
+    A = a_d L sigma'' + b_d (L sigma')^2, C = c L sigma', G = g + f sign(q' sigma') (sign(q' s_dot) does not
+    depend on tf > 0), V = |q' L sigma'|; each [..., n]."""
+    n = tables.q.shape[1]
+    qp_, a_, b_, g_ = columns(n)
+    length = tables.length
+    sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+    f = interpolate(tables, length * sig)
+    ld = (length * dsig)[..., None]
+    big_a = f[..., a_] * (length * ddsig)[..., None] + f[..., b_] * (ld * ld)
+    big_c = f[..., drive_column(n)] * ld
+    big_g = f[..., g_] + robot.coulomb * jnp.sign(f[..., qp_] * ld)
+    return big_a, big_c, big_g, jnp.abs(f[..., qp_] * ld)
+
+
+def _tf_min_drives(tables: PathTables, robot: Robot, index_m, *, samples: int, profile: str):
+    """tf_min where the robot has drives: exact over the N samples, as 1 / x* with x* = sup F, F the set of
+    x = 1 / tf > 0 meeting every constraint.
+
+    Per sample and joint, tau_d = A x^2 + C x + G (``_drive_constraints``) and each limit is one quadratic
+    inequality in x: A x^2 + C x + (G - tau_max) <= 0, -A x^2 - C x - (G + tau_max) <= 0, V x - qd_max <= 0.
+    The set of one inequality is not always an interval (concave with two positive roots: feasible slow, not
+    at a middle speed, feasible again faster, e.g. where viscous friction cancels an inertial torque), so
+    neither is F, and F need not contain slow motions (tf -> inf) when gravity and friction alone exceed a
+    limit. x* is the fixed point of x <- min_k P_k(x), P_k(x) = max {y <= x: constraint k holds at y}
+    (``largest_feasible``, closed form), started at the speed bound (every x above it is infeasible): the
+    iterates never pass below sup F (sup F lies in every F_k), decrease through right ends of components, and
+    stop where every constraint holds, i.e. at sup F itself. tf_min = 1 / x* is therefore the smallest
+    feasible tf even where the feasible set in tf is not an interval; it is checked, constraint by
+    constraint, at the point returned (the fixed point's test). Slightly above tf_min is feasible again
+    (inside the component), so the TF_MARGIN of ``trajax.exact`` applies unchanged. +inf where no x > 0 is
+    feasible. Gradients (``polish``) flow through the active constraint's root at x*.
+    """
+    dtype = index_m.dtype
+    u, _, terms = _scan_inputs(samples, profile, dtype)
+    tau_max, qd_max = robot.tau_max, robot.qd_max
+
+    def speed_body(x, xs):
+        _, _, _, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        bound = jnp.where(v > 0, qd_max / jnp.where(v > 0, v, 1.0), _X_CAP)
+        return jnp.minimum(x, jnp.min(bound, axis=-1)), None
+
+    x0, _ = jax.lax.scan(speed_body, jnp.full(index_m.shape, _X_CAP, dtype), (u, terms))
+
+    def step_body(x, xs):
+        big_a, big_c, big_g, _ = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        xk = x[..., None]
+        up = largest_feasible(big_a, big_c, big_g - tau_max, xk)
+        down = largest_feasible(-big_a, -big_c, -(big_g + tau_max), xk)
+        return jnp.minimum(x, jnp.min(jnp.minimum(up, down), axis=-1)), None
+
+    def one_pass(x):
+        new, _ = jax.lax.scan(step_body, x, (u, terms))
+        return new
+
+    def cond(state):
+        x, prev, k = state
+        return (k < _TF_MIN_PASSES) & jnp.any(x != prev)
+
+    def loop(state):
+        x, _, k = state
+        return one_pass(x), x, k + 1
+
+    x_start = jax.lax.stop_gradient(x0)
+    x_star, _, _ = jax.lax.while_loop(cond, loop, (one_pass(x_start), x_start, jnp.asarray(1)))
+    x_star = jax.lax.stop_gradient(x_star)
+
+    # The active constraint's root at x* (differentiable in index_m): the root nearest to x* over all.
+    def root_body(carry, xs):
+        best_d, best_r = carry
+        big_a, big_c, big_g, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        xk = x_star[..., None]
+        cands = (_nearest_root(big_a, big_c, big_g - tau_max, xk), _nearest_root(big_a, big_c, big_g + tau_max, xk),
+                 jnp.where(v > 0, qd_max / jnp.where(v > 0, v, 1.0), jnp.inf))
+        for r in cands:
+            d = jnp.abs(r - xk)
+            for k in range(r.shape[-1]):
+                take = d[..., k] < best_d
+                best_d = jnp.where(take, d[..., k], best_d)
+                best_r = jnp.where(take, r[..., k], best_r)
+        return (best_d, best_r), None
+
+    init = (jnp.full(index_m.shape, jnp.inf, dtype), x_star)
+    (best_d, best_r), _ = jax.lax.scan(root_body, init, (u, terms))
+    x = jnp.where(best_d <= 1e-9 * x_star, best_r, x_star)
+    ok = tables.reachable & (x_star > 0) & jnp.isfinite(x)
+    return jnp.where(ok, 1.0 / jnp.where(ok, x, 1.0), jnp.inf)
+
+
 class PathTrajectory(NamedTuple):
     """One trajectory in full from the tables (N samples)."""
 
     t: jnp.ndarray  # [N] s
     s: jnp.ndarray  # [N] m
     qd: jnp.ndarray  # [N, 6] rad/s
-    tau: jnp.ndarray  # [N, 6] N m
+    tau: jnp.ndarray  # [N, 6] N m (tau_d with drives)
+    power: jnp.ndarray | None = None  # [N] W, bus power (trajax.drives)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
 def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                    profile: str = "octic") -> PathTrajectory:
-    """Per-sample arrays of one trajectory (scalar index_m, tf), vectorised over the samples."""
+                    profile: str = "octic", robot: Robot | None = None) -> PathTrajectory:
+    """Per-sample arrays of one trajectory (scalar index_m, tf), vectorised over the samples. ``robot``: the
+    robot the tables were built for, needed when it has drives (Coulomb term, bus power); None: no power."""
     dtype = tables.coeffs.dtype
     u = unit_samples(samples, dtype)
     prof = profile_fn(profile, u, jnp.asarray(index_m, dtype))
@@ -271,9 +444,14 @@ def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_S
     sd = (length * prof.dsigma / tf)[:, None]
     sdd = (length * prof.ddsigma / tf**2)[:, None]
     f = interpolate(tables, s)
-    qp_, a_, b_, g_ = columns(tables.q.shape[1])
+    n = tables.q.shape[1]
+    qp_, a_, b_, g_ = columns(n)
+    qd = f[:, qp_] * sd
     tau = f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, g_]
-    return PathTrajectory(u * tf, s, f[:, qp_] * sd, tau)
+    if robot is not None and robot.has_drives:
+        tau = f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, drive_column(n)] * sd + f[:, g_] + robot.coulomb * jnp.sign(qd)
+    power = None if robot is None else bus_power(robot, tau, qd)
+    return PathTrajectory(u * tf, s, qd, tau, power)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -293,7 +471,8 @@ class PathEvaluator:
         return tf_min(self.tables, self.robot, index_m, samples=self.samples, profile=self.profile)
 
     def trajectory(self, index_m, tf) -> PathTrajectory:
-        return path_trajectory(self.tables, index_m, tf, samples=self.samples, profile=self.profile)
+        return path_trajectory(self.tables, index_m, tf, samples=self.samples, profile=self.profile,
+                               robot=self.robot)
 
 
 def make_path_evaluator(robot: Robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",

@@ -25,12 +25,14 @@ import jax.numpy as jnp
 
 from trajax.evaluators.path_tables import build_tables
 from trajax.evaluators.population import make_population_evaluator
-from trajax.objectives import energy_objective, ratio_objective
+from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
 from trajax.optimisers import ga
 from trajax.optimisers.bisection import (CompiledBisection, RatioGA, bisection_loop, check_bisection_args,
                                          max_doublings)
 
-OBJECTIVES = {"energy": energy_objective, "ratio": ratio_objective}
+# "energy": eq. 5.2 (drive torques where the robot has drives); "energy_electrical": E_elec (trajax.drives)
+OBJECTIVES = {"energy": energy_objective, "energy_electrical": electrical_energy_objective,
+              "ratio": ratio_objective}
 
 
 _LAST_TABLES: list = []  # [(robot, path, tables)] of the last concrete pair (frozen pytrees: reuse is safe)
@@ -65,8 +67,9 @@ def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_c
 
 def ga_search(robot, path, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
               profile: str, evaluator: str) -> ga.GAResult:
-    """Run the binary GA (thesis 3.1.1, 5.3) minimising ``objective`` ("energy": E subject to the limits;
-    "ratio": r = max torque/speed ratio) over index_m at travel time tf (s, traced scalar).
+    """Run the binary GA (thesis 3.1.1, 5.3) minimising ``objective`` ("energy": E of eq. 5.2 subject to the
+    limits; "energy_electrical": E_elec of ``trajax.drives`` subject to the limits; "ratio": r = max
+    torque/speed ratio) over index_m at travel time tf (s, traced scalar).
 
     robot, path: the model and the joint path (``trajax.joint_path``); key: PRNG key (see ``trajax.ga.run``
     for its threading); max_generations: traced int cap (at most ``ga_cfg.max_generations``); ga_cfg,

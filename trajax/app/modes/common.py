@@ -66,13 +66,23 @@ class Point:
     max_speed_ratio: float
     max_speed_joint: int
     feasible: bool
+    energy_electrical_J: float = float("nan")  # E_elec at the drives' bus (trajax.drives)
+    energy_breakdown: dict | None = None  # J, ``energy_report`` of the full trajectory (answers only)
 
     @classmethod
     def of(cls, shape, tf: float, s: Summary, i: int | None = None) -> "Point":
         pick = (lambda a: np.asarray(a)) if i is None else (lambda a: np.asarray(a)[i])
+        elec = float("nan") if s.energy_electrical is None else float(pick(s.energy_electrical))
         return cls(None if shape is None else float(shape), float(tf), float(pick(s.energy)), float(pick(s.work)),
                    float(pick(s.max_torque_ratio)), int(pick(s.max_torque_joint)), float(pick(s.max_speed_ratio)),
-                   int(pick(s.max_speed_joint)), bool(pick(s.feasible)))
+                   int(pick(s.max_speed_joint)), bool(pick(s.feasible)), elec)
+
+    def energy(self, model: str = "thesis") -> float:
+        """The energy of ``[objective] energy``: "thesis" (eq. 5.2) or "electrical" (E_elec), J."""
+        return self.energy_electrical_J if model == "electrical" else self.energy_J
+
+    def with_breakdown(self, report: dict | None) -> "Point":
+        return dataclasses.replace(self, energy_breakdown=report)
 
     @property
     def ratio(self) -> float:
@@ -88,6 +98,8 @@ class Point:
     def to_json(self, shape_name: str | None = "index_m") -> dict:
         d = dataclasses.asdict(self)
         shape = d.pop("shape")
+        if d["energy_breakdown"] is None:
+            d.pop("energy_breakdown")
         head = {shape_name: shape} if shape_name else {}
         return {**head, **d, "ratio": self.ratio}
 
@@ -167,7 +179,7 @@ def evaluate_answer_path(cfg: RunConfig, robot, jpath, path_eval, shape: float, 
     pts = jpath.sample(jnp.asarray(s), order=2)
     qdd = np.asarray(pts.dq) * sdd[:, None] + np.asarray(pts.ddq) * (sd**2)[:, None]
     position = np.asarray(jax.vmap(jpath.tool_position)(jnp.asarray(tr.s)))
-    res = EvalResult(tr.t, tr.s, position, np.asarray(pts.q), tr.qd, qdd, tr.tau, summary)
+    res = EvalResult(tr.t, tr.s, position, np.asarray(pts.q), tr.qd, qdd, tr.tau, summary, tr.power)
     return _checked(res)
 
 
@@ -198,12 +210,30 @@ def note(message: str) -> None:
     print(message, file=sys.stderr, flush=True)
 
 
+def energy_report(robot, res: EvalResult) -> dict:
+    """The energy breakdown of one full trajectory (``trajax.drives.EnergyBreakdown``) as result.json reports
+    it: J each, keys electrical, thesis, drawn, returned, regenerated, resistor, delta_pe, delta_ke,
+    friction, copper."""
+    from trajax.drives import trajectory_breakdown
+
+    t = np.asarray(res.t)
+    dt = float(t[-1] - t[0]) / (t.size - 1)
+    b = trajectory_breakdown(robot, jnp.asarray(res.q), jnp.asarray(res.qd), jnp.asarray(res.tau), dt)
+    report = {k: float(v) for k, v in b._asdict().items()}
+    if not all(np.isfinite(v) for v in report.values()):
+        raise NonFiniteOutput("result.json: non-finite energy breakdown")
+    return report
+
+
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True) -> None:
-    """trajectory.csv, torques_speeds.png and (unless ``animation`` is False) animation.gif of one trajectory."""
+                 animation: bool = True) -> dict:
+    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of one
+    trajectory. Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+    report = energy_report(robot, res)
     write_csv(files.path("trajectory.csv"), trajectory_columns(res))
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title)
+    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
     if animation:
         note(ANIMATION_NOTE)
         n = res.q.shape[0]
@@ -214,6 +244,7 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
         plots.animate_arm(files.path("animation.gif"), pts, np.asarray(jpath.tool_position(0.0)),
                           np.asarray(jpath.tool_position(jpath.length)),
                           max_frames=ANIMATION_FRAMES, title=title, t=res.t[idx], tool_rotations=tool)
+    return report
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:

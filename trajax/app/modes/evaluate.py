@@ -50,13 +50,15 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
     if limits is not None:
         point = dataclasses.replace(point, feasible=False)
     shape_txt = f"{traj.shape_name} = {traj.shape:g}, " if traj.shape_name else ""
-    write_answer(files, cfg, robot, jpath, res, title=f"{cfg.name}: {shape_txt}tf = {traj.tf:g} s",
-                 animation=opts.animation)
+    point = point.with_breakdown(write_answer(files, cfg, robot, jpath, res,
+                                              title=f"{cfg.name}: {shape_txt}tf = {traj.tf:g} s",
+                                              animation=opts.animation))
     print(f"trajax evaluate: {cfg.name} ({robot.name}, {traj.profile} profile, {traj.samples} samples, "
           f"{evaluator} evaluator)")
     rows = [(traj.shape_name, f"{traj.shape:.6f}")] if traj.shape_name else []
     print_table(rows + [
         ("tf", f"{traj.tf:.6f} s"), ("energy", f"{point.energy_J:.6f} J"),
+        ("electrical energy", f"{point.energy_electrical_J:.6f} J"),
         ("max torque ratio", f"{point.max_torque_ratio:.6f} (joint {point.max_torque_joint})"),
         ("max speed ratio", f"{point.max_speed_ratio:.6f} (joint {point.max_speed_joint})"),
         ("feasible", str(point.feasible)), ("evaluation", f"{wall:.3f} s (incl. compile)"),

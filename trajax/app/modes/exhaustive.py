@@ -72,8 +72,9 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
         plots.plot_exhaustive(files.path("exhaustive.png"), res.index_m[ok], res.values[ok], res.best_index_m,
                               res.best_value, ylabel="energy (J)" if spec.target == "energy" else "max ratio r")
     if answer_res is not None:
-        write_answer(files, cfg, robot, jpath, answer_res,
-                     title=f"{cfg.name}: exhaustive best index_m = {res.best_index_m:.6f}", animation=opts.animation)
+        answer = answer.with_breakdown(write_answer(
+            files, cfg, robot, jpath, answer_res, title=f"{cfg.name}: exhaustive best index_m = "
+            f"{res.best_index_m:.6f}", animation=opts.animation))
     print(f"trajax exhaustive: {cfg.name} ({robot.name}), target {spec.target}, tf = {traj.tf:g} s, "
           f"{grid.size:,} trajectories of {traj.samples} samples ({evaluator} evaluator)")
     unit = f" {UNITS[spec.target]}" if UNITS[spec.target] else ""

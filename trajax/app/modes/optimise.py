@@ -177,7 +177,7 @@ def _exact(cfg, path, tf=None):
     bar = Progress(f"exact min {'energy' if cfg.kind == 'energy' else 'time'}")
     try:
         if cfg.kind == "energy":
-            return exact_min_energy(path, tf, on_progress=bar)
+            return exact_min_energy(path, tf, on_progress=bar, energy=_energy_model(cfg))
         return exact_min_time(path, on_progress=bar)
     except NoFeasibleTrajectory as exc:  # an answer, reported as such
         return str(exc)
@@ -206,15 +206,22 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
     if result.answer is not None and result.answer.shape is not None:
         answer = evaluate_answer(cfg, robot, jpath, result.answer.shape, result.answer.tf)
         what = {"polish": "polished", "least-violating": "least-violating"}.get(result.answer_source, "")
-        write_answer(files, cfg, robot, jpath, answer, title=_title(cfg, result.answer, what).replace(":  ", ": "),
-                     animation=opts.animation)
+        report = write_answer(files, cfg, robot, jpath, answer,
+                              title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation)
+        result = dataclasses.replace(result, answer=result.answer.with_breakdown(report))
     return result
+
+
+def _energy_model(cfg) -> str:
+    """What an energy run minimises: "thesis" (eq. 5.2) or "electrical" (E_elec); "thesis" for time runs."""
+    return getattr(cfg.objective, "energy", "thesis") if cfg.kind == "energy" else "thesis"
 
 
 def _polish(cfg, robot, jpath, path, ga: Point):
     """[polish] steps > 0 and a feasible GA answer: (Polished, the polished Point or None)."""
     from trajax.evaluators.path_tables import path_summary, tf_min
     from trajax.exact import TF_MARGIN
+    from trajax.objectives import energy_value
     from trajax.optimisers.polish import polish
 
     steps = cfg.polish.steps
@@ -223,8 +230,9 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     samples, profile = cfg.trajectory.samples, cfg.trajectory.profile
     if cfg.kind == "energy":
         tf = jnp.asarray(cfg.trajectory.tf)
-        objective = lambda m: path_summary(path.tables, robot, m[None], tf[None], samples=samples,
-                                           profile=profile).energy[0]
+        model = _energy_model(cfg)
+        objective = lambda m: energy_value(path_summary(path.tables, robot, m[None], tf[None], samples=samples,
+                                                        profile=profile), model)[0]
     else:
         objective = lambda m: tf_min(path.tables, robot, m, samples=samples, profile=profile)
     t0 = time.perf_counter()
@@ -232,8 +240,8 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     x = float(pol.x)
     new_tf = cfg.trajectory.tf if cfg.kind == "energy" else float(pol.value) * (1.0 + TF_MARGIN)
     point = Point.of(x, new_tf, evaluate_answer(cfg, robot, jpath, x, new_tf).summary)
-    ga_value = ga.energy_J if cfg.kind == "energy" else ga.tf
-    new_value = point.energy_J if cfg.kind == "energy" else new_tf
+    ga_value = ga.energy(_energy_model(cfg)) if cfg.kind == "energy" else ga.tf
+    new_value = point.energy(_energy_model(cfg)) if cfg.kind == "energy" else new_tf
     better = point.feasible and new_value <= ga_value
     rec = Polished(steps, x, new_tf, new_value, ga.shape, ga.tf, ga_value, bool(better), time.perf_counter() - t0)
     word = "energy" if cfg.kind == "energy" else "tf"
@@ -250,7 +258,7 @@ def _certify(cfg, path, ga: Point):
     ex = _exact(cfg, path, cfg.trajectory.tf)
     if isinstance(ex, str):
         return {"note": ex}
-    value = ga.energy_J if cfg.kind == "energy" else ga.tf
+    value = ga.energy(_energy_model(cfg)) if cfg.kind == "energy" else ga.tf
     cert = certificate(ex, ga.shape, ga.tf, value)
     print(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
           f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
@@ -271,7 +279,8 @@ def _beside(label: str, answer: Point, ga: Point, fmt, value) -> str:
 
 def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     tf = cfg.trajectory.tf
-    call, compile_s = compile_search(cfg, robot, jpath, "energy", evaluator)
+    objective = "energy_electrical" if _energy_model(cfg) == "electrical" else "energy"
+    call, compile_s = compile_search(cfg, robot, jpath, objective, evaluator)
     t0 = time.perf_counter()
     res = jax.block_until_ready(call(jax.random.PRNGKey(cfg.ga.seed), tf, cfg.ga.config.max_generations))
     search_s = time.perf_counter() - t0
@@ -298,7 +307,10 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
         ("method", "binary GA (thesis 3.1.1), one compiled while_loop, batched population"
                    + (" + gradient polish" if source == "polish" else "")),
         ("index_m", _beside(ga_label, answer, ga, lambda v: f"{v:.6f}", lambda p: p.shape)),
-        ("energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_J)),
+        ("energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_J)
+         + ("" if _energy_model(cfg) == "thesis" else "  (eq. 5.2)")),
+        ("electrical energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_electrical_J)
+         + ("  (minimised)" if _energy_model(cfg) == "electrical" else "")),
         ("max torque ratio", f"{answer.max_torque_ratio:.6f} (joint {answer.max_torque_joint})"),
         ("max speed ratio", f"{answer.max_speed_ratio:.6f} (joint {answer.max_speed_joint})"),
         ("feasible", str(answer.feasible)),
@@ -411,6 +423,7 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
         print_table([("index_m", f"{ex.index_m:.9f}"),
                      ("tf" if cfg.kind == "energy" else "tf_min", f"{ex.tf:.9f} s"),
                      ("energy", f"{point.energy_J:.9f} J"),
+                     ("electrical energy", f"{point.energy_electrical_J:.9f} J"),
                      ("max torque ratio", f"{point.max_torque_ratio:.9f} (joint {point.max_torque_joint})"),
                      ("max speed ratio", f"{point.max_speed_ratio:.9f} (joint {point.max_speed_joint})"),
                      ("feasible", str(point.feasible)), ("exact search", f"{search_s:.2f} s (incl. compile)")])
