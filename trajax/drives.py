@@ -4,6 +4,7 @@
 Per joint i (parameters in ``trajax.robot.Robot``; the defaults N = 1, J_m = b = f = R = 0 give the thesis's
 rigid-body model exactly):
   drive torque at the joint  tau_d = tau_rnea + N^2 J_m qdd + b qd + f sign(qd)    N m, sign(0) = 0
+                             (|qd| <= STANDSTILL qd_max counts as 0: ``coulomb_sign``)
   motor current              i = tau_d / (N k_t)                                 A
   power into drive i         P_i = tau_d qd + R i^2                              W
   bus power                  P = sum_i P_i                                       W (one DC bus)
@@ -24,9 +25,22 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax
 import jax.numpy as jnp
 
 from trajax.robot import Robot
+
+
+# A joint speed |qd| <= STANDSTILL qd_max counts as zero in the Coulomb term (sign(0) = 0): the round-off of a
+# speed that is zero (the octic profile's sigma'(1) evaluates to ~1e-16, not 0; a joint that does not move has
+# q' = +-0) must not switch the full friction torque, and with it a copper loss, on and off at random. Real
+# motions are far above it (the first sample after the start of a 1001-sample octic move: ~1e-9 qd_max).
+STANDSTILL = 1e-12
+
+
+def coulomb_sign(robot: Robot, qd):
+    """sign(qd) [..., n] with |qd| <= STANDSTILL qd_max counted as 0."""
+    return jnp.where(jnp.abs(qd) > STANDSTILL * robot.qd_max, jnp.sign(qd), 0.0)
 
 
 def drive_torque(robot: Robot, tau, qd, qdd):
@@ -36,7 +50,7 @@ def drive_torque(robot: Robot, tau, qd, qdd):
     if not robot.has_drives:
         return tau
     n2jm = robot.gear_ratio**2 * robot.rotor_inertia
-    return tau + n2jm * qdd + robot.viscous * qd + robot.coulomb * jnp.sign(qd)
+    return tau + n2jm * qdd + robot.viscous * qd + robot.coulomb * coulomb_sign(robot, qd)
 
 
 def motor_current(robot: Robot, tau_d):
@@ -100,7 +114,7 @@ def breakdown(robot: Robot, tau_d, qd, dt, pe_start=0.0, pe_end=0.0, ke_start=0.
     eta = robot.regen_efficiency
     rotor = 0.5 * robot.gear_ratio**2 * robot.rotor_inertia
     rotor_ke = jnp.sum(rotor * jnp.square(qd), axis=-1)
-    friction = jnp.sum(robot.viscous * jnp.square(qd) + robot.coulomb * jnp.abs(qd), axis=-1)
+    friction = jnp.sum(robot.viscous * jnp.square(qd) + robot.coulomb * coulomb_sign(robot, qd) * qd, axis=-1)
     copper = jnp.sum(copper_power(robot, tau_d), axis=-1)
     thesis = jnp.sum(jnp.abs(tau_d) * jnp.abs(qd), axis=-1)
     return EnergyBreakdown(
@@ -110,9 +124,10 @@ def breakdown(robot: Robot, tau_d, qd, dt, pe_start=0.0, pe_end=0.0, ke_start=0.
         copper=trapezoid(copper, dt))
 
 
+@jax.jit
 def trajectory_breakdown(robot: Robot, q, qd, tau_d, dt) -> EnergyBreakdown:
     """``breakdown`` of one sampled trajectory q, qd, tau_d [N, n] with the end energies from
-    ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples)."""
+    ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples). Jitted."""
     from trajax.dynamics import kinetic_energy, potential_energy
 
     return breakdown(robot, tau_d, qd, dt, potential_energy(robot, q[0]), potential_energy(robot, q[-1]),

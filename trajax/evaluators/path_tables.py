@@ -19,6 +19,16 @@ terms are precomputed. In normalised time the torque is tau(u) = A(u) / tf^2 + g
 A = a L sigma'' + b (L sigma')^2 and qd(u) = q' L sigma' / tf, which gives the minimum feasible travel time in
 closed form (``tf_min``).
 
+Drives (``trajax.drives``; a static switch on ``robot.has_drives``, so a robot without drives runs the
+thesis's arithmetic bit for bit). With qd = q' s_dot and qdd = q' s_ddot + q'' s_dot^2 the drive torque is
+  tau_d = (a + N^2 J_m q') s_ddot + (b + N^2 J_m q'') s_dot^2 + b_visc q' s_dot + g + f sign(q' s_dot):
+the tables hold a_d = a + N^2 J_m q' and b_d = b + N^2 J_m q'' in the a and b columns and one more column per
+joint, c = b_visc q' (``drive_column``); the Coulomb term needs no table. s_dot >= 0 over the whole index_m range
+[35/24, 35/16]: sigma'(u) = u^2 (1 - u)^2 (210 - 96 m - (840 - 448 m) u (1 - u)), and the last factor, linear in
+u (1 - u) in [0, 1/4], is 210 - 96 m >= 0 at the ends (equality at m = 35/16: the range ends exactly where
+s_dot would turn negative near u = 0 and 1) and 16 m > 0 in the middle (tests/test_drives.py). So sign(q' s_dot)
+= sign(q'), independent of tf; the evaluators compute it from qd itself either way.
+
 Units: metres, radians, seconds, N m, J. Joint indices in ``Summary`` are 1-based as in ``trajax.evaluators.direct``.
 """
 
@@ -31,7 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from trajax.drives import bus_power
+from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
 from trajax.profiles import octic
@@ -211,7 +221,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
         qd = f[..., qp_] * sd
         if drives:
             tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., c_] * sd + f[..., g_]
-                   + robot.coulomb * jnp.sign(qd))
+                   + robot.coulomb * coulomb_sign(robot, qd))
         else:
             tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
@@ -334,7 +344,9 @@ def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
     """At one sample, per joint: tau_d = A x^2 + C x + G with x = 1 / tf, and the speed |qd| = V x.
 
     A = a_d L sigma'' + b_d (L sigma')^2, C = c L sigma', G = g + f sign(q' sigma') (sign(q' s_dot) does not
-    depend on tf > 0), V = |q' L sigma'|; each [..., n]."""
+    depend on tf > 0; the standstill threshold of ``trajax.drives.coulomb_sign`` is applied to the speed at
+    tf = 1 s, which differs from the evaluators' only for speeds within a factor tf of 1e-12 qd_max: none
+    but round-off), V = |q' L sigma'|; each [..., n]."""
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     length = tables.length
@@ -343,7 +355,7 @@ def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
     ld = (length * dsig)[..., None]
     big_a = f[..., a_] * (length * ddsig)[..., None] + f[..., b_] * (ld * ld)
     big_c = f[..., drive_column(n)] * ld
-    big_g = f[..., g_] + robot.coulomb * jnp.sign(f[..., qp_] * ld)
+    big_g = f[..., g_] + robot.coulomb * coulomb_sign(robot, f[..., qp_] * ld)  # the speed at tf = 1 s
     return big_a, big_c, big_g, jnp.abs(f[..., qp_] * ld)
 
 
@@ -449,7 +461,8 @@ def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_S
     qd = f[:, qp_] * sd
     tau = f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, g_]
     if robot is not None and robot.has_drives:
-        tau = f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, drive_column(n)] * sd + f[:, g_] + robot.coulomb * jnp.sign(qd)
+        tau = (f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, drive_column(n)] * sd + f[:, g_]
+               + robot.coulomb * coulomb_sign(robot, qd))
     power = None if robot is None else bus_power(robot, tau, qd)
     return PathTrajectory(u * tf, s, qd, tau, power)
 
