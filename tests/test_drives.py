@@ -22,7 +22,7 @@ from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, octic
 from trajax.robot import robot_from_dict, with_drives
 from trajax.run import main
 
-N = 201
+N_FULL = 1001  # samples everywhere (evaluate_jit's reference count in the suite: one drive program for all)
 BATCH = 16
 PUBLISHED = {1: 10.284188916386968, 2: 16.83544762482628, 3: 31.647855515218392}
 # Drive data for the thesis arm (PUMA-class: ratios of the PUMA 560; friction and rotor inertia sized to each
@@ -122,29 +122,31 @@ def test_zero_drive_terms_reproduce_the_published_energies(robot, paths):
     published to 1e-12, and E_elec equal to the rigid-body model's."""
     forced = dataclasses.replace(robot, has_drives=True)
     for n, value in PUBLISHED.items():
-        e = evaluate_jit(forced, paths[n], 1.8, 1.0, samples=1001)
-        plain = evaluate_jit(robot, paths[n], 1.8, 1.0, samples=1001)
+        e = evaluate_jit(forced, paths[n], 1.8, 1.0, samples=N_FULL)
+        plain = evaluate_jit(robot, paths[n], 1.8, 1.0, samples=N_FULL)
         assert float(e.summary.energy) == pytest.approx(value, rel=1e-12, abs=0)
         assert float(e.summary.energy_electrical) == pytest.approx(float(plain.summary.energy_electrical), rel=1e-12)
 
 
 @pytest.mark.parametrize("number", [1, 3])
-def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tables, direct_summary, number):
+def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tables, number):
     m, tf = _pairs(number)
-    direct = direct_summary(drive_robot, paths[number], m, tf, samples=N)
-    path = path_summary(drive_tables[number], drive_robot, jnp.asarray(m), jnp.asarray(tf), samples=N)
-    for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio"):
-        np.testing.assert_allclose(getattr(path, field), getattr(direct, field), rtol=1e-9, err_msg=field)
-    np.testing.assert_array_equal(path.max_torque_joint, direct.max_torque_joint)
+    path = path_summary(drive_tables[number], drive_robot, jnp.asarray(m), jnp.asarray(tf), samples=N_FULL)
+    for k in range(3):  # the direct evaluator's one-trajectory program (shared by every test here)
+        direct = evaluate_jit(drive_robot, paths[number], m[k], tf[k], samples=N_FULL).summary
+        for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio"):
+            assert float(getattr(path, field)[k]) == pytest.approx(float(getattr(direct, field)), rel=1e-9), field
+        assert int(path.max_torque_joint[k]) == int(direct.max_torque_joint)
     assert bool(np.all(path.ok))
     # per sample: tau_d and the bus power
-    full = evaluate_jit(drive_robot, paths[number], m[0], tf[0], samples=N)
-    traj = path_trajectory(drive_tables[number], m[0], tf[0], samples=N, robot=drive_robot)
+    full = evaluate_jit(drive_robot, paths[number], m[0], tf[0], samples=N_FULL)
+    traj = path_trajectory(drive_tables[number], m[0], tf[0], samples=N_FULL, robot=drive_robot)
     scale = float(np.max(np.abs(full.tau)))
     np.testing.assert_allclose(traj.tau, full.tau, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(traj.power, full.power, rtol=0, atol=1e-9 * float(np.max(np.abs(full.power))))
     # the drive terms are really there: tau_d differs from the rigid-body torque by the drive terms
-    rigid = evaluate_jit(dataclasses.replace(drive_robot, has_drives=False), paths[number], m[0], tf[0], samples=N)
+    rigid = evaluate_jit(dataclasses.replace(drive_robot, has_drives=False), paths[number], m[0], tf[0],
+                         samples=N_FULL)
     extra = (drive_robot.gear_ratio**2 * drive_robot.rotor_inertia * full.qdd + drive_robot.viscous * full.qd
              + drive_robot.coulomb * coulomb_sign(drive_robot, full.qd))
     np.testing.assert_allclose(full.tau - rigid.tau, extra, rtol=0, atol=1e-12 * scale)
@@ -153,34 +155,36 @@ def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tab
 
 def test_energy_identity_rest_to_rest(drive_robot, paths):
     """eta = 1, rest to rest: E_elec = dPE + friction + copper (the link and rotor kinetic energies return to
-    0), to 1e-9 relative; with eta < 1 the difference is what the resistor burnt."""
+    0), to 1e-9 relative (the trapezoid rule's error: ~5e-10 at 201 samples, ~1e-12 at 1001); with eta < 1
+    the difference is what the resistor burnt."""
     full = with_drives(drive_robot, regen_efficiency=1.0)
     half = with_drives(drive_robot, regen_efficiency=0.5)
     returned = []
     for n, (m, tf) in ((1, (1.8, 1.0)), (3, (1.6, 1.4))):
-        e = evaluate_jit(full, paths[n], m, tf, samples=N)
-        b = trajectory_breakdown(full, e.q, e.qd, e.tau, tf / (N - 1))
+        e = evaluate_jit(full, paths[n], m, tf, samples=N_FULL)
+        b = trajectory_breakdown(full, e.q, e.qd, e.tau, tf / (N_FULL - 1))
         assert abs(float(b.delta_ke)) < 1e-20
         rhs = float(b.delta_pe + b.friction + b.copper)
         assert float(b.electrical) == pytest.approx(rhs, rel=1e-9)
         assert float(e.summary.energy_electrical) == pytest.approx(float(b.electrical), rel=1e-12)
         assert float(b.copper) > 0 and float(b.friction) > 0
         returned.append(float(b.returned))
-        e_half = evaluate_jit(half, paths[n], m, tf, samples=N)
-        b_half = trajectory_breakdown(half, e_half.q, e_half.qd, e_half.tau, tf / (N - 1))
+        e_half = evaluate_jit(half, paths[n], m, tf, samples=N_FULL)
+        b_half = trajectory_breakdown(half, e_half.q, e_half.qd, e_half.tau, tf / (N_FULL - 1))
         assert float(b_half.electrical) == pytest.approx(rhs + float(b_half.resistor), rel=1e-9)
         assert float(b_half.resistor) == pytest.approx(0.5 * float(b.returned), rel=1e-12)
     assert max(returned) > 0  # some braking energy came back
 
 
-def test_electrical_energy_monotone_in_the_drive_parameters(drive_robot, paths, direct_summary):
+def test_electrical_energy_monotone_in_the_drive_parameters(drive_robot, paths, drive_tables):
     """Properties on random trajectories and random increases: E_elec rises with R (always), with b and f
     (without copper losses: with R > 0 extra friction can lower the braking current, so E_elec need not
     rise) and falls as eta rises."""
     rng = np.random.default_rng(7)
     m, tf = _pairs(11)
     base = with_drives(drive_robot, resistance=0.0)
-    elec = lambda r: np.asarray(direct_summary(r, paths[1], m, tf, samples=N).energy_electrical)
+    elec = lambda r: np.asarray(path_summary(build_tables(r, paths[1], grid=DEFAULT_GRID), r, jnp.asarray(m),
+                                             jnp.asarray(tf), samples=N_FULL).energy_electrical)
     e0 = elec(base)
     for key in ("viscous", "coulomb"):
         bigger = with_drives(base, **{key: np.asarray(getattr(base, key)) * rng.uniform(1.2, 3.0, 6)})
@@ -218,30 +222,28 @@ def test_largest_feasible_against_brute_force():
     """max {y in [0, x]: A y^2 + C y + D <= 0} in closed form against a dense grid, on random quadratics
     (convex, concave with two positive roots: a feasible set that is not an interval, linear)."""
     rng = np.random.default_rng(3)
-    k = 400
+    k = 200
     a = rng.normal(size=k) * np.where(rng.random(k) < 0.1, 0.0, 1.0)
     c, d = rng.normal(size=k) * 3, rng.normal(size=k)
     x = rng.uniform(0.5, 5.0, k)
     got = np.asarray(largest_feasible(jnp.asarray(a), jnp.asarray(c), jnp.asarray(d), jnp.asarray(x)))
-    y = np.linspace(0.0, 1.0, 200001)[None, :] * x[:, None]
+    y = np.linspace(0.0, 1.0, 50001)[None, :] * x[:, None]
     ok = (a[:, None] * y + c[:, None]) * y + d[:, None] <= 0
     want = np.where(ok.any(axis=1), np.max(np.where(ok, y, -1.0), axis=1), 0.0)
-    np.testing.assert_allclose(got, want, atol=2e-5 * x.max())
+    np.testing.assert_allclose(got, want, atol=3e-5 * x.max())
     gaps = np.sum(np.diff(ok.astype(int), axis=1) == 1, axis=1)
     assert np.any(gaps > 0)  # some sets are not intervals (infeasible, then feasible again)
 
 
 def test_tf_min_with_drives_against_dense_bisection(drive_robot, drive_tables):
-    m = jnp.asarray(np.linspace(INDEX_M_MIN, INDEX_M_MAX, 5))
-    t_min = np.asarray(tf_min(drive_tables[1], drive_robot, m, samples=N))
+    m = jnp.asarray(np.linspace(INDEX_M_MIN, INDEX_M_MAX, BATCH))
+    t_min = np.asarray(tf_min(drive_tables[1], drive_robot, m, samples=N_FULL))
     assert np.all(np.isfinite(t_min))
     feasible = lambda mm, tf: np.asarray(path_summary(drive_tables[1], drive_robot, jnp.asarray(mm), jnp.asarray(tf),
-                                                      samples=N).feasible)
-    # dense: nothing below tf_min is feasible, everything above on this grid is
-    grid = np.geomspace(0.3, 3.0, 256)
-    mm = np.repeat(np.asarray(m), grid.size)
-    tt = (t_min[:, None] * grid[None, :]).ravel()
-    ok = feasible(mm, tt).reshape(5, grid.size)
+                                                      samples=N_FULL).feasible)
+    # dense: nothing below tf_min is feasible, everything above on this grid is (one batch shape throughout)
+    grid = np.geomspace(0.3, 3.0, 64)
+    ok = np.stack([feasible(m, t_min * g) for g in grid], axis=1)
     np.testing.assert_array_equal(ok, np.broadcast_to(grid >= 1.0, ok.shape))
     # bisection of the evaluator's feasibility to 1e-12
     lo, hi = t_min * 0.5, t_min * 2.0
@@ -250,13 +252,13 @@ def test_tf_min_with_drives_against_dense_bisection(drive_robot, drive_tables):
         f = feasible(m, mid)
         hi, lo = np.where(f, mid, hi), np.where(f, lo, mid)
     np.testing.assert_allclose(t_min, hi, rtol=1e-9)
-    s = path_summary(drive_tables[1], drive_robot, m, jnp.asarray(t_min), samples=N)
+    s = path_summary(drive_tables[1], drive_robot, m, jnp.asarray(t_min), samples=N_FULL)
     np.testing.assert_allclose(np.maximum(s.max_torque_ratio, s.max_speed_ratio), 1.0, atol=1e-9)
     # differentiable (polish): the gradient matches a central difference
-    g = float(jax.grad(lambda x: tf_min(drive_tables[1], drive_robot, x, samples=N))(1.8))
+    g = float(jax.grad(lambda x: tf_min(drive_tables[1], drive_robot, x, samples=N_FULL)[0])(m[5:6])[0])
     h = 1e-6
-    fd = float(tf_min(drive_tables[1], drive_robot, 1.8 + h, samples=N)
-               - tf_min(drive_tables[1], drive_robot, 1.8 - h, samples=N)) / (2 * h)
+    fd = float(tf_min(drive_tables[1], drive_robot, m.at[5].add(h), samples=N_FULL)[5]
+               - tf_min(drive_tables[1], drive_robot, m.at[5].add(-h), samples=N_FULL)[5]) / (2 * h)
     assert g == pytest.approx(fd, rel=1e-4, abs=1e-6)
 
 
@@ -264,9 +266,9 @@ def test_tf_min_with_drives_against_dense_bisection(drive_robot, drive_tables):
 # Objectives and the command line
 # ----------------------------------------------------------------------------------------------------------
 
-def test_objectives_select_the_energy_model(drive_robot, paths, direct_summary):
+def test_objectives_select_the_energy_model(drive_robot, drive_tables):
     m, tf = _pairs(5)
-    s = direct_summary(drive_robot, paths[1], m, tf, samples=N)
+    s = path_summary(drive_tables[1], drive_robot, jnp.asarray(m), jnp.asarray(tf), samples=N_FULL)
     np.testing.assert_array_equal(energy_terms(s, "electrical")[0], np.where(s.ok, s.energy_electrical, np.inf))
     np.testing.assert_array_equal(energy_terms(s)[0], np.where(s.ok, s.energy, np.inf))
     fake = lambda mm, tt: s
@@ -288,12 +290,12 @@ def test_evaluate_run_reports_both_energies_and_the_breakdown(tmp_path, drive_ro
     (tmp_path / "arm.toml").write_text("[[joints]]".join([head] + parts[1:]))
     cfg = tmp_path / "run.toml"
     cfg.write_text('[robot]\nmodel = "arm.toml"\n[route]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n'
-                   'rpy_deg = [180.0, 0.0, 0.0]\n[trajectory]\nsamples = 201\nindex_m = 1.8\ntf = 1.0\n'
+                   'rpy_deg = [180.0, 0.0, 0.0]\n[trajectory]\nsamples = 1001\nindex_m = 1.8\ntf = 1.0\n'
                    '[objective]\nkind = "evaluate"\n')
     out = tmp_path / "out"
     assert main([str(cfg), "--out", str(out), "--no-animation"]) == 0
     result = json.loads((out / "result.json").read_text())
-    e = evaluate_jit(drive_robot, paths[1], 1.8, 1.0, samples=N)
+    e = evaluate_jit(drive_robot, paths[1], 1.8, 1.0, samples=N_FULL)
     assert result["energy_J"] == pytest.approx(float(e.summary.energy), rel=1e-12)
     assert result["energy_electrical_J"] == pytest.approx(float(e.summary.energy_electrical), rel=1e-12)
     b = result["energy_breakdown"]

@@ -13,6 +13,7 @@ Where the robot has drives (``trajax.drives``) the torques are the drive torques
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
@@ -68,7 +69,31 @@ def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, 
     return evaluate(robot, path, shape, tf, samples=samples, profile=profile).summary
 
 
-evaluate_jit = jax.jit(evaluate, static_argnames=("samples", "profile"))
+_evaluate_jit = jax.jit(evaluate, static_argnames=("samples", "profile"))
+
+
+@functools.partial(jax.jit, static_argnames=("samples",))
+def _with_drives(robot: Robot, rigid: EvalResult, tf, *, samples: int) -> EvalResult:
+    """The drive terms on a rigid-body trajectory: tau_d, eq. 5.2, the work, E_elec and the limits."""
+    tau = drive_torque(robot, rigid.tau, rigid.qd, rigid.qdd)
+    dt = tf / (samples - 1)
+    energy = _trapezoid(jnp.sum(jnp.abs(tau) * jnp.abs(rigid.qd), axis=1), dt)
+    work = _trapezoid(jnp.sum(tau * rigid.qd, axis=1), dt)
+    power = bus_power(robot, tau, rigid.qd)
+    summary = make_summary(robot, energy, work, jnp.max(jnp.abs(tau), axis=0), jnp.max(jnp.abs(rigid.qd), axis=0),
+                           rigid.summary.ok, electrical_energy(robot, power, dt))
+    return rigid._replace(tau=tau, summary=summary, power=power)
+
+
+def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
+                 profile: str = "octic") -> EvalResult:
+    """``evaluate``, compiled. A robot with drives runs the rigid-body program (its drive switch cleared: one
+    compile shared with the rigid body) and then the drive terms in a second, small one."""
+    if not robot.has_drives:
+        return _evaluate_jit(robot, path, shape, tf, samples=samples, profile=profile)
+    rigid = _evaluate_jit(dataclasses.replace(robot, has_drives=False), path, shape, tf, samples=samples,
+                          profile=profile)
+    return _with_drives(robot, rigid, jnp.asarray(tf, rigid.t.dtype), samples=samples)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))

@@ -116,18 +116,33 @@ def hermite_coefficients(nodes, h):
 
 
 @functools.partial(jax.jit, static_argnames=("grid",))
-def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
-    """The tables of a joint path on ``grid`` nodes uniform in s: one batched call of the path (to third
-    order) and of the RNEA. The path is sampled at the node parameters, so the joint path is the one the
-    direct evaluator samples at its own points."""
+def _rigid_nodes(robot: Robot, path, *, grid: int):
+    """s [G], the joint path's points to third order and the rigid-body rows [G, 8 n] (the expensive part:
+    compiled once per path type and rigid-body robot structure, with or without drives)."""
     length = path.length
     s = jnp.linspace(0.0, 1.0, grid, dtype=jnp.result_type(length)) * length
     pts = path.sample(s, order=3)
     nodes = jax.vmap(lambda q, q1, q2, q3: _node_row(robot, q, q1, q2, q3))(pts.q, pts.dq, pts.ddq, pts.dddq)
+    return s, pts, nodes
+
+
+@jax.jit
+def _finish_tables(robot: Robot, s, pts, nodes, length) -> PathTables:
     if robot.has_drives:
         nodes = _drive_nodes(robot, nodes, pts.dddq)
-    coeffs = hermite_coefficients(nodes, length / (grid - 1))
+    coeffs = hermite_coefficients(nodes, length / (s.shape[0] - 1))
     return PathTables(s, pts.q, nodes, coeffs, length, pts.valid)
+
+
+def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
+    """The tables of a joint path on ``grid`` nodes uniform in s: one batched call of the path (to third
+    order) and of the RNEA. The path is sampled at the node parameters, so the joint path is the one the
+    direct evaluator samples at its own points. Two compiled calls: the rigid-body rows (the robot's drive
+    switch cleared, so a robot with drives shares that program with its rigid body) and the drive columns
+    and Hermite coefficients."""
+    rigid = dataclasses.replace(robot, has_drives=False) if robot.has_drives else robot
+    s, pts, nodes = _rigid_nodes(rigid, path, grid=grid)
+    return _finish_tables(robot, s, pts, nodes, path.length)
 
 
 def interpolate(tables: PathTables, s):
