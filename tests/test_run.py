@@ -38,7 +38,7 @@ def test_default_run_in_a_subprocess(tmp_path):
     assert result["energy_J"] == pytest.approx(10.284189, abs=5e-7)
     assert "10.284189 J" in proc.stdout
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    assert data.shape == (1001, 29)
+    assert data.shape == (1001, 30)  # t, s, x, y, z, q, qd, qdd, tau (6 each), bus power P
     for name, magic in (("torques_speeds.png", b"\x89PNG"), ("animation.gif", b"GIF8")):
         assert (out / name).read_bytes()[:4] == magic
 
@@ -125,7 +125,7 @@ def test_no_animation_is_honoured_in_evaluate_mode(tmp_path):
     out = tmp_path / "o"
     assert main([str(cfg), "--out", str(out), "--no-animation"]) == 0
     assert not (out / "animation.gif").exists()
-    assert sorted(p.name for p in out.iterdir()) == ["result.json", "torques_speeds.png", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == ["power.png", "result.json", "torques_speeds.png", "trajectory.csv"]
 
 
 def test_evaluate_honours_the_path_evaluator(tmp_path):
