@@ -308,3 +308,19 @@ def test_evaluate_run_reports_both_energies_and_the_breakdown(tmp_path, drive_ro
     assert header[-1] == "P"
     np.testing.assert_allclose(data[:, header.index("tau1")], e.tau[:, 0], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(data[:, -1], e.power, rtol=1e-12, atol=1e-9)
+
+
+def test_power_plot_shades_regeneration_and_stacks_the_breakdown():
+    from trajax.app.plots import build_power
+
+    t = np.linspace(0.0, 1.0, 101)
+    p = 50.0 * np.sin(2 * np.pi * t)  # drawn, then fed back
+    b = dict(electrical=20.0, thesis=30.0, delta_pe=-3.0, friction=12.0, copper=6.0, regenerated=8.0, resistor=5.0)
+    fig = build_power(t, p, b, title="x")
+    ax, bar = fig.axes[:2]
+    gids = {c.get_gid() for c in ax.collections}
+    assert {"drawn", "regeneration"} <= gids
+    heights = {r.get_gid(): r.get_height() for r in bar.patches}
+    assert heights == {"delta_pe": -3.0, "friction": 12.0, "copper": 6.0, "regenerated": 8.0, "resistor": 5.0}
+    with pytest.raises(ValueError):
+        build_power(t, p[:-1], b)
