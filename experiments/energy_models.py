@@ -11,8 +11,9 @@ Cases:
 Each case with a drive that burns braking energy (eta = 0, the PUMA's) and a regenerative one (eta = 0.8).
 
 For each: the exact energy-optimal index_m under each objective (``trajax.exact.exact_min_energy`` on the
-2^bits genome grid, refined), what each optimum costs under the other objective, and where the electrical
-energy goes at the electrical optimum (friction, copper loss, regeneration; shares of the energy drawn).
+2^bits genome grid, refined), what each optimum costs under the other objective, what the thesis's own choice
+(eq. 5.2 on the rigid-body model, no drives) costs at the bus, and where the electrical energy goes at the
+electrical optimum (friction, copper loss, regeneration; shares of the energy drawn).
 Writes ``<out>/energy_models.md`` and ``<out>/energy_models.json`` and prints the table.
 
     python experiments/energy_models.py [--out experiments/out/energy_models] [--bits 16] [--samples 1001]
@@ -86,25 +87,39 @@ def run_case(name, robot, jpath, tf, samples, bits):
         b, s = _breakdown(robot, jpath, ex.index_m, tf, samples)
         rows[energy] = {"index_m": ex.index_m, "thesis_J": b["thesis"], "electrical_J": b["electrical"],
                         "feasible": bool(s.feasible), "breakdown": b}
+    # the thesis's own choice: eq. 5.2 on the rigid-body model (no drives), then paid at the bus with drives
+    rigid = with_drives(robot, rotor_inertia=0.0, viscous=0.0, coulomb=0.0, resistance=0.0)
+    ex = _optimum(make_path_evaluator(rigid, jpath, samples=samples), tf, "thesis", bits)
+    if ex is not None:
+        b, s = _breakdown(robot, jpath, ex.index_m, tf, samples)
+        rows["rigid"] = {"index_m": ex.index_m, "rigid_thesis_J": ex.value, "electrical_J": b["electrical"],
+                         "feasible_with_drives": bool(s.feasible)}
+    else:
+        rows["rigid"] = None
     return {"case": name, "robot": robot.name, "tf": tf, "eta": float(robot.regen_efficiency), "optima": rows}
 
 
 def _fmt_case(c):
     th, el = c["optima"]["thesis"], c["optima"]["electrical"]
     if th is None or el is None:
-        return f"| {c['case']} | {c['eta']:.1f} | {c['tf']:.3f} | no feasible index_m | | | | | | | |"
+        return f"| {c['case']} | {c['eta']:.1f} | {c['tf']:.3f} | no feasible index_m | | | | | | | | |"
     cross_el = th["electrical_J"] / el["electrical_J"] - 1.0  # the thesis optimum, paid electrically
     cross_th = el["thesis_J"] / th["thesis_J"] - 1.0  # the electrical optimum, under eq. 5.2
     b = el["breakdown"]
     drawn = b["drawn"]
+    rg = c["optima"].get("rigid")
+    rigid = "—" if rg is None else (f"{rg['index_m']:.4f}: {100 * (rg['electrical_J'] / el['electrical_J'] - 1):+.2f} %"
+                                    + ("" if rg["feasible_with_drives"] else " (infeasible)"))
     return (f"| {c['case']} | {c['eta']:.1f} | {c['tf']:.3f} | {th['index_m']:.4f} | {th['thesis_J']:.3f} | "
             f"{el['index_m']:.4f} | {el['electrical_J']:.3f} | {100 * cross_el:+.2f} % | {100 * cross_th:+.2f} % | "
+            f"{rigid} | "
             f"{100 * b['friction'] / drawn:.0f} / {100 * b['copper'] / drawn:.0f} / {100 * b['regenerated'] / drawn:.0f} % |")
 
 
 HEADER = ("| case | η | tf (s) | index_m, eq. 5.2 optimum | eq. 5.2 (J) | index_m, electrical optimum | "
           "E_elec (J) | E_elec at the eq. 5.2 optimum | eq. 5.2 at the electrical optimum | "
-          "friction / copper / regenerated (of drawn) |\n|---|---|---|---|---|---|---|---|---|---|")
+          "rigid-body eq. 5.2 optimum: its E_elec | "
+          "friction / copper / regenerated (of drawn) |\n|---|---|---|---|---|---|---|---|---|---|---|")
 
 
 def main(argv=None) -> int:
