@@ -16,7 +16,7 @@ For each: the exact energy-optimal index_m under each objective (``trajax.exact.
 electrical optimum (friction, copper loss, regeneration; shares of the energy drawn).
 Writes ``<out>/energy_models.md`` and ``<out>/energy_models.json`` and prints the table.
 
-    python experiments/energy_models.py [--out experiments/out/energy_models] [--bits 16] [--samples 1001]
+    python experiments/energy_models.py [--out experiments/out/energy_models] [--bits 14] [--samples 1001]
 """
 
 from __future__ import annotations
@@ -125,7 +125,7 @@ HEADER = ("| case | η | tf (s) | index_m, eq. 5.2 optimum | eq. 5.2 (J) | index
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="experiments/out/energy_models")
-    ap.add_argument("--bits", type=int, default=16, help="genome grid 2^bits (the GA's is 2^20)")
+    ap.add_argument("--bits", type=int, default=14, help="genome grid 2^bits (the GA's is 2^20)")
     ap.add_argument("--samples", type=int, default=1001)
     args = ap.parse_args(argv)
     out = Path(args.out)
