@@ -4,6 +4,8 @@
 The joint path (``trajax.joint_path``) is sampled at the trajectory's own N path parameters s_i = L sigma(u_i),
 and the joint rates are exact along it:
   qd = q'(s) s_dot,  qdd = q'(s) s_ddot + q''(s) s_dot^2.
+Where the robot has drives (``trajax.drives``) the torques are the drive torques tau_d = tau_rnea + N^2 J_m qdd
++ b qd + f sign(qd): the limits, eq. 5.2 and the work use them; the bus power gives E_elec.
 
 ``evaluate`` returns one trajectory in full; ``summarize`` only the scalars, and ``batch_summary`` is
 ``jit(vmap(summarize))`` over a population of (shape, tf) pairs.
@@ -11,12 +13,14 @@ and the joint rates are exact along it:
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
 from trajax.robot import Robot
@@ -31,8 +35,9 @@ class EvalResult(NamedTuple):
     q: jnp.ndarray  # [N, n] rad
     qd: jnp.ndarray  # [N, n] rad/s
     qdd: jnp.ndarray  # [N, n] rad/s^2
-    tau: jnp.ndarray  # [N, n] N m
+    tau: jnp.ndarray  # [N, n] N m, the drive torque tau_d (the rigid-body torque when the robot has no drives)
     summary: Summary
+    power: jnp.ndarray | None = None  # [N] W, bus power P = sum_i (tau_d qd + R i^2) (trajax.drives)
 
 
 def _trapezoid(y, dt):
@@ -48,13 +53,15 @@ def evaluate(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
     qd = pts.dq * sd[:, None]
     qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
     tau = jax.vmap(lambda a, b, c: rnea(robot, a, b, c))(pts.q, qd, qdd)
+    tau = drive_torque(robot, tau, qd, qdd)
     position = jax.vmap(path.tool_position)(s)
     dt = tf / (samples - 1)
     energy = _trapezoid(jnp.sum(jnp.abs(tau) * jnp.abs(qd), axis=1), dt)
     work = _trapezoid(jnp.sum(tau * qd, axis=1), dt)
+    power = bus_power(robot, tau, qd)
     summary = make_summary(robot, energy, work, jnp.max(jnp.abs(tau), axis=0), jnp.max(jnp.abs(qd), axis=0),
-                           pts.valid)
-    return EvalResult(t, s, position, pts.q, qd, qdd, tau, summary)
+                           pts.valid, electrical_energy(robot, power, dt))
+    return EvalResult(t, s, position, pts.q, qd, qdd, tau, summary, power)
 
 
 def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> Summary:
@@ -62,7 +69,31 @@ def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, 
     return evaluate(robot, path, shape, tf, samples=samples, profile=profile).summary
 
 
-evaluate_jit = jax.jit(evaluate, static_argnames=("samples", "profile"))
+_evaluate_jit = jax.jit(evaluate, static_argnames=("samples", "profile"))
+
+
+@functools.partial(jax.jit, static_argnames=("samples",))
+def _with_drives(robot: Robot, rigid: EvalResult, tf, *, samples: int) -> EvalResult:
+    """The drive terms on a rigid-body trajectory: tau_d, eq. 5.2, the work, E_elec and the limits."""
+    tau = drive_torque(robot, rigid.tau, rigid.qd, rigid.qdd)
+    dt = tf / (samples - 1)
+    energy = _trapezoid(jnp.sum(jnp.abs(tau) * jnp.abs(rigid.qd), axis=1), dt)
+    work = _trapezoid(jnp.sum(tau * rigid.qd, axis=1), dt)
+    power = bus_power(robot, tau, rigid.qd)
+    summary = make_summary(robot, energy, work, jnp.max(jnp.abs(tau), axis=0), jnp.max(jnp.abs(rigid.qd), axis=0),
+                           rigid.summary.ok, electrical_energy(robot, power, dt))
+    return rigid._replace(tau=tau, summary=summary, power=power)
+
+
+def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
+                 profile: str = "octic") -> EvalResult:
+    """``evaluate``, compiled. A robot with drives runs the rigid-body program (its drive switch cleared: one
+    compile shared with the rigid body) and then the drive terms in a second, small one."""
+    if not robot.has_drives:
+        return _evaluate_jit(robot, path, shape, tf, samples=samples, profile=profile)
+    rigid = _evaluate_jit(dataclasses.replace(robot, has_drives=False), path, shape, tf, samples=samples,
+                          profile=profile)
+    return _with_drives(robot, rigid, jnp.asarray(tf, rigid.t.dtype), samples=samples)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
