@@ -1,7 +1,9 @@
 """The command line on robots a user brings: the UR5 from a URDF file (numerical IK on a Cartesian line with an
 orientation change, and a joint-space move) and the 7-joint Panda (a joint-space move).
 
-Every kind runs at 51 samples on the UR5's joint move (the properties do not depend on the count). What ``trajectory.csv`` holds is
+The experiments' UR5 configs (experiments/ur5_{line,joint}_{energy,time}.toml) run here, as written at the
+sizes of tests/test_experiments.py (51 samples, small GAs), and their answers' files are checked; every other
+kind runs on the UR5's joint move at 51 samples (the properties do not depend on the count). What ``trajectory.csv`` holds is
 checked against oracles: the tool pose of each row against the route (fk of the IK's q), the torques against
 ``rnea`` of the row's q, qd, qdd, and the work of the torques against the change in potential energy (rest to
 rest). Bad input (a missing tip link, a mimic joint, a zero effort limit, an unreachable seed, a route through
@@ -19,6 +21,8 @@ from trajax.dynamics import potential_energy, rnea
 from trajax.robot import builtin_robot, load_robot
 from trajax.route import make_route, orientation, point
 from trajax.run import main
+
+from tests.test_experiments import EXPERIMENTS, small
 
 UR5 = Path(__file__).resolve().parent / "data" / "ur5.urdf"
 LINE = f"""
@@ -55,9 +59,7 @@ index_m = 1.8
 [objective]
 kind = "evaluate"
 """
-SMALL = {  # every kind at 51 samples, small GAs; the searches search a 2^12 genome grid
-    "time": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "time"\ngenerations = 3\nmax_steps = 3\n'
-            'certify = true\n[ga]\npopulation = 20\nbits = 12\n[polish]\nsteps = 5\n',
+SMALL = {  # at 51 samples; the exact methods search a 2^12 genome grid
     "energy-exact": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "energy"\nmethod = "exact"\n'
                     '[ga]\nbits = 12\n',
     "time-exact": '[trajectory]\nsamples = 51\ntf = 1.0\n[objective]\nkind = "time"\nmethod = "exact"\n'
@@ -78,7 +80,8 @@ def run(tmp: Path, text: str, name: str = "c") -> tuple[Path, dict]:
 
 def read_csv(out: Path, n: int) -> dict[str, np.ndarray]:
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    expected = ["t", "s", "x", "y", "z"] + [f"{v}{j}" for v in ("q", "qd", "qdd", "tau") for j in range(1, n + 1)]
+    expected = (["t", "s", "x", "y", "z"] + [f"{v}{j}" for v in ("q", "qd", "qdd", "tau") for j in range(1, n + 1)]
+                + ["P"])  # P: the bus power (W), the rigid-body power sum without drives
     assert header == expected
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
     return {name: data[:, i] for i, name in enumerate(header)}
@@ -107,9 +110,20 @@ def check_csv_dynamics(robot, cols, n):
     np.testing.assert_allclose(qd[[0, -1]], 0.0, atol=1e-12)
 
 
+# Run by this module (and not by tests/test_experiments.py, which checks that this list covers them).
+UR5_EXPERIMENTS = ("ur5_joint_energy", "ur5_joint_time", "ur5_line_energy", "ur5_line_time")
+
+
+def experiment(name: str) -> str:
+    """experiments/<name>.toml at the test sizes, its robot file named by absolute path."""
+    text = small((EXPERIMENTS / f"{name}.toml").read_text())
+    return text.replace('model = "../', f'model = "{EXPERIMENTS.parent.as_posix()}/')
+
+
 @pytest.fixture(scope="module")
 def ur5_line(tmp_path_factory):
-    return run(tmp_path_factory.mktemp("line"), LINE + EVALUATE)
+    """The minimum-energy answer on the line with a turn (its trajectory.csv from IK + RNEA per sample)."""
+    return run(tmp_path_factory.mktemp("line"), experiment("ur5_line_energy"), name="ur5_line_energy")
 
 
 def test_ur5_line_rows_follow_the_route(ur5_line):
@@ -118,6 +132,7 @@ def test_ur5_line_rows_follow_the_route(ur5_line):
 
     out, result = ur5_line
     assert result["robot"] == "ur5" and result["route"]["kind"] == "line" and result["feasible"]
+    assert result["kind"] == "energy" and result["evaluator"] == "path" and result["answer"] == "polish"
     robot = load_robot(UR5)
     cols = read_csv(out, 6)
     q = jnp.asarray(stack(cols, "q", 6))
@@ -150,8 +165,7 @@ def test_panda_joint_move_torques_are_rnea_and_work_is_potential_energy(tmp_path
 
 @pytest.mark.parametrize("kind", sorted(SMALL))
 def test_every_kind_runs_on_a_urdf_robot(tmp_path, kind):
-    """On the UR5 URDF's joint move (the line's numerical IK behind the path tables: the experiments'
-    ur5_line_*.toml runs in tests/test_experiments.py, the GA and polish on it included)."""
+    """The kinds the experiments do not run (exact, exhaustive, sweep) on the UR5 URDF's joint move."""
     route = "joint"
     out, r = run(tmp_path, JOINT + SMALL[kind], name=kind)
     assert r["robot"] == "ur5" and r["route"]["kind"] == route
@@ -165,12 +179,10 @@ def test_every_kind_runs_on_a_urdf_robot(tmp_path, kind):
     if kind == "exhaustive":
         table = np.load(out / "exhaustive.npz")
         np.testing.assert_allclose(r["energy_J"], np.nanmin(table["values"]), rtol=1e-12)
-    if kind.startswith("time"):  # a limit binds at the (polished or exact) minimum time
-        assert r["answer"] in ("polish", "exact") and r["ratio"] == pytest.approx(1.0, abs=1e-6)
+    if kind == "time-exact":  # a limit binds at the exact minimum time
+        assert r["answer"] == "exact" and r["ratio"] == pytest.approx(1.0, abs=1e-6)
     if kind.endswith("exact"):
         assert r["exact"]["bits"] == 12
-    if kind == "time":  # certify: the exact optimum of the GA's own grid; the GA + bisection cannot beat it
-        assert r["certificate"]["exact"]["bits"] == 12 and r["certificate"]["ga_gaps"]["value_gap"] >= 0.0
     read_csv(out, 6)
 
 
@@ -220,14 +232,34 @@ q_seed_deg = [17.0, -69.0, 86.0, -109.0, 10.0, 23.0]
 
 
 def test_ur5_line_path_evaluator_equals_the_direct_one(ur5_line, tmp_path):
-    """The path-dynamics tables of the numerical IK's path against IK + RNEA at every sample (evaluate mode)."""
+    """The path-dynamics tables of the numerical IK's path against IK + RNEA at every sample: evaluate mode
+    with the path evaluator at the energy run's answer, against the answer's files (the direct evaluator)."""
     out, direct = ur5_line
-    text = LINE + EVALUATE.replace("index_m = 1.8", 'index_m = 1.8\nevaluator = "path"')
+    text = LINE + EVALUATE.replace("index_m = 1.8", f'index_m = {direct["index_m"]!r}\nevaluator = "path"')
     tables_out, tables = run(tmp_path, text, name="path")
-    assert tables["evaluator"] == "path" and direct["evaluator"] == "direct"
+    assert tables["evaluator"] == "path" and tables["index_m"] == direct["index_m"] and tables["tf"] == 1.0
     for key in ("energy_J", "work_J", "max_torque_ratio", "max_speed_ratio"):
         np.testing.assert_allclose(tables[key], direct[key], rtol=1e-9, err_msg=key)
     a, b = read_csv(out, 6), read_csv(tables_out, 6)
     for name in ("q1", "q4", "qd2", "qd6", "tau2", "tau3"):
         scale = max(np.abs(a[name]).max(), 1e-3)
         np.testing.assert_allclose(b[name], a[name], rtol=0, atol=1e-9 * scale, err_msg=name)
+
+
+@pytest.mark.parametrize("name", UR5_EXPERIMENTS[:2] + UR5_EXPERIMENTS[3:])
+def test_ur5_experiments_answer(tmp_path, name):
+    """The other three experiments: a feasible answer, the files of its kind; at the minimum time a limit
+    binds (r = 1 at the polished answer); the joint move's minimum time certified on the GA's grid."""
+    text = experiment(name)
+    if name == "ur5_joint_time":  # certify on a 2^12 genome grid
+        text = text.replace('kind = "time"', 'kind = "time"\ncertify = true').replace("[ga]\n", "[ga]\nbits = 12\n")
+    out, r = run(tmp_path, text, name=name)
+    assert r["robot"] == "ur5" and r["feasible"] and r["samples"] == 51
+    assert sorted(r["files"]) == sorted(p.name for p in out.iterdir())
+    cols = read_csv(out, 6)
+    assert np.all(np.isfinite(cols["tau1"]))
+    if name.endswith("time"):
+        assert r["answer"] == "polish" and r["ratio"] == pytest.approx(1.0, abs=1e-6)
+        assert r["binding"] == "speed"  # the UR5's 3.14 rad/s limits, not its torques (README)
+    if name == "ur5_joint_time":  # certify: the exact optimum of the GA's own grid; GA + bisection cannot beat it
+        assert r["certificate"]["exact"]["bits"] == 12 and r["certificate"]["ga_gaps"]["value_gap"] >= 0.0

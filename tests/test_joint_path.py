@@ -1,6 +1,7 @@
 """The joint-path sources against independent oracles: the numerical IK against the closed form, the
-path-dynamics tables against the direct evaluator on every source, and the work-energy identity along a
-joint-space move."""
+path-dynamics tables against the direct evaluator on the closed form (tests/test_path_dynamics.py), the
+numerical IK (the UR5's line with a turn, tests/test_cli_urdf.py) and a joint-space move (here), and the
+work-energy identity along a joint-space move."""
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -75,18 +76,6 @@ def turning_paths():
     closed = closed_form_path(ROBOT, route)
     start = np.asarray(sample3(closed, jnp.zeros(1)).q[0])
     return route, closed, numerical_ik_path(ROBOT, route, start + 0.05)
-
-
-def test_path_tables_equal_direct_on_numerical_ik(turning_paths):
-    """On a line with a turn solved by the numerical IK: the tables' summaries equal the direct evaluator's."""
-    numerical = turning_paths[2]
-    m = jnp.array([35 / 24, 1.8, 35 / 16])
-    tf = jnp.array([0.6, 1.0, 1.4])
-    direct = batch_summary(ROBOT, numerical, m, tf, samples=N)
-    tables = make_path_evaluator(ROBOT, numerical, samples=N, grid=GRID)(m, tf)
-    for name in ("energy", "work", "max_torque_ratio", "max_speed_ratio"):
-        np.testing.assert_allclose(getattr(tables, name), getattr(direct, name), rtol=1e-9, err_msg=name)
-    assert bool(np.all(direct.ok))
 
 
 PANDA = builtin_robot("panda")  # 7 joints: joint-space moves work for any n

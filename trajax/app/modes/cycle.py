@@ -255,7 +255,8 @@ def equal_split_reference(cycle, total) -> dict:
 def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
     spec = cfg.cycle
     total = cfg.trajectory.cycle_time
-    ct = C.min_cycle_time_exact(cycle, dwells, bits=16)  # the floors (exact on 2^16 genomes, refined)
+    # the floors: each move's minimum time, exact on 2^min(bits, 16) genomes of the GA's grid, refined
+    ct = C.min_cycle_time_exact(cycle, dwells, bits=min(cfg.ga.config.bits, 16))
     grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, spec.index_m_num)
     if spec.method == "exact":
         res = C.exact_cycle_energy(cycle, total, ct, t_steps=spec.t_steps, index_m_grid=grid_m,
