@@ -22,9 +22,10 @@ Conventions, once for the whole package:
   and so is the tool (``tool_xyz`` of a standard-DH file is in DH frame {n}).
 - Angles in radians inside the model (degrees only in files), lengths in metres.
 
-``Robot`` follows Pinocchio's Model / MJX's Model: array fields are pytree leaves; the name, the number of
-joints, the joint names, the inverse-kinematics family and whether every axis is +z are static metadata, so
-algorithms may branch on them in Python.
+``Robot`` follows Pinocchio's Model / MJX's Model: array fields are pytree leaves; the number of joints, the
+inverse-kinematics family, whether every axis is +z and whether drives are present are static metadata, so
+algorithms may branch on them in Python; the name and joint names are labels that do not key compiled
+programs.
 """
 
 from __future__ import annotations
@@ -68,10 +69,10 @@ class Robot:
       gear_ratio [n] N [1], rotor_inertia [n] J_m kg m^2 motor side [0], viscous [n] b N m s/rad joint side
       [0], coulomb [n] f N m joint side [0], resistance [n] R ohm [0], torque_constant [n] k_t N m/A motor
       side [1, unused while R = 0], regen_efficiency () eta in [0, 1] [0] (one DC bus for all drives).
-    Static: name, n_joints, ik_family ("puma" when the closed-form IK applies, else "none"), joint_names,
-      z_axes (every axis is exactly +z: the kinematics and RNEA take their cheaper fast path),
+    Static: n_joints, ik_family ("puma" when the closed-form IK applies, else "none"), z_axes (every axis is exactly +z: the kinematics and RNEA take their cheaper fast path),
       has_drives (some J_m, b, f or R is non-zero: the evaluators add the drive terms; False keeps the
-      thesis's arithmetic bit for bit).
+      thesis's arithmetic bit for bit). name and joint_names are labels: carried in the pytree structure
+      but not part of a compiled program's key, so robots that differ only in names share compiled programs.
     """
 
     joint_rot: jax.Array
@@ -112,15 +113,48 @@ class Robot:
         return jax.tree_util.tree_map(lambda x: jnp.asarray(x, dtype), self)
 
 
-jax.tree_util.register_dataclass(
-    Robot,
-    data_fields=[
-        "joint_rot", "joint_xyz", "axis", "theta_offset", "tau_max", "qd_max", "mass", "com", "inertia",
-        "gravity", "base_xyz", "tool_xyz", "base_rot", "tool_rot", "q_min", "q_max", "alpha", "a", "d",
-        "gear_ratio", "rotor_inertia", "viscous", "coulomb", "resistance", "torque_constant", "regen_efficiency",
-    ],
-    meta_fields=["name", "n_joints", "ik_family", "joint_names", "z_axes", "has_drives"],
+_DATA_FIELDS = (
+    "joint_rot", "joint_xyz", "axis", "theta_offset", "tau_max", "qd_max", "mass", "com", "inertia",
+    "gravity", "base_xyz", "tool_xyz", "base_rot", "tool_rot", "q_min", "q_max", "alpha", "a", "d",
+    "gear_ratio", "rotor_inertia", "viscous", "coulomb", "resistance", "torque_constant", "regen_efficiency",
 )
+
+
+class _Labels:
+    """A robot's name and joint names in its pytree structure: carried along, but equal for every robot, so
+    that two robots of the same structure (a copied file, a URDF and its TOML, a renamed arm) share every
+    compiled program. The algorithms never branch on names."""
+
+    __slots__ = ("name", "joint_names")
+
+    def __init__(self, name: str, joint_names: tuple[str, ...]):
+        self.name, self.joint_names = name, joint_names
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, _Labels)
+
+    def __hash__(self) -> int:
+        return 0
+
+    def __repr__(self) -> str:
+        return f"_Labels({self.name!r})"
+
+
+def _flatten(robot: Robot):
+    return (tuple(getattr(robot, f) for f in _DATA_FIELDS),
+            (robot.n_joints, robot.ik_family, robot.z_axes, robot.has_drives,
+             _Labels(robot.name, robot.joint_names)))
+
+
+def _unflatten(static, leaves) -> Robot:
+    n_joints, ik_family, z_axes, has_drives, labels = static
+    return Robot(**dict(zip(_DATA_FIELDS, leaves)), name=labels.name, n_joints=n_joints, ik_family=ik_family,
+                 joint_names=labels.joint_names, z_axes=z_axes, has_drives=has_drives)
+
+
+# Leaves: the arrays. Static (part of a compiled program's key): n_joints, ik_family, z_axes, has_drives;
+# the name and joint names travel in the structure without being part of the key (``_Labels``).
+jax.tree_util.register_pytree_node(Robot, _flatten, _unflatten)
 
 
 def ik_family_of(alpha, a, d) -> str:
