@@ -51,6 +51,9 @@ def test_evaluate_profiles(tmp_path, profile, shape):
     assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
     result = json.loads((tmp_path / "o" / "result.json").read_text())
     assert result["profile"] == profile and result["energy_J"] > 0
+    if profile == "trapezoid":  # the trapezoid's shape is reported as cruise_ratio, never as index_m
+        assert result["cruise_ratio"] == 1.5 and "index_m" not in result
+        assert "index_m" not in result["config"]["trajectory"]
 
 
 def test_robot_file_relative_to_config(tmp_path):
@@ -142,15 +145,6 @@ def test_evaluate_honours_the_path_evaluator(tmp_path):
     a = np.loadtxt(tmp_path / "path" / "trajectory.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "direct" / "trajectory.csv", delimiter=",", skiprows=1)
     np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-8)
-
-
-def test_trapezoid_shape_is_reported_as_cruise_ratio(tmp_path):
-    cfg = tmp_path / "t.toml"
-    cfg.write_text(EVALUATE.format(model="thesis", profile="trapezoid", shape="cruise_ratio = 1.5")
-                   .replace("samples = 201", "samples = 51"))
-    assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
-    r = json.loads((tmp_path / "o" / "result.json").read_text())
-    assert r["cruise_ratio"] == 1.5 and "index_m" not in r and "index_m" not in r["config"]["trajectory"]
 
 
 def test_internal_fault_exits_1_in_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
