@@ -13,20 +13,21 @@ QUICK_TIMEOUT_S = 240  # this quick run takes < 30 s alone; the margin is for a 
 
 
 def test_quick_benchmark_writes_json_and_plot(tmp_path):
-    # one repetition per timing; MJX is in the bench extra, not the test extra (its compile alone would double
+    # one population size (each size is a compile per method), one repetition per timing; MJX is in the bench extra, not the test extra (its compile alone would double
     # this test), so it is switched off here and the JSON must say so
     proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "bench_throughput.py"), "--quick", "--no-breakdown",
-                           "--no-mjx", "--min-time", "0.01", "--max-reps", "1", "--out", str(tmp_path)],
+                           "--no-mjx", "--populations", "4", "--min-time", "0.01", "--max-reps", "1", "--out",
+                           str(tmp_path)],
                           capture_output=True, text=True, timeout=QUICK_TIMEOUT_S, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     doc = json.loads((tmp_path / "bench_throughput.json").read_text())
     assert (tmp_path / "bench_throughput.png").stat().st_size > 0
-    assert doc["populations"] == [1, 4] and doc["samples"] == 51 and doc["route"] == 2
+    assert doc["populations"] == [4] and doc["samples"] == 51 and doc["route"] == 2
     for key in ("cpu", "cores", "device", "jax", "jaxlib"):
         assert doc["machine"][key], key
     res = doc["results"]["float64"]
     for method in ("serial", "vmap", "sharded", "peer"):
-        assert [e["population"] for e in res[method]] == [1, 4], method
+        assert [e["population"] for e in res[method]] == [4], method
         for e in res[method]:
             assert e["traj_per_s"] > 0 and e["samples_per_s"] == e["traj_per_s"] * 51
     # central finite differences (np.gradient, first order at the ends) against exact rates: 1.6 % at 51 samples
@@ -43,7 +44,7 @@ def test_quick_benchmark_writes_json_and_plot(tmp_path):
     for table in roof["gather"]["tables"].values():
         assert table["random"]["bytes_per_s"] > 0 and table["sequential"]["bytes_per_s"] > 0
     bw = roof["gather"]["tables"][str(roof["bandwidth_table_nodes"])]
-    assert [e["population"] for e in roof["path_float64"]] == [1, 4]
+    assert [e["population"] for e in roof["path_float64"]] == [4]
     for e, path in zip(roof["path_float64"], res["path"]):
         rate = path["traj_per_s"] * 51
         assert math.isclose(e["fraction_of_fma_peak"], rate * 113 / roof["fma"]["fma_per_s"], rel_tol=1e-12)
