@@ -107,6 +107,14 @@ def test_torques_speeds_legend_is_outside_every_axes():
     assert fig.bbox.contains(leg.x0, leg.y0) and fig.bbox.contains(leg.x1, leg.y1)
 
 
+def test_torques_speeds_names_the_drive_torque():
+    """With drives the limits apply to tau_d, and the torque column says so."""
+    t, tau, qd, tau_max, qd_max = _torques_case()
+    heads = [plots.build_torques_speeds(t, tau, qd, tau_max, qd_max, **kw).axes[0].get_title(loc="left")
+             for kw in ({}, {"torque_label": "drive torque τ_d"})]
+    assert heads == ["joint torque", "drive torque τ_d"]
+
+
 def test_torques_speeds_written(tmp_path):
     t, tau, qd, tau_max, qd_max = _torques_case()
     p = tmp_path / "ts.png"

@@ -240,8 +240,11 @@ def _grid_lines(ax, m, t, z, ylabel, feasible=None, n_curves=6, r1=False):
 # --------------------------------------------------------------------------- #
 # 1. torques and speeds
 # --------------------------------------------------------------------------- #
-def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "") -> Figure:
+def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "", torque_label: str = "joint torque") -> Figure:
     """Joint torques (N m, left) and speeds (rad/s, right) vs time (s) with limits.
+
+    ``torque_label``: the torque column's heading ("drive torque τ_d" when the robot has drives: the limits
+    then apply to τ_d, ``trajax.drives``).
 
     ``t`` [N], ``tau`` [N, n], ``qd`` [N, n], ``tau_max`` [n], ``qd_max`` [n] (n = 6 for the thesis arms).
     One row per joint; the dashed red lines are the +/- limits; each panel's peak |value| / limit is written
@@ -278,7 +281,7 @@ def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "") -> Figure
                 txt, bad = f"peak {peak:.3g} (no limit)", False
             ax.set_title(txt, loc="right", fontsize=8, color="r" if bad else "k", pad=2)
             if i == 0:
-                ax.set_title("joint torque" if c == 0 else "joint speed", loc="left", fontsize=10, pad=2)
+                ax.set_title(torque_label if c == 0 else "joint speed", loc="left", fontsize=10, pad=2)
             ax.set_ylabel(f"joint {i + 1}\n{unit}", fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)
@@ -293,9 +296,10 @@ def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "") -> Figure
     return fig
 
 
-def plot_torques_speeds(path, t, tau, qd, tau_max, qd_max, title: str = "") -> Path:
+def plot_torques_speeds(path, t, tau, qd, tau_max, qd_max, title: str = "", torque_label: str = "joint torque") -> Path:
     """:func:`build_torques_speeds`, saved atomically to ``path``."""
-    return save_figure(build_torques_speeds(t, tau, qd, tau_max, qd_max, title=title), path)
+    return save_figure(build_torques_speeds(t, tau, qd, tau_max, qd_max, title=title, torque_label=torque_label),
+                       path)
 
 
 # --------------------------------------------------------------------------- #

@@ -232,7 +232,8 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     report = energy_report(robot, res)
     write_csv(files.path("trajectory.csv"), trajectory_columns(res))
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
-                              np.asarray(robot.qd_max), title=title)
+                              np.asarray(robot.qd_max), title=title,
+                              torque_label="drive torque τ_d" if robot.has_drives else "joint torque")
     plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
     if animation:
         note(ANIMATION_NOTE)

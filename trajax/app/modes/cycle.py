@@ -132,7 +132,8 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation) 
     tau = np.stack([cols[f"tau{j + 1}"] for j in range(n)], 1)
     qd = np.stack([cols[f"qd{j + 1}"] for j in range(n)], 1)
     fig = plots.build_torques_speeds(cols["t"], tau, qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
-                                     title=title)
+                                     title=title,
+                                     torque_label="drive torque τ_d" if robot.has_drives else "joint torque")
     for ax in fig.axes:
         for b in bounds[:-1]:
             ax.axvline(b, color="0.4", lw=0.8, ls=":", gid="move boundary")
