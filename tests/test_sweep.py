@@ -81,16 +81,21 @@ class _Stop(Exception):
     pass
 
 
+def _interrupt(tiny_sweep, config, out, chunk: int) -> None:
+    """Run the sweep mode and stop it (an exception, as a kill would) right after chunk ``chunk``."""
+    def stop(c):
+        if c == chunk:
+            raise _Stop
+
+    with pytest.raises(_Stop):
+        tiny_sweep.run_mode(config, out, on_chunk=stop)
+
+
 def test_resume_matches_uninterrupted(tiny, tmp_path, tiny_sweep):
     config = tiny_sweep.write_config(tmp_path)
     out = tmp_path / "out"
 
-    def stop_after_two(c):
-        if c == 1:
-            raise _Stop
-
-    with pytest.raises(_Stop):
-        tiny_sweep.run_mode(config, out, on_chunk=stop_after_two)
+    _interrupt(tiny_sweep, config, out, 1)  # after two chunks
     assert not (out / "sweep.npz").exists()
     saved = sorted(p.name for p in (out / ".sweep_chunks").glob("chunk_*.npz"))
     assert saved == ["chunk_000000.npz", "chunk_000001.npz"]
@@ -263,12 +268,7 @@ def test_rerun_without_resume_says_it_discards_saved_chunks(tmp_path, capsys, ti
     config = tiny_sweep.write_config(tmp_path)
     out = tmp_path / "out"
 
-    def stop(c):
-        if c == 0:
-            raise _Stop
-
-    with pytest.raises(_Stop):
-        tiny_sweep.run_mode(config, out, on_chunk=stop)
+    _interrupt(tiny_sweep, config, out, 0)
     capsys.readouterr()
     result = tiny_sweep.run_mode(config, out)
     assert "discarded 1 saved chunk(s)" in capsys.readouterr().err and result["computed"] == 20
