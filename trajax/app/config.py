@@ -661,17 +661,13 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
             robot_t.reject("limits", "only a URDF robot takes limits here (a robot TOML gives them per joint)")
         urdf_options["limits"] = _limits(robot_t.raw("limits"))
     robot_t.finish()
-    try:
-        with config_key("robot.model"):
+    # the library's field names the [robot] key (tip_link, limits, ...); a robot file's own faults name model
+    with config_key("robot", default="model"):
+        try:
             robot, warnings = load_robot_with_warnings(robot_model, relative_to=base_dir, **urdf_options)
-    except UnicodeDecodeError as exc:
-        raise ConfigError(f"robot.model: {robot_model!r} is not UTF-8 text ({exc.reason} at byte "
-                          f"{exc.start})") from None
-    except ConfigError as exc:  # a URDF's chain or limits were chosen in [robot]: name that key
-        for key in ("base_link", "tip_link", "limits"):
-            if str(exc).startswith(f"robot.model.{key}"):
-                raise ConfigError(f"robot.{key}" + str(exc)[len(f"robot.model.{key}"):]) from None
-        raise
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"robot.model: {robot_model!r} is not UTF-8 text ({exc.reason} at byte "
+                              f"{exc.start})") from None
     if data.get("moves") is not None:
         return _cycle_config(data, objective, kind, text, name, base_dir, robot_model, robot, warnings)
     route = _route(data.get("route"), robot.n_joints)

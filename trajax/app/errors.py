@@ -16,11 +16,13 @@ class InternalError(RuntimeError):
 
 
 @contextlib.contextmanager
-def config_key(prefix: str):
+def config_key(prefix: str, default: str | None = None):
     """Turn a library error raised inside the block into a ConfigError naming ``prefix`` (a config table or
-    key) and, when the library names one, its field: ``route`` + field ``end`` -> ``route.end: ...``."""
+    key) and, when the library names one, its field: ``route`` + field ``end`` -> ``route.end: ...``; an error
+    without a field names ``default`` (``robot`` + default ``model`` -> ``robot.model: ...``)."""
     try:
         yield
     except TrajaxError as exc:
-        key = f"{prefix}.{exc.field}" if exc.field and not prefix.endswith(f".{exc.field}") else prefix
+        field = exc.field or default
+        key = f"{prefix}.{field}" if field and not prefix.endswith(f".{field}") else prefix
         raise ConfigError(f"{key}: {exc}") from None
