@@ -166,9 +166,8 @@ def test_panda_joint_move_torques_are_rnea_and_work_is_potential_energy(tmp_path
 @pytest.mark.parametrize("kind", sorted(SMALL))
 def test_every_kind_runs_on_a_urdf_robot(tmp_path, kind):
     """The kinds the experiments do not run (exact, exhaustive, sweep) on the UR5 URDF's joint move."""
-    route = "joint"
     out, r = run(tmp_path, JOINT + SMALL[kind], name=kind)
-    assert r["robot"] == "ur5" and r["route"]["kind"] == route
+    assert r["robot"] == "ur5" and r["route"]["kind"] == "joint"
     names = {p.name for p in out.iterdir()}
     assert sorted(r["files"]) == sorted(names)
     if kind == "sweep":
