@@ -232,20 +232,30 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     report = energy_report(robot, res)
     write_csv(files.path("trajectory.csv"), trajectory_columns(res))
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
-                              np.asarray(robot.qd_max), title=title,
-                              torque_label="drive torque τ_d" if robot.has_drives else "joint torque")
+                              np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
     plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
     if animation:
-        note(ANIMATION_NOTE)
-        n = res.q.shape[0]
-        idx = np.unique(np.linspace(0, n - 1, min(n, ANIMATION_FRAMES)).round().astype(int))
-        q_frames = jnp.asarray(res.q[idx])
-        pts = np.asarray(jax.vmap(lambda q: chain_points(robot, q))(q_frames))
-        tool = np.asarray(jax.vmap(lambda q: fk(robot, q).rotation)(q_frames))  # draws the tool frame's axes
-        plots.animate_arm(files.path("animation.gif"), pts, np.asarray(jpath.tool_position(0.0)),
-                          np.asarray(jpath.tool_position(jpath.length)),
-                          max_frames=ANIMATION_FRAMES, title=title, t=res.t[idx], tool_rotations=tool)
+        write_animation(files, robot, res.q, res.t, jpath, jpath, title)
     return report
+
+
+def torque_label(robot) -> str:
+    """The torque column's heading in torques_speeds.png: with drives the limits apply to tau_d."""
+    return "drive torque τ_d" if robot.has_drives else "joint torque"
+
+
+def write_animation(files: OutputDir, robot, q, t, first_path, last_path, title: str) -> None:
+    """animation.gif: ANIMATION_FRAMES of the arm at q [N, n] (times t [N] s), the straight route drawn from
+    ``first_path``'s start to ``last_path``'s end (one move: the same path), the tool frame's axes at each frame."""
+    note(ANIMATION_NOTE)
+    n = q.shape[0]
+    idx = np.unique(np.linspace(0, n - 1, min(n, ANIMATION_FRAMES)).round().astype(int))
+    q_frames = jnp.asarray(np.asarray(q)[idx])
+    pts = np.asarray(jax.vmap(lambda qq: chain_points(robot, qq))(q_frames))
+    tool = np.asarray(jax.vmap(lambda qq: fk(robot, qq).rotation)(q_frames))
+    plots.animate_arm(files.path("animation.gif"), pts, np.asarray(first_path.tool_position(0.0)),
+                      np.asarray(last_path.tool_position(last_path.length)), max_frames=ANIMATION_FRAMES,
+                      title=title, t=np.asarray(t)[idx], tool_rotations=tool)
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:

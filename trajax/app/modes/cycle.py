@@ -28,11 +28,10 @@ import numpy as np
 from trajax import cycle as C
 from trajax.app import plots
 from trajax.app.errors import ConfigError, config_key
-from trajax.app.modes.common import (ANIMATION_FRAMES, ANIMATION_NOTE, Point, dtype_of, evaluate_answer, note,
-                                     position_limit_note, print_table)
+from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, position_limit_note, print_table,
+                                     torque_label, write_animation)
 from trajax.app.outputs import device_description, trajectory_columns, write_csv
 from trajax.errors import TrajaxError
-from trajax.kinematics import chain_points, fk
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
 
@@ -132,22 +131,14 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation) 
     tau = np.stack([cols[f"tau{j + 1}"] for j in range(n)], 1)
     qd = np.stack([cols[f"qd{j + 1}"] for j in range(n)], 1)
     fig = plots.build_torques_speeds(cols["t"], tau, qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
-                                     title=title,
-                                     torque_label="drive torque τ_d" if robot.has_drives else "joint torque")
+                                     title=title, torque_label=torque_label(robot))
     for ax in fig.axes:
         for b in bounds[:-1]:
             ax.axvline(b, color="0.4", lw=0.8, ls=":", gid="move boundary")
     plots.save_figure(fig, files.path("torques_speeds.png"))
     if animation:
-        note(ANIMATION_NOTE)
         q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
-        idx = np.unique(np.linspace(0, q.shape[0] - 1, min(q.shape[0], ANIMATION_FRAMES)).round().astype(int))
-        frames = jnp.asarray(q[idx])
-        pts = np.asarray(jax.vmap(lambda qq: chain_points(robot, qq))(frames))
-        tool = np.asarray(jax.vmap(lambda qq: fk(robot, qq).rotation)(frames))
-        plots.animate_arm(files.path("animation.gif"), pts, np.asarray(paths[0].tool_position(0.0)),
-                          np.asarray(paths[-1].tool_position(paths[-1].length)), max_frames=ANIMATION_FRAMES,
-                          title=title, t=cols["t"][idx], tool_rotations=tool)
+        write_animation(files, robot, q, cols["t"], paths[0], paths[-1], title)
     return results
 
 
