@@ -39,7 +39,6 @@ from __future__ import annotations
 
 import functools
 import itertools
-import math
 from typing import NamedTuple, Optional, Sequence
 
 import jax
@@ -48,8 +47,7 @@ import numpy as np
 
 from trajax.errors import RouteError
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
-from trajax.evaluators.path_tables import (DEFAULT_GRID, PathEvaluator, PathTables, build_tables, path_summary,
-                                           tf_min)
+from trajax.evaluators.path_tables import DEFAULT_GRID, PathEvaluator, PathTables, build_tables, path_summary
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, Route
 
@@ -767,14 +765,7 @@ def init_state(key, cfg):
     scalar GA's 30-bit limit: the state's ``best_index_m`` is then meaningless and unused)."""
     from trajax.optimisers import ga
 
-    P, B, G = cfg.population, cfg.bits, cfg.max_generations
-    inf = jnp.asarray(jnp.inf, jnp.float64)
-    return ga.GAState(
-        bits=jax.random.bernoulli(key, 0.5, (P, B)).astype(jnp.uint8), objective=jnp.full((P,), jnp.inf),
-        violation=jnp.full((P,), jnp.inf), best_bits=jnp.zeros((B,), jnp.uint8), best_index_m=inf,
-        best_objective=inf, best_violation=inf, generation=jnp.zeros((), jnp.int32),
-        converged=jnp.zeros((), bool), history_best=jnp.full((G,), jnp.inf), history_mean=jnp.full((G,), jnp.inf),
-        evaluations=jnp.zeros((), jnp.int32), config=cfg)
+    return ga.fresh_state(key, cfg, jnp.inf)
 
 
 # Elites a cycle's GA keeps by default. The thesis's GA (no elites) loses the best of a 60-bit genome to

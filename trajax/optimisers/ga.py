@@ -355,15 +355,21 @@ def init(key: jax.Array, params: GAConfig) -> GAState:
     The first :func:`ask` returns this population; the first :func:`tell` records its fitness.
     """
     cfg = validate_ga_config(params)
+    return fresh_state(key, cfg, decode(jnp.zeros((cfg.bits,), jnp.uint8), cfg))
+
+
+def fresh_state(key: jax.Array, cfg: GAConfig, best_index_m) -> GAState:
+    """The state of :func:`init` for an already checked ``cfg``: ``[P, B]`` uniform random bits from ``key``,
+    nothing evaluated, ``best_index_m`` as given. A genome of several genes (``trajax.cycle``: B may exceed the
+    30 bits of one decoded index_m) starts here with ``best_index_m`` unused."""
     P, B, G = cfg.population, cfg.bits, cfg.max_generations
     dt = _float_dtype()
     bits = jax.random.bernoulli(key, 0.5, (P, B)).astype(jnp.uint8)
     inf = jnp.asarray(jnp.inf, dt)
-    no_best = jnp.zeros((B,), jnp.uint8)
     return GAState(
         bits=bits, objective=jnp.full((P,), jnp.inf, dt), violation=jnp.full((P,), jnp.inf, dt),
-        best_bits=no_best, best_index_m=decode(no_best, cfg), best_objective=inf, best_violation=inf,
-        generation=jnp.zeros((), jnp.int32), converged=jnp.zeros((), bool),
+        best_bits=jnp.zeros((B,), jnp.uint8), best_index_m=jnp.asarray(best_index_m, dt), best_objective=inf,
+        best_violation=inf, generation=jnp.zeros((), jnp.int32), converged=jnp.zeros((), bool),
         history_best=jnp.full((G,), jnp.inf, dt), history_mean=jnp.full((G,), jnp.inf, dt),
         evaluations=jnp.zeros((), jnp.int32), config=cfg,
     )
