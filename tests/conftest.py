@@ -33,6 +33,9 @@ if not os.environ.get("TRAJAX_TEST_CACHE_DIR"):
 else:
     _OWN_CACHE = False
 os.environ["TRAJAX_CACHE_DIR"] = os.environ["TRAJAX_TEST_CACHE_DIR"]
+# The command-line subprocesses run on one host device, as this process does, so that they reuse its compiled
+# (unsharded) programs; tests/test_parallel.py runs the command line on two.
+os.environ["TRAJAX_HOST_DEVICES"] = "1"
 os.environ.pop("TRAJAX_NO_CACHE", None)
 from trajax.app.cache import enable_compilation_cache  # noqa: E402
 

@@ -138,6 +138,14 @@ def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tab
             assert float(getattr(path, field)[k]) == pytest.approx(float(getattr(direct, field)), rel=1e-9), field
         assert int(path.max_torque_joint[k]) == int(direct.max_torque_joint)
     assert bool(np.all(path.ok))
+    # the sorted-population kernel: the same bits, on these random pairs (its gather fallback) and on a sorted
+    # grid (its window branch)
+    sorted_m = jnp.asarray(1.7 + 1e-5 * np.arange(BATCH))
+    for mm in (jnp.asarray(m), sorted_m):
+        want = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL)
+        got = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL, kernel="window")
+        for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio", "feasible"):
+            np.testing.assert_array_equal(np.asarray(getattr(got, field)), np.asarray(getattr(want, field)), field)
     # per sample: tau_d and the bus power
     full = evaluate_jit(drive_robot, paths[number], m[0], tf[0], samples=N_FULL)
     traj = path_trajectory(drive_tables[number], m[0], tf[0], samples=N_FULL, robot=drive_robot)

@@ -1,6 +1,7 @@
 """One device, two devices and two processes give bitwise-identical sweeps; the sharding helper's contract.
 
-Two host devices come from ``XLA_FLAGS=--xla_force_host_platform_device_count=2`` in a subprocess; two
+Two host devices come from ``trajax.app.devices.configure_host_devices(2)`` (what ``--host-devices 2`` calls) in a
+subprocess, before its first JAX computation; two
 processes are two ``python -m trajax.run --distributed`` runs on loopback. Both use the tiny sweep of
 ``conftest`` (the grid of ``test_sweep``) and compare with the same sweep on one device in this process.
 """
@@ -67,6 +68,8 @@ def test_padded_size():
 
 _TWO_DEVICES = textwrap.dedent("""
     import sys
+    from trajax.app.devices import configure_host_devices
+    assert configure_host_devices(2) == 2
     import jax, jax.numpy as jnp, numpy as np
     from trajax.evaluators.sharding import shard_batched
     assert len(jax.local_devices()) == 2, jax.local_devices()
@@ -86,7 +89,7 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
     out = tmp_path / "out2"
     proc = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(config), str(out)], capture_output=True,
                           text=True, timeout=SUBPROCESS_TIMEOUT_S,
-                          env=_env(XLA_FLAGS="--xla_force_host_platform_device_count=2"), cwd=ROOT)
+                          env=_env(), cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "cpu x2" in proc.stdout
     got = tiny_sweep.load_npz(out / "sweep.npz")
@@ -139,3 +142,25 @@ def test_initialize_after_backend_start_is_a_clear_error():
     jax.devices()  # the backend is started (as loading any config does)
     with pytest.raises(ConfigError, match="python -m trajax.run"):
         initialize("127.0.0.1:1", 2, 0)
+
+
+def test_host_device_count_sources(monkeypatch):
+    """--host-devices, else TRAJAX_HOST_DEVICES, else the usable cores; XLA_FLAGS's own count wins over the
+    default; a count below 1 or not a number is one line naming its source."""
+    from trajax.app.devices import ENV, requested_count, usable_cores
+
+    monkeypatch.delenv("XLA_FLAGS", raising=False)
+    monkeypatch.delenv(ENV, raising=False)
+    assert requested_count() == usable_cores() >= 1
+    assert requested_count(3) == 3
+    monkeypatch.setenv(ENV, "2")
+    assert requested_count() == 2 and requested_count(1) == 1
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=4")
+    assert requested_count() is None and requested_count(2) == 2
+    monkeypatch.delenv("XLA_FLAGS")
+    for value, source in (("0", ENV), ("two", ENV)):
+        monkeypatch.setenv(ENV, value)
+        with pytest.raises(ValueError, match=f"^{source} must be a whole number >= 1"):
+            requested_count()
+    with pytest.raises(ValueError, match="^--host-devices must be"):
+        requested_count(0)

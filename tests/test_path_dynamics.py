@@ -107,3 +107,35 @@ def test_other_profiles_and_scalar_batch(robot, tables, path_evaluator):
     one = path_summary(tables[1], robot, m[0], tf[0], samples=N_FAST)
     grad = jax.grad(lambda x: path_summary(tables[1], robot, x, tf[0], samples=N_FAST).energy)(m[0])
     assert one.energy.shape == () and np.isfinite(grad)
+
+
+def _summaries_equal(a, b):
+    for field in a._fields:
+        x, y = getattr(a, field), getattr(b, field)
+        if x is not None:
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+
+
+def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
+    """The sorted-population kernel (two table rows per block of WINDOW_BLOCK neighbours) gives the gather
+    kernel's values bit for bit: on a sorted grid, where every step takes its window branch (checked), and on a
+    random population, where its steps fall back to a gather (with drives: tests/test_drives.py)."""
+    from trajax.evaluators.path_tables import WINDOW_BLOCK, _window_fits, octic_terms
+
+    count = 4 * WINDOW_BLOCK
+    grid = jnp.asarray(1.6 + 1e-5 * np.arange(count))  # sorted, as a sweep's or an exhaustive search's chunk
+    tf = jnp.asarray(np.linspace(0.5, 1.4, count))
+    terms = octic_terms(N_FAST)
+    n_int = tables[2].coeffs.shape[0]
+    for k in range(N_FAST):  # every step of this grid reads two rows per block
+        x = (terms.sigma0[k] + grid * terms.sigma1[k]) * n_int
+        j = jnp.clip(jnp.floor(x), 0, n_int - 1).astype(jnp.int32).reshape(-1, WINDOW_BLOCK)
+        assert bool(_window_fits(j)[1]), k
+    m_random, tf_random = _pairs(11, count)
+    x = (terms.sigma0[N_FAST // 4] + m_random * terms.sigma1[N_FAST // 4]) * n_int  # (sigma1(1/2) = 0)
+    assert not bool(_window_fits(jnp.floor(x).astype(jnp.int32).reshape(-1, WINDOW_BLOCK))[1])
+    for m, t in ((grid, tf), (m_random, tf_random)):
+        want = path_summary(tables[2], robot, m, t, samples=N_FAST)
+        _summaries_equal(path_summary(tables[2], robot, m, t, samples=N_FAST, kernel="window"), want)
+    with pytest.raises(ValueError, match="kernel"):
+        path_summary(tables[2], robot, grid, tf, samples=N_FAST, kernel="scalar")

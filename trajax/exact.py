@@ -151,7 +151,8 @@ def _time_objective(tables, robot, index_m, *, samples, profile):
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile", "energy"))
 def _energy_objective(tables, robot, index_m, tf, *, samples, profile, energy="thesis"):
-    s = path_summary(tables, robot, index_m, jnp.full(index_m.shape, tf), samples=samples, profile=profile)
+    s = path_summary(tables, robot, index_m, jnp.full(index_m.shape, tf), samples=samples, profile=profile,
+                     kernel="window")  # the genome grid and the zoom's points are sorted
     return (jnp.where(s.feasible, energy_value(s, energy), jnp.inf),)
 
 

@@ -14,6 +14,7 @@ import traceback
 from pathlib import Path
 
 from trajax.app.cache import enable_compilation_cache
+from trajax.app.devices import configure_host_devices
 from trajax.app.errors import ConfigError, InternalError
 from trajax.errors import TrajaxError
 
@@ -38,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-cache", action="store_true",
                    help="do not use the persistent compilation cache (also TRAJAX_NO_CACHE=1; the folder is "
                         "$TRAJAX_CACHE_DIR or ~/.cache/trajax/jax)")
+    p.add_argument("--host-devices", type=int, metavar="N",
+                   help="CPU: JAX host devices the batched calls are sharded over (default: $TRAJAX_HOST_DEVICES, "
+                        "else one per usable core; the results do not depend on it)")
     return p
 
 
@@ -52,6 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     started = time.perf_counter()
     args = build_parser().parse_args(argv)
     enable_compilation_cache(disabled=args.no_cache)  # before the first compilation of the process
+    try:
+        configure_host_devices(args.host_devices)  # before the first JAX computation
+    except ValueError as exc:
+        return _fail(args, EXIT_BAD_INPUT, f"error: {exc}")
     try:
         if args.distributed:  # before any JAX computation (loading a robot already makes arrays)
             from trajax.app.distributed import initialize_from_args

@@ -201,9 +201,9 @@ def _as_population(tables: PathTables, index_m, tf=None):
     return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+@functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                 profile: str = "octic") -> Summary:
+                 profile: str = "octic", kernel: str = "gather") -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -212,8 +212,15 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     Layout: per sample, one fusion gathers the rows and produces tau and qd [B, 2 n]; an optimisation barrier
     materialises them so that XLA does not recompute the interpolation in each of the four accumulator updates
     (max |tau|, max |qd|, energy and work).
+
+    kernel: "gather" (any population) or "window" (``_window_summary``: the same values, several times faster
+    when index_m is sorted, as on a sweep's or an exhaustive search's grid).
     """
     index_m, tf = _as_population(tables, index_m, tf)
+    if kernel == "window":
+        return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile)
+    if kernel != "gather":
+        raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     dtype = index_m.dtype
@@ -261,6 +268,122 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     energy = energy * dt
     work = work * dt
     return make_summary(robot, energy, work, tmax, smax, tables.reachable, elec * dt)
+
+
+# Sorted populations (``kernel="window"``): trajectories per block and table rows per block and sample.
+WINDOW_BLOCK = 64
+_WINDOW_ROWS = 2
+KERNELS = ("gather", "window")
+
+
+def _window_fits(j, rows: int = _WINDOW_ROWS):
+    """Row indices j [nb, b] (int32) -> (lowest row per block [nb], every block within ``rows`` rows)."""
+    j_lo = jnp.min(j, axis=1)
+    return j_lo, jnp.all(jnp.max(j, axis=1) - j_lo < rows)
+
+
+def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str) -> Summary:
+    """``path_summary`` for a population whose index_m [B] are sorted (a sweep's or an exhaustive search's
+    grid): same samples, trapezoid rule and per-sample formulas, another memory layout.
+
+    Trajectories are cut into blocks of WINDOW_BLOCK neighbours (the batch padded by repeating its last one).
+    At one sample u_i, s = L (sigma0(u_i) + m sigma1(u_i)) is linear in m, so the trajectories of a block lie
+    within a few table intervals: when every block's rows j_lo, j_lo + 1 cover all of its trajectories, the
+    step reads those two rows per block (broadcast over the block, one select per coefficient) instead of
+    gathering one 16 n-number row per trajectory, which is what bounds the gather kernel on a CPU. Otherwise
+    (an unsorted or sparse population) that step gathers a row per trajectory: the answer never depends on the
+    order, only the speed does. Joint-major arrays [n, nb, b] keep the block axis contiguous; one optimisation
+    barrier materialises tau and qd per step as in the gather kernel.
+    """
+    shape = index_m.shape
+    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    count = m_flat.shape[0]
+    block = min(WINDOW_BLOCK, count)
+    n_blocks = -(-count // block)
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (n_blocks * block - count,))])
+    m_b, tf_b = pad(m_flat).reshape(n_blocks, block), pad(tf_flat).reshape(n_blocks, block)
+    n = tables.q.shape[1]
+    qp_, a_, b_, g_ = columns(n)
+    c_ = drive_column(n)
+    coeffs = tables.coeffs
+    n_int, width = coeffs.shape[0], coeffs.shape[1] // 4
+    drives = robot.has_drives
+    dtype = m_b.dtype
+    u, weight, terms = _scan_inputs(samples, profile, dtype)
+    length = tables.length
+    sd_scale = length / tf_b
+    sdd_scale = sd_scale / tf_b
+    eta = robot.regen_efficiency
+
+    def tau_qd(coef, t, sd, sdd):
+        """[2 n, nb, b]: tau (drive torque with drives) and qd from coef(q, k), coefficient q of function k."""
+        def f(k):
+            c = [coef(q, k) for q in range(4)]
+            return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
+        qd = [f(k) * sd for k in range(n)]
+        tau = [f(n + k) * sdd + f(2 * n + k) * (sd * sd) for k in range(n)]
+        if drives:
+            sign = jnp.moveaxis(coulomb_sign(robot, jnp.stack(qd, axis=-1)), -1, 0)
+            tau = [tau[k] + f(4 * n + k) * sd + f(3 * n + k) + robot.coulomb[k] * sign[k] for k in range(n)]
+        else:
+            tau = [tau[k] + f(3 * n + k) for k in range(n)]
+        return jnp.stack(tau + qd)
+
+    def body(carry, xs):
+        tmax, smax, energy, work, elec = carry
+        u_i, w_i, term_i = xs
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
+        x = (length * sig) * (n_int / length)
+        j = jnp.clip(jnp.floor(x), 0, n_int - 1)
+        t = x - j
+        j = j.astype(jnp.int32)
+        sd = sd_scale * dsig
+        sdd = sdd_scale * ddsig
+        j_lo, fits = _window_fits(j)
+
+        def window(_):
+            first = jnp.minimum(j_lo, n_int - _WINDOW_ROWS)
+            rows = coeffs.at[first[:, None] + jnp.arange(_WINDOW_ROWS)].get(mode="promise_in_bounds")
+            upper = (j - first[:, None]) == 1
+            def coef(q, k):
+                col = q * width + k
+                return jnp.where(upper, rows[:, 1, col][:, None], rows[:, 0, col][:, None])
+            return tau_qd(coef, t, sd, sdd)
+
+        def gather(_):  # the gather kernel's row-major arithmetic (the same bits as the window branch)
+            f = interpolate(tables, length * sig)
+            sd_, sdd_ = sd[..., None], sdd[..., None]
+            qd = f[..., qp_] * sd_
+            if drives:
+                tau = (f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., c_] * sd_ + f[..., g_]
+                       + robot.coulomb * coulomb_sign(robot, qd))
+            else:
+                tau = f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., g_]
+            return jnp.moveaxis(jnp.concatenate([tau, qd], axis=-1), -1, 0)
+
+        both = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
+        tau, qd = both[:n], both[n:]
+        power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
+        power = sum(power[k] for k in range(n))
+        rate = sum(rate[k] for k in range(n))
+        bus = rate
+        if drives:
+            copper = robot.resistance[:, None, None] * jnp.square(
+                tau / (robot.gear_ratio * robot.torque_constant)[:, None, None])
+            bus = rate + sum(copper[k] for k in range(n))
+        drawn = jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
+        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
+                energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
+
+    zeros = jnp.zeros(m_b.shape, dtype)
+    zeros_n = jnp.zeros((n,) + m_b.shape, dtype)
+    (tmax, smax, energy, work, elec), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros, zeros),
+                                                       (u, weight, terms))
+    flat = lambda a: a.reshape(-1)[:count].reshape(shape)
+    per_joint = lambda a: jnp.moveaxis(a.reshape(n, -1)[:, :count], 0, -1).reshape(shape + (n,))
+    dt = tf / (samples - 1)
+    return make_summary(robot, flat(energy) * dt, flat(work) * dt, per_joint(tmax), per_joint(smax),
+                        tables.reachable, flat(elec) * dt)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
@@ -490,9 +613,11 @@ class PathEvaluator:
     robot: Robot
     samples: int = DEFAULT_SAMPLES
     profile: str = "octic"
+    kernel: str = "gather"  # ``path_summary``'s kernel: "window" for sorted populations
 
     def __call__(self, index_m, tf) -> Summary:
-        return path_summary(self.tables, self.robot, index_m, tf, samples=self.samples, profile=self.profile)
+        return path_summary(self.tables, self.robot, index_m, tf, samples=self.samples, profile=self.profile,
+                            kernel=self.kernel)
 
     def tf_min(self, index_m):
         """``tf_min`` on these tables: index_m [...] -> [...] s."""

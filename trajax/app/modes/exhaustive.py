@@ -57,7 +57,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = time.perf_counter()
     population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
-                                                evaluator=evaluator)
+                                                evaluator=evaluator, kernel="window")  # the grid is sorted
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
     res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar)

@@ -129,7 +129,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
         flat, computed, reused = SweepResult(**done), 0, "sweep.npz"
     else:
         fn = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
-                                       evaluator=evaluator)
+                                       evaluator=evaluator, kernel="window")  # chunks are sorted by index_m
         store = ChunkStore(hidden, digest)
         discarded = store.start(range(lo // chunk, -(-hi // chunk)), resume=opts.resume,
                                 info={"n_points": n_points, "chunk": chunk, "grid": list(spec.grid.shape)})
