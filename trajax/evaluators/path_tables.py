@@ -201,9 +201,16 @@ def _as_population(tables: PathTables, index_m, tf=None):
     return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))
+def tile_for(population: int) -> int:
+    """Samples per scan step of the gather kernel for a population of this size (the whole population, not a
+    device's share, so that one and several devices run the same per-element program): small populations
+    take several samples per step, so that a step's work outweighs its fixed cost (one kernel launch per fusion)."""
+    return 16 if population <= 256 else 1
+
+
+@functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel", "tile"))
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                 profile: str = "octic", kernel: str = "gather") -> Summary:
+                 profile: str = "octic", kernel: str = "gather", tile: int = 1) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -214,7 +221,10 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     (max |tau|, max |qd|, energy and work).
 
     kernel: "gather" (any population) or "window" (``_window_summary``: the same values, several times faster
-    when index_m is sorted, as on a sweep's or an exhaustive search's grid).
+    when index_m is sorted, as on a sweep's or an exhaustive search's grid). tile (gather kernel): samples per
+    scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
+    the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
+    (``tile_for`` picks it for a GA population).
     """
     index_m, tf = _as_population(tables, index_m, tf)
     if kernel == "window":
@@ -232,14 +242,28 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     eta = robot.regen_efficiency
     drives = robot.has_drives
     c_ = drive_column(n)
+    if tile < 1:
+        raise ValueError(f"path_summary: tile must be >= 1, got {tile}")
+    if tile > 1:  # [steps, tile] scan inputs; the extra samples repeat the last one with weight 0
+        steps = -(-samples // tile)
+        extend = lambda a, fill=None: jnp.concatenate(
+            [a, jnp.broadcast_to(a[-1:] if fill is None else jnp.asarray([fill], a.dtype),
+                                 (steps * tile - samples,) + a.shape[1:])]).reshape((steps, tile) + a.shape[1:])
+        u, weight = extend(u), extend(weight, 0.0)
+        terms = jax.tree_util.tree_map(extend, terms)
+        index_m_t, sd_scale_t, sdd_scale_t = index_m[None], sd_scale[None], sdd_scale[None]
+    else:
+        index_m_t, sd_scale_t, sdd_scale_t = index_m, sd_scale, sdd_scale
 
     def body(carry, xs):
         tmax, smax, energy, work, elec = carry
         u_i, w_i, term_i = xs
-        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+        if tile > 1:  # [tile] per step -> [tile, 1] against the population
+            u_i, term_i = u_i[:, None], jax.tree_util.tree_map(lambda a: a[:, None], term_i)
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m_t)
         f = interpolate(tables, length * sig)
-        sd = (sd_scale * dsig)[..., None]
-        sdd = (sdd_scale * ddsig)[..., None]
+        sd = (sd_scale_t * dsig)[..., None]
+        sdd = (sdd_scale_t * ddsig)[..., None]
         qd = f[..., qp_] * sd
         if drives:
             tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., c_] * sd + f[..., g_]
@@ -257,8 +281,13 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             copper = robot.resistance * jnp.square(tau / (robot.gear_ratio * robot.torque_constant))
             bus = rate + sum(copper[..., k] for k in range(n))
         drawn = jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
-        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
-                energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
+        if tile == 1:
+            return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
+                    energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
+        for i in range(tile):  # the sums sample by sample, in order
+            energy, work, elec = energy + w_i[i] * power[i], work + w_i[i] * rate[i], elec + w_i[i] * drawn[i]
+        return (jnp.maximum(tmax, jnp.max(jnp.abs(tau), axis=0)), jnp.maximum(smax, jnp.max(jnp.abs(qd), axis=0)),
+                energy, work, elec), None
 
     zeros = jnp.zeros(index_m.shape, dtype)
     zeros_n = jnp.zeros(index_m.shape + (n,), dtype)

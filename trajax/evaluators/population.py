@@ -22,20 +22,22 @@ EVALUATORS = ("direct", "path")
 
 def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
                               evaluator: str = "direct", tables: PathTables | None = None,
-                              kernel: str = "gather") -> PopulationEvaluator:
+                              kernel: str = "gather", tile: int = 1) -> PopulationEvaluator:
     """A function ``(shape [B], tf [B]) -> Summary [B]``, jitted, reusable for any B without side effects.
 
     path: a joint path (``trajax.joint_path``). evaluator: "direct" (``batch_summary``) or "path" (tables
     built here, once, and passed to the sharded call as operands, not constants; or ``tables``, the path's
     ``build_tables(robot, path)`` built by the caller, and then ``path`` is not used). kernel: the path
     evaluator's kernel (``path_summary``): "gather" for any population, "window" for sorted ones (sweeps and
-    exhaustive searches: the same values, faster).
+    exhaustive searches: the same values, faster); tile: its samples per step (``tile_for`` of the whole
+    population, the same values).
     """
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
     elif evaluator == "path":
         tables = build_tables(robot, path) if tables is None else tables
-        fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile, kernel=kernel)
+        fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile, kernel=kernel,
+                               tile=tile)
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
     return shard_batched(fn)

@@ -19,7 +19,7 @@ Two forms of the same algorithm:
 from __future__ import annotations
 
 import math
-from typing import Callable, List, NamedTuple, Tuple
+from typing import Any, Callable, List, NamedTuple, Tuple
 
 import jax
 import jax.numpy as jnp
@@ -177,6 +177,7 @@ class RatioGA(NamedTuple):
     r: jax.Array            # () float; its ratio (<= 1 feasible; NaN infeasible)
     generations: jax.Array  # () int32; generations the GA ran
     evaluations: jax.Array  # () int32; trajectories it evaluated
+    trace: Any = None       # optional pytree of arrays kept per call (e.g. the GA's convergence history)
 
 
 class CompiledBisection(NamedTuple):
@@ -200,6 +201,7 @@ class CompiledBisection(NamedTuple):
     h_phase: jax.Array      # [H] int32; index into PHASES (-1 unused)
     h_generations: jax.Array  # [H] int32; the GA's generations (0 unused)
     h_evaluations: jax.Array  # [H] int32; the GA's evaluations (0 unused)
+    h_trace: Any = None       # RatioGA.trace of each call, leaves [H, ...] (zeros unused); None without one
 
 
 class _Loop(NamedTuple):
@@ -215,6 +217,7 @@ class _Loop(NamedTuple):
     criterion: jax.Array  # () int32
     feasible: jax.Array   # () bool
     history: tuple        # the h_* arrays of CompiledBisection, [H] each
+    trace: Any            # RatioGA.trace per call, leaves [H, ...] (None without one)
 
 
 def max_doublings(tf_init: float, tf_max_cap: float) -> int:
@@ -228,7 +231,7 @@ def max_doublings(tf_init: float, tf_max_cap: float) -> int:
 
 
 def bisection_loop(ratio_ga: Callable[[jax.Array, jax.Array], RatioGA], key, tf_init, *, tf_lo, tol_tf,
-                   tol_r, tf_max_cap, max_steps: int, max_doublings: int) -> CompiledBisection:
+                   tol_r, tf_max_cap, max_steps: int, max_doublings: int, trace_like=None) -> CompiledBisection:
     """:func:`bisect_min_time` (thesis 5.4, eqs. 5.5-5.13) as one ``lax.while_loop``, one GA call per
     iteration: traceable, so the whole search compiles into one program.
 
@@ -240,6 +243,8 @@ def bisection_loop(ratio_ga: Callable[[jax.Array, jax.Array], RatioGA], key, tf_
     the cap, the feasibility test ``r <= 1``, the stopping rules and their order) is that of
     :func:`bisect_min_time`, so with the same GA answers the brackets, the answer and the history are the
     same numbers. Arguments are not validated here (see :func:`bisect_min_time` for the rules).
+    trace_like: a pytree of arrays (or ``jax.ShapeDtypeStruct``) shaped like ``RatioGA.trace``, kept per call
+    in ``h_trace``; None when ratio_ga returns no trace.
     """
     dt = jnp.result_type(float)
     H = 1 + int(max_doublings) + int(max_steps)
@@ -249,9 +254,10 @@ def bisection_loop(ratio_ga: Callable[[jax.Array, jax.Array], RatioGA], key, tf_
     zero_i = jnp.zeros((), jnp.int32)
     history = (nan, nan, nan, jnp.zeros((H,), bool), nan, nan, jnp.full((H,), -1, jnp.int32),
                jnp.zeros((H,), jnp.int32), jnp.zeros((H,), jnp.int32))
+    trace = jax.tree_util.tree_map(lambda a: jnp.zeros((H,) + tuple(a.shape), a.dtype), trace_like)
     init = _Loop(i=zero_i, phase=zero_i, done=jnp.zeros((), bool), tf_lo=tf_lo, tf_hi=tf_init,
                  best=(f(jnp.nan), f(jnp.nan), f(jnp.nan)), last=(f(jnp.nan), f(jnp.nan)), steps=zero_i,
-                 doubled=zero_i, criterion=zero_i, feasible=jnp.zeros((), bool), history=history)
+                 doubled=zero_i, criterion=zero_i, feasible=jnp.zeros((), bool), history=history, trace=trace)
 
     def stop_rule(tf_lo, tf_hi, best_r, steps):
         """(done, criterion) of the bisection phase, checked before each step as bisect_min_time does."""
@@ -293,8 +299,10 @@ def bisection_loop(ratio_ga: Callable[[jax.Array, jax.Array], RatioGA], key, tf_
         values = (tf, m, r, ok, rec_lo, rec_hi, label, jnp.asarray(res.generations, jnp.int32),
                   jnp.asarray(res.evaluations, jnp.int32))
         history = tuple(h.at[c.i].set(v) for h, v in zip(c.history, values))
+        trace = jax.tree_util.tree_map(lambda h, v: h.at[c.i].set(v), c.trace, res.trace)
         return _Loop(i=c.i + 1, phase=phase, done=done, tf_lo=tf_lo, tf_hi=tf_hi, best=best, last=(m, r),
-                     steps=steps, doubled=doubled, criterion=criterion, feasible=in_bisection, history=history)
+                     steps=steps, doubled=doubled, criterion=criterion, feasible=in_bisection, history=history,
+                     trace=trace)
 
     def cond(c: _Loop):
         return ~c.done & (c.i < H)
@@ -306,7 +314,7 @@ def bisection_loop(ratio_ga: Callable[[jax.Array, jax.Array], RatioGA], key, tf_
     ratio = jnp.where(feasible, c.best[1], c.last[1])
     tf = jnp.where(feasible, c.best[2], c.tf_hi)
     return CompiledBisection(index_m, tf, ratio, feasible, jnp.where(feasible, c.steps, 0), c.criterion,
-                             c.doubled, c.i, *c.history)
+                             c.doubled, c.i, *c.history, c.trace)
 
 
 def to_bisection_result(res: CompiledBisection) -> BisectionResult:

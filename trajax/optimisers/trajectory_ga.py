@@ -19,11 +19,13 @@ from __future__ import annotations
 
 import functools
 import math
+import time
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
-from trajax.evaluators.path_tables import build_tables
+from trajax.evaluators.path_tables import build_tables, tile_for
 from trajax.evaluators.population import make_population_evaluator
 from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
 from trajax.optimisers import ga
@@ -55,17 +57,17 @@ def route_tables(robot, path):
     return tables
 
 
-def _population_eval(robot, operand, samples: int, profile: str, evaluator: str):
-    if evaluator == "path":
+def _population_eval(robot, operand, samples: int, profile: str, evaluator: str, population: int):
+    if evaluator == "path":  # the tile is chosen for the whole population (one program on any device count)
         return make_population_evaluator(robot, None, samples=samples, profile=profile, evaluator="path",
-                                         tables=operand)
+                                         tables=operand, tile=tile_for(population))
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
 @functools.partial(jax.jit, static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"))
 def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
                profile: str, evaluator: str) -> ga.GAResult:
-    fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator))
+    fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
     return ga.run(key, fn, ga_cfg, max_generations, (tf,))
 
 
@@ -83,21 +85,51 @@ def ga_search(robot, path, key, tf, max_generations, *, objective: str, ga_cfg: 
                       ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator)
 
 
+class GATrace(NamedTuple):
+    """What the compiled bisection keeps of each GA call (``CompiledBisection.h_trace``, leaves [H, ...])."""
+
+    converged: jax.Array     # () bool; stopped by the thesis 5.3 rule
+    history_best: jax.Array  # [G] best ratio after each generation (``ga.GAResult``)
+    history_mean: jax.Array  # [G] mean ratio of each generation
+
+
 @functools.partial(jax.jit, static_argnames=("ga_cfg", "samples", "profile", "evaluator", "max_steps",
                                              "max_doublings"))
 def _ga_bisection(robot, operand, key, tf_init, generations, tf_lo, tol_tf, tol_r, tf_max_cap, *,
                   ga_cfg: ga.GAConfig, samples: int, profile: str, evaluator: str, max_steps: int,
                   max_doublings: int) -> CompiledBisection:
-    fn = ratio_objective(_population_eval(robot, operand, samples, profile, evaluator))
+    fn = ratio_objective(_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
 
     def ratio_ga(k, tf):
         # the bracket arithmetic stays float64 (Python floats in bisect_min_time); the GA gets tf in the
         # robot's precision, as the time mode's ga_search calls do (a no-op in float64)
         res = ga.run(k, fn, ga_cfg, generations, (tf.astype(robot.mass.dtype),))
-        return RatioGA(res.best_index_m, res.best_objective, res.generations, res.evaluations)
+        return RatioGA(res.best_index_m, res.best_objective, res.generations, res.evaluations,
+                       GATrace(res.converged, res.history_best, res.history_mean))
 
+    g, dt = ga_cfg.max_generations, jnp.result_type(float)  # the GA history dtype
+    like = GATrace(jax.ShapeDtypeStruct((), bool), jax.ShapeDtypeStruct((g,), dt), jax.ShapeDtypeStruct((g,), dt))
     return bisection_loop(ratio_ga, key, tf_init, tf_lo=tf_lo, tol_tf=tol_tf, tol_r=tol_r,
-                          tf_max_cap=tf_max_cap, max_steps=max_steps, max_doublings=max_doublings)
+                          tf_max_cap=tf_max_cap, max_steps=max_steps, max_doublings=max_doublings,
+                          trace_like=like)
+
+
+
+def _bisection_call(robot, path, key, tf_init, *, tf_lo, tol_tf, tol_r, max_steps, tf_max_cap, generations,
+                    ga_cfg, samples, profile, evaluator):
+    """(args, static kwargs) of ``_ga_bisection`` for ``ga_bisect_min_time``'s arguments, validated."""
+    check_bisection_args(tf_init, tf_lo, tol_tf, tol_r, max_steps, tf_max_cap)
+    ga.validate_ga_config(ga_cfg)
+    if not (isinstance(generations, int) and generations >= 1):
+        raise ValueError(f"objective.generations: must be an integer >= 1, got {generations!r}")
+    d = 8 * math.ceil(max(max_doublings(tf_init, tf_max_cap), 1) / 8)
+    dt = jnp.result_type(float)
+    args = (robot, _operand(robot, path, evaluator), key, jnp.asarray(tf_init, dt),
+            jnp.asarray(generations, jnp.int32), jnp.asarray(tf_lo, dt), jnp.asarray(tol_tf, dt),
+            jnp.asarray(tol_r, dt), jnp.asarray(tf_max_cap, dt))
+    static = dict(ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator, max_steps=max_steps,
+                  max_doublings=d)
+    return args, static
 
 
 def ga_bisect_min_time(robot, path, key, tf_init: float = 1.0, *, tf_lo: float = 0.2, tol_tf: float = 1e-3,
@@ -115,18 +147,22 @@ def ga_bisect_min_time(robot, path, key, tf_init: float = 1.0, *, tf_lo: float =
     tf_init, tf_lo, tol_tf, tol_r, tf_max_cap, generations: traced scalars; ga_cfg, samples, profile,
     evaluator, max_steps: static (a new value compiles a new program), and so is the history length
     1 + D + max_steps with D the doublings from tf_init to tf_max_cap rounded up to a multiple of 8.
-    Returns a ``CompiledBisection`` (arrays with the history of every GA call;
-    ``trajax.optimisers.bisection.to_bisection_result`` gives the Python ``BisectionResult``). The bracket
-    arithmetic is float64 whatever the robot's precision; each GA call gets tf in the robot's dtype.
-    Raises ValueError for invalid settings (the rules of ``bisect_min_time``).
+    Returns a ``CompiledBisection`` (arrays with the history of every GA call, and in ``h_trace`` each
+    call's ``GATrace``; ``trajax.optimisers.bisection.to_bisection_result`` gives the Python
+    ``BisectionResult``). The bracket arithmetic is float64 whatever the robot's precision; each GA call
+    gets tf in the robot's dtype. Raises ValueError for invalid settings (the rules of ``bisect_min_time``).
     """
-    check_bisection_args(tf_init, tf_lo, tol_tf, tol_r, max_steps, tf_max_cap)
-    ga.validate_ga_config(ga_cfg)
-    if not (isinstance(generations, int) and generations >= 1):
-        raise ValueError(f"objective.generations: must be an integer >= 1, got {generations!r}")
-    d = 8 * math.ceil(max(max_doublings(tf_init, tf_max_cap), 1) / 8)
-    dt = jnp.result_type(float)
-    return _ga_bisection(robot, _operand(robot, path, evaluator), key, jnp.asarray(tf_init, dt), jnp.asarray(generations, jnp.int32),
-                         jnp.asarray(tf_lo, dt), jnp.asarray(tol_tf, dt), jnp.asarray(tol_r, dt),
-                         jnp.asarray(tf_max_cap, dt), ga_cfg=ga_cfg, samples=samples, profile=profile,
-                         evaluator=evaluator, max_steps=max_steps, max_doublings=d)
+    args, static = _bisection_call(robot, path, key, tf_init, tf_lo=tf_lo, tol_tf=tol_tf, tol_r=tol_r,
+                                   max_steps=max_steps, tf_max_cap=tf_max_cap, generations=generations,
+                                   ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator)
+    return _ga_bisection(*args, **static)
+
+
+def compile_ga_bisection(robot, path, key, tf_init: float = 1.0, **kwargs):
+    """``ga_bisect_min_time`` compiled ahead of the call: (run() -> CompiledBisection, compile seconds), so
+    that a caller can report the search and the compilation apart (the time mode). Same keywords."""
+    args, static = _bisection_call(robot, path, key, tf_init, **kwargs)
+    t0 = time.perf_counter()
+    compiled = _ga_bisection.lower(*args, **static).compile()
+    seconds = time.perf_counter() - t0
+    return (lambda: compiled(*args)), seconds

@@ -26,8 +26,8 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
 from trajax.app.outputs import OutputDir
 from trajax.app.progress import Progress
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
-from trajax.optimisers.bisection import bisect_min_time
-from trajax.optimisers.trajectory_ga import ga_search
+from trajax.optimisers.bisection import to_bisection_result
+from trajax.optimisers.trajectory_ga import compile_ga_bisection, ga_search
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 LEAST_VIOLATING_BITS = 14  # exact method, no feasible genome: the least-violating point on 2^14 genomes
@@ -45,9 +45,13 @@ class GARun:
     history_mean: list
 
     @classmethod
-    def of(cls, res) -> "GARun":
-        g = max(int(res.generations), 1)
-        return cls(int(res.generations), int(res.evaluations), bool(res.converged),
+    def of(cls, res, generations=None, evaluations=None) -> "GARun":
+        """From a ``GAResult``, or from one call's ``GATrace`` of a compiled bisection with that call's
+        generations and evaluations."""
+        generations = int(res.generations if generations is None else generations)
+        evaluations = int(res.evaluations if evaluations is None else evaluations)
+        g = max(generations, 1)
+        return cls(generations, evaluations, bool(res.converged),
                    np.asarray(res.history_best)[:g].tolist(), np.asarray(res.history_mean)[:g].tolist())
 
 
@@ -327,24 +331,24 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
 
 
 def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
+    """GA + bisection as one compiled program (``compile_ga_bisection``: no Python dispatch per GA call or
+    generation; the same answers and history as the Python ``bisect_min_time`` loop, tests/test_optimise.py)."""
     spec = cfg.objective
-    call, compile_s = compile_search(cfg, robot, jpath, "ratio", evaluator)
     key = jax.random.PRNGKey(cfg.ga.seed)
-    runs = []  # (tf, GAResult) of every GA call, in order
-
-    def ratio_ga(tf):
-        res = call(jax.random.fold_in(key, len(runs)), tf, spec.generations)
-        runs.append((tf, res))
-        return float(res.best_index_m), float(res.best_objective)
-
+    run_search, compile_s = compile_ga_bisection(
+        robot, jpath, key, spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
+        max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap, generations=spec.generations,
+        ga_cfg=cfg.ga.config, samples=cfg.trajectory.samples, profile=cfg.trajectory.profile, evaluator=evaluator)
     t0 = time.perf_counter()
-    bis = bisect_min_time(ratio_ga, spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
-                          max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap)
+    compiled = jax.block_until_ready(run_search())
     search_s = time.perf_counter() - t0
-    # the GA run behind the answer: the one at the answer's tf that returned its index_m
-    behind = next((r for tf, r in reversed(runs) if tf == bis.tf and float(r.best_index_m) == bis.index_m),
-                  runs[-1][1])
-    ga_run = GARun.of(behind)
+    bis = to_bisection_result(compiled)
+    calls = int(compiled.calls)
+    # the GA run behind the answer: the last call at the answer's tf that returned its index_m
+    behind = next((i for i in reversed(range(calls)) if bis.history[i].tf == bis.tf
+                   and bis.history[i].index_m == bis.index_m), calls - 1)
+    trace = jax.tree_util.tree_map(lambda a: a[behind], compiled.h_trace)
+    ga_run = GARun.of(trace, compiled.h_generations[behind], compiled.h_evaluations[behind])
     ga = Point.of(bis.index_m, bis.tf, evaluate_answer(cfg, robot, jpath, bis.index_m, bis.tf).summary)
     ga_feasible = bool(bis.feasible and ga.feasible)
     if ga.feasible != ga_feasible:
@@ -381,8 +385,8 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
         msg = f"the initial tf was infeasible and was doubled {bis.doubled} time(s)"
     if not bis.feasible:
         msg = f"INFEASIBLE: no feasible travel time up to tf_max_cap = {spec.tf_max_cap} s"
-    totals = {"generations": int(sum(int(r.generations) for _, r in runs)),
-              "evaluations": int(sum(int(r.evaluations) for _, r in runs)), "ga_runs": len(runs)}
+    totals = {"generations": int(np.sum(np.asarray(compiled.h_generations)[:calls])),
+              "evaluations": int(np.sum(np.asarray(compiled.h_evaluations)[:calls])), "ga_runs": calls}
     bisection = {"ga_bisection_ratio": bis.ratio, "criterion": bis.criterion, "doubled": bis.doubled,
                  "bisection_steps": bis.steps, "bisection": history}
 
@@ -399,7 +403,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
             ("energy", f"{answer.energy_J:.6f} J"), ("feasible", str(answer.feasible)),
             ("stopped by", f"{bis.criterion} after {bis.steps} bisection steps"
                            + (f", tf doubled {bis.doubled}x" if bis.doubled else "")),
-            ("GA runs", f"{len(runs)} ({totals['generations']} generations, {totals['evaluations']} evaluations)"),
+            ("GA runs", f"{calls} ({totals['generations']} generations, {totals['evaluations']} evaluations)"),
             ("GA search", f"{search_s:.3f} s (+ {compile_s:.2f} s compile)"),
             ("perturbed answer", "max ratio r at")]
     for name, p in perturb.items():
