@@ -121,6 +121,14 @@ from trajax.robot import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
 jax.config.update("jax_enable_x64", True)
+# Compile times are only measured in a process that compiles: the persistent compilation cache is off here
+# unless TRAJAX_CACHE_DIR is set explicitly (the test suite does, so that its smoke run reuses the programs the
+# suite compiled); the JSON and the header say which.
+CACHE = None
+if os.environ.get("TRAJAX_CACHE_DIR", "").strip():
+    from trajax.app.cache import enable_compilation_cache  # noqa: E402
+
+    CACHE = enable_compilation_cache()
 ROUTE = 2
 BYTES_PER_SAMPLE_F64 = 1536  # measured intermediates of the direct evaluator (trajax/sweep.py)
 N_JOINTS = 6
@@ -504,7 +512,8 @@ def main(args) -> int:
     t_start = time.perf_counter()
     info = machine()
     log(f"bench_throughput: route {ROUTE}, N = {args.samples}, populations {args.populations}, "
-        f"{info['device']}, {info['cpu']} ({info['cores']} cores), load {info['load_average'][0]:.1f}")
+        f"{info['device']}, {info['cpu']} ({info['cores']} cores), load {info['load_average'][0]:.1f}"
+        + ("" if CACHE is None else f"; compilation cache {CACHE} (first-call times may be cache loads)"))
     # first: the table builds' compile times are only honest in a process that has compiled nothing yet
     tables = None if args.no_tables else tables_section(args, log)
     # the ceilings before and after the throughput runs (once with --quick); the best of them is used
@@ -579,6 +588,7 @@ def main(args) -> int:
         targets["met"] = bool(targets["vmap_over_serial_at_100"] >= 20 and targets["batched_over_peer_at_100"] >= 1)
     doc = {"benchmark": "bench_throughput", "route": ROUTE, "samples": args.samples,
            "populations": args.populations, "quick": args.quick, "machine": info,
+           "compilation_cache": None if CACHE is None else str(CACHE),
            "settings": {"serial_max": args.serial_max, "peer_max": args.peer_max, "host_devices": args.host_devices,
                         "local_devices": len(jax.local_devices()), "min_time_s": args.min_time,
                         "max_reps": args.max_reps, "statistic": "best of reps"},

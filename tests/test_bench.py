@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -12,7 +13,9 @@ ROOT = Path(__file__).resolve().parents[1]
 QUICK_TIMEOUT_S = 240  # this quick run takes < 30 s alone; the margin is for a loaded machine
 
 
-def test_quick_benchmark_writes_json_and_plot(tmp_path):
+def test_quick_benchmark_writes_json_and_plot(tmp_path, tables):
+    # ``tables`` (conftest) has built the thesis routes' tables in this session, so the subprocess finds that
+    # program in the suite's compilation cache (TRAJAX_CACHE_DIR, inherited) instead of compiling it again
     # one population size (each size is a compile per method), one repetition per timing; MJX is in the bench extra, not the test extra (its compile alone would double
     # this test), so it is switched off here and the JSON must say so
     proc = subprocess.run([sys.executable, str(ROOT / "experiments" / "bench_throughput.py"), "--quick", "--no-breakdown",
@@ -23,6 +26,7 @@ def test_quick_benchmark_writes_json_and_plot(tmp_path):
     doc = json.loads((tmp_path / "bench_throughput.json").read_text())
     assert (tmp_path / "bench_throughput.png").stat().st_size > 0
     assert doc["populations"] == [4] and doc["samples"] == 51 and doc["route"] == 2
+    assert doc["compilation_cache"] == os.environ["TRAJAX_CACHE_DIR"]
     for key in ("cpu", "cores", "device", "jax", "jaxlib"):
         assert doc["machine"][key], key
     res = doc["results"]["float64"]

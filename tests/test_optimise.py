@@ -1,11 +1,6 @@
 """The thesis's optimisers on the built-in robot: GA minimum energy against an exhaustive grid, GA +
 bisection minimum time against its definition, determinism, devices, on the path evaluator the searches use by
 default (the command line: test_cli_optimise.py)."""
-import json
-import os
-import subprocess
-import sys
-import textwrap
 
 import jax
 import jax.numpy as jnp
@@ -90,36 +85,6 @@ def test_compiled_ga_bisection_equals_python_bisection():
                       samples=N)
     r = np.asarray(max_ratio(s))
     assert r[0] <= 1.0 + 1e-9 and r[1] > 1.0  # 1e-9: the direct evaluator checks the path evaluator's answer (~1e-13 apart)
-
-
-_TWO_DEVICE_SCRIPT = textwrap.dedent("""
-    import json, jax, jax.numpy as jnp
-    import trajax
-    from trajax.optimisers.ga import GAConfig
-    from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
-    from trajax.joint_path import closed_form_path
-    from trajax.route import thesis_route
-    assert len(jax.local_devices()) == 2
-    res = ga_search(builtin_robot(), closed_form_path(builtin_robot(), thesis_route(3)), jax.random.PRNGKey(7), jnp.asarray(1.0), jnp.asarray(200, jnp.int32),
-                    objective="energy", ga_cfg=GAConfig(), samples=101, profile="octic",
-                    evaluator="path")
-    print(json.dumps({"index_m": float(res.best_index_m).hex(), "energy": float(res.best_objective).hex(),
-                      "generations": int(res.generations), "history": [float(x).hex() for x in res.history_best]}))
-""")
-
-
-def test_two_devices_give_identical_ga_results():
-    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2", JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", _TWO_DEVICE_SCRIPT], env=env, capture_output=True, text=True,
-                         timeout=600)
-    assert out.returncode == 0, out.stderr[-2000:]
-    two = json.loads(out.stdout.strip().splitlines()[-1])
-    one = search("energy", thesis_route(3), 1.0, seed=7)
-    assert two["index_m"] == float(one.best_index_m).hex()
-    assert two["energy"] == float(one.best_objective).hex()
-    assert two["generations"] == int(one.generations)
-    assert two["history"] == [float(x).hex() for x in one.history_best]
 
 
 EXACT_BITS = 12  # the exact optimum refined between neighbours: the continuous minimum, below any genome grid's

@@ -1,4 +1,4 @@
-"""One device, two devices and two processes give bitwise-identical sweeps; the sharding helper's contract.
+"""One device, two devices and two processes give bitwise-identical sweeps (and two devices the same GA run); the sharding helper's contract.
 
 Two host devices come from ``trajax.app.devices.configure_host_devices(2)`` (what ``--host-devices 2`` calls) in a
 subprocess, before its first JAX computation; two
@@ -79,6 +79,19 @@ _TWO_DEVICES = textwrap.dedent("""
     got = shard_batched(f, jnp.asarray(3.0))(x, y)
     want = f(jnp.asarray(3.0), x, y)
     assert got[0].shape == (7,) and np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    # the GA inside its compiled while loop, its population sharded over the two devices
+    import json
+    from trajax.optimisers.ga import GAConfig
+    from trajax.optimisers.trajectory_ga import ga_search
+    from trajax.robot import builtin_robot
+    from trajax.joint_path import closed_form_path
+    from trajax.route import thesis_route
+    res = ga_search(builtin_robot(), closed_form_path(builtin_robot(), thesis_route(3)), jax.random.PRNGKey(7),
+                    jnp.asarray(1.0), jnp.asarray(200, jnp.int32), objective="energy", ga_cfg=GAConfig(),
+                    samples=101, profile="octic", evaluator="path")
+    print("GA " + json.dumps({"index_m": float(res.best_index_m).hex(), "energy": float(res.best_objective).hex(),
+                              "generations": int(res.generations),
+                              "history": [float(x).hex() for x in res.history_best]}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
 """)
@@ -95,6 +108,26 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
     got = tiny_sweep.load_npz(out / "sweep.npz")
     for k in tiny_sweep.ARRAYS:
         assert np.array_equal(got[k], want[k]), k
+    # the GA on two devices against the same search on one, in this process (tests/test_optimise.py's settings)
+    import json
+
+    import jax.numpy as jnp
+
+    from trajax.joint_path import closed_form_path
+    from trajax.optimisers.ga import GAConfig
+    from trajax.optimisers.trajectory_ga import ga_search
+    from trajax.robot import builtin_robot
+    from trajax.route import thesis_route
+
+    two = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("GA "))[3:])
+    robot = builtin_robot()
+    one = ga_search(robot, closed_form_path(robot, thesis_route(3)), jax.random.PRNGKey(7), jnp.asarray(1.0),
+                    jnp.asarray(200, jnp.int32), objective="energy", ga_cfg=GAConfig(), samples=101,
+                    profile="octic", evaluator="path")
+    assert two["index_m"] == float(one.best_index_m).hex()
+    assert two["energy"] == float(one.best_objective).hex()
+    assert two["generations"] == int(one.generations)
+    assert two["history"] == [float(x).hex() for x in one.history_best]
 
 
 def _free_port() -> int:
