@@ -1,7 +1,7 @@
 """GA + bisection for minimum time as one compiled program against the Python bisection, and the GA energy
 run, on thesis routes 1-3 (thesis sections 3.1.1, 5.3, 5.4; issue 12's targets).
 
-    python experiments/bench_ga_bisection.py [--routes 1 2 3] [--samples 1001] [--repeats 3] [--out DIR]
+    python experiments/bench_ga_bisection.py [--routes 1 2 3] [--samples 1001] [--repeats 3] [--out DIR] [--host-devices N]
 
 For each route (built-in robot, path evaluator, seed 0, the time mode's settings: tf_init = 1 s,
 tf_lo = 0.2 s, tol_tf = 1e-3 s, tol_r = 1e-3, max_steps = 40, tf_max_cap = 60 s, 20 generations per step,
@@ -35,6 +35,7 @@ import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import trajax  # noqa: E402
+from trajax.app.devices import configure_host_devices  # noqa: E402
 from trajax.optimisers.bisection import bisect_min_time, to_bisection_result  # noqa: E402
 from trajax.optimisers.ga import GAConfig  # noqa: E402
 from trajax.optimisers.trajectory_ga import ga_bisect_min_time, ga_search  # noqa: E402
@@ -62,7 +63,10 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", default=str(HERE / "out"))
+    p.add_argument("--host-devices", type=int, help="CPU host devices (default: one per usable core, as the "
+                                                    "command line; the answers do not depend on it)")
     args = p.parse_args(argv)
+    configure_host_devices(args.host_devices)  # before the first JAX computation
     robot = trajax.builtin_robot()
     key = jax.random.PRNGKey(args.seed)
     time_cfg = GAConfig(max_generations=GENERATIONS)  # the time mode's [ga] default

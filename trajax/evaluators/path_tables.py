@@ -115,7 +115,12 @@ def hermite_coefficients(nodes, h):
     return jnp.concatenate([f0, d0, c2, c3], axis=1)
 
 
-@functools.partial(jax.jit, static_argnames=("grid",))
+# XLA's costliest LLVM passes buy nothing measurable in this one-shot program (its run time is unchanged, its
+# values bit for bit the same) and take a third of its compile time (16 s -> 11 s on this project's CPU).
+_BUILD_COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
+
+
+@functools.partial(jax.jit, static_argnames=("grid",), compiler_options=_BUILD_COMPILER_OPTIONS)
 def _rigid_nodes(robot: Robot, path, *, grid: int):
     """s [G], the joint path's points to third order and the rigid-body rows [G, 8 n] (the expensive part:
     compiled once per path type and rigid-body robot structure, with or without drives)."""
