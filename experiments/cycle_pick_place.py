@@ -87,7 +87,8 @@ def study(cfg, *, bits: int, t_steps: int, m_num: int, grid: int, out: Path) -> 
         rows.append({"T_over_Tmin": f, "motion_time_s": total, "cycle_time_s": total + dwell,
                      "energy_J": ex.split.total, "grid_energy_J": ex.grid_split.total,
                      "tf_s": ex.split.tf.tolist(), "index_m": ex.split.index_m.tolist(),
-                     "marginal_spread": ex.marginals.spread, "common_marginal": ex.marginals.common,
+                     "kkt_spread": ex.marginals.spread, "smooth_spread": ex.marginals.smooth_spread,
+                     "common_marginal": ex.marginals.common, "energy_gap_bound_J": ex.marginals.gap_bound,
                      "optimality": ex.marginals.to_json(),
                      "equal_split_J": ref["energy_J"], "equal_split_feasible": ref["feasible"],
                      "saved_relative": (ref["energy_J"] - ex.split.total) / ref["energy_J"]})
@@ -104,13 +105,17 @@ def report(res: dict) -> None:
           f"{res['wall_s']:.0f} s")
     for m in res["per_move_min"]:
         print(f"  move tf_min {m['tf']:.4f} s at index_m {m['index_m']:.4f} ({m['binding']}, joint {m['joint']})")
-    print("  | T / T_min | cycle time (s) | grid E (J) | E* (J) | equal split, index_m mid (J) | saved | at bound | common dE*/dt (J/s) | spread |")
+    print("  | T / T_min | cycle time (s) | grid E (J) | E* (J) | equal split, index_m mid (J) | saved | at bound | "
+          "at a kink [D-, D+] (J/s) | multiplier mu (J/s) | smooth moves' spread | KKT spread |")
     for r in res["at"]:
         eq = f"{r['equal_split_J']:.3f}" + ("" if r["equal_split_feasible"] else " (infeasible)")
-        bound = ", ".join(str(k + 1) for k, b in enumerate(r["optimality"]["at_bound"]) if b) or "none"
+        o = r["optimality"]
+        bound = ", ".join(str(k + 1) for k, b in enumerate(o["at_bound"]) if b) or "none"
+        kinks = "; ".join(f"{k + 1} [{o['dE_dt_minus_J_per_s'][k]:.4g}, {o['dE_dt_plus_J_per_s'][k]:.4g}]"
+                          for k, b in enumerate(o["kinked"]) if b) or "none"
         print(f"  | {r['T_over_Tmin']:.2f} | {r['cycle_time_s']:.4f} | {r['grid_energy_J']:.4f} | "
-              f"{r['energy_J']:.4f} | {eq} | {100 * r['saved_relative']:.1f} % | {bound} | "
-              f"{r['common_marginal']:.4g} | {r['marginal_spread']:.1e} |")
+              f"{r['energy_J']:.6f} | {eq} | {100 * r['saved_relative']:.1f} % | {bound} | {kinks} | "
+              f"{r['common_marginal']:.6g} | {r['smooth_spread']:.0e} | {r['kkt_spread']:.0e} |")
 
 
 def main(argv=None) -> int:

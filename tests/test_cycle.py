@@ -67,6 +67,35 @@ def _batch(cycle, m, t):
     return C._candidate_energies(cycle, np.asarray(m, float), np.asarray(t, float))
 
 
+def _move_energy(cycle, k, m, t):
+    """E_k at (m [R], t [R]) for move k (R <= P), one call of the [P, 2] program."""
+    mm, tt = np.full((P, 2), INDEX_M_MIN), np.full((P, 2), 1.0)
+    mm[:len(m), k], tt[:len(t), k] = m, t
+    return np.asarray(cycle(mm, tt).energy)[:len(m), k]
+
+
+def _frontier(cycle, k, t, m_star, falling):
+    """The index_m where move k's tf_min equals t [R], on its branch falling to index_m* (``falling``) or
+    rising from it, by 60 bisections of tf_min (independent of the library's root finding)."""
+    inside, outside = np.full(len(t), m_star), np.full(len(t), INDEX_M_MIN if falling else INDEX_M_MAX)
+    for _ in range(60):
+        mid = 0.5 * (inside + outside)
+        mm = np.full((P, 2), m_star)
+        mm[:len(t), k] = mid
+        (tm,) = C._rows(cycle, C._tf_min_rows, mm)
+        ok = tm[:len(t), k] <= t
+        inside, outside = np.where(ok, mid, inside), np.where(ok, outside, mid)
+    return inside
+
+
+def _frontier_quotients(cycle, k, t0, m_star, falling, h):
+    """E_k* on move k's frontier at t0 - h, t0, t0 + h (index_m by ``_frontier``) and the two one-sided
+    difference quotients (J/s)."""
+    t = t0 + np.array([-h, 0.0, h])
+    e = _move_energy(cycle, k, _frontier(cycle, k, t, m_star, falling), t)
+    return e, (e[1] - e[0]) / h, (e[2] - e[1]) / h
+
+
 def test_moves_meet_and_a_jump_names_the_move(robot, there_and_back):
     out, back, _, _ = there_and_back
     meet = C.check_meeting(robot, [out, back], ["moves[1]", "moves[2]"])
@@ -156,10 +185,16 @@ def test_exact_split_beats_a_dense_grid_and_meets_the_kkt_condition(there_and_ba
     assert best.total <= e.min() * (1 + 1e-12)
     # the polish is the continuous optimum: a zoomed brute force around it finds nothing better by 1e-7
     assert best.total <= _zoom(cycle, best) * (1 + 1e-7)
-    # the optimality condition: both moves interior, one common marginal dE_k/dt_k, dE_k/dm_k = 0
+    # the optimality condition: both moves interior, off their limits, one common marginal dE_k*/dt_k
     mg = exact.marginals
-    assert mg.interior.all() and not mg.at_bound.any() and not mg.limited.any()
-    assert mg.holds and mg.spread < 1e-6 and mg.common < 0
+    assert mg.interior.all() and not mg.at_bound.any() and not mg.limited.any() and not mg.kinked.any()
+    assert mg.holds and mg.spread == 0.0 and mg.smooth_spread < 1e-9 and mg.common < 0
+    # off the limits E_k* = E_k(index_m*_k, t): its marginal is dE_k/dt there (envelope theorem), here by a
+    # central difference of the evaluator (h = 1e-5 t_k: truncation ~1e-10 relative)
+    for k in range(2):
+        h = 1e-5 * best.tf[k]
+        e = _move_energy(cycle, k, np.full(2, best.index_m[k]), best.tf[k] + np.array([-h, h]))
+        assert (e[1] - e[0]) / (2 * h) == pytest.approx(mg.dE_dt[k], rel=1e-7)
     inside = (best.index_m > INDEX_M_MIN) & (best.index_m < INDEX_M_MAX)  # else dE/dm points out of the range
     assert np.all(np.abs(mg.dE_dm[inside]) < 1e-5 * abs(mg.common))
     assert np.all(mg.dE_dm[best.index_m == INDEX_M_MIN] > 0) and np.all(mg.dE_dm[best.index_m == INDEX_M_MAX] < 0)
@@ -176,7 +211,15 @@ def test_a_move_whose_energy_ignores_its_time_sits_at_its_bound(lift_then_route)
     assert best.tf[0] == pytest.approx(ct.moves[0].tf, rel=1e-9) and exact.grid_split.tf[0] > ct.moves[0].tf
     assert best.total < exact.grid_split.total
     assert mg.at_bound.tolist() == [True, False] and mg.interior.tolist() == [False, True]
-    assert mg.bound_ok and mg.holds and abs(mg.dE_dt[0]) < 1e-6 * abs(mg.common) and mg.common < 0
+    assert mg.bound_ok and mg.holds and mg.common < 0
+    # the lift's E* hardly depends on its time (only through the trapezoid rule's error): its marginal from
+    # above, along its frontier, against a one-sided difference quotient on a frontier found by bisection
+    fl = C.move_floors(cycle, ct.moves)
+    assert abs(mg.dE_dt_plus[0]) < 1e-5 * abs(mg.common) and mg.dE_dt_minus[0] == -np.inf
+    falling = best.index_m[0] <= fl.index_m[0]
+    h = 1e-6 * best.tf[0]
+    _, _, above = _frontier_quotients(cycle, 0, best.tf[0] + h, fl.index_m[0], falling, h)
+    assert above == pytest.approx(mg.dE_dt_plus[0], rel=1e-3)
     # the oracle: route 1 alone at T - tmin_lift (a brute force in its index_m) plus the lift's constant energy
     rest = total - ct.moves[0].tf
     m = np.linspace(max(best.index_m[1] - 2e-3, INDEX_M_MIN), min(best.index_m[1] + 2e-3, INDEX_M_MAX), 2 * P)
@@ -184,6 +227,33 @@ def test_a_move_whose_energy_ignores_its_time_sits_at_its_bound(lift_then_route)
                np.stack([np.full(m.size, ct.moves[0].tf), np.full(m.size, rest)], 1))
     assert best.total <= e.min() * (1 + 1e-7)
     assert best.total <= _zoom(cycle, best, t_lo=True) * (1 + 1e-7)
+
+
+def test_an_optimum_on_a_kink_of_a_moves_frontier(there_and_back):
+    """Close to the minimum cycle time both moves run on their limits (the minimiser of E_k*(t) on the
+    frontier r = 1), and the optimum puts the second move where the sample that binds on its frontier changes:
+    E_2*(t) has a kink there, its one-sided marginals differ and the common multiplier lies between them, while
+    the first move's marginal is that multiplier. The marginals are checked against one-sided difference
+    quotients of E* on a frontier found by bisection of tf_min (h = 1e-6 t: truncation ~1e-6 relative)."""
+    _, _, cycle, ct = there_and_back
+    total = 1.05 * ct.motion_time
+    exact = C.exact_cycle_energy(cycle, total, ct, t_steps=T_STEPS, index_m_grid=M_GRID)
+    best, mg = exact.split, exact.marginals
+    assert best.feasible and np.sum(best.tf) == pytest.approx(total, rel=1e-13)
+    assert best.total <= exact.grid_split.total and np.all(best.ratio == pytest.approx(1.0, abs=1e-9))
+    assert best.total <= _zoom(cycle, best) * (1 + 1e-7)
+    assert mg.limited.all() and mg.interior.all() and mg.kinked.tolist() == [False, True]
+    assert mg.holds and mg.spread == 0.0 and mg.common < 0
+    assert mg.dE_dt_minus[1] < mg.common < mg.dE_dt_plus[1]
+    assert mg.dE_dt_plus[1] - mg.dE_dt_minus[1] > 1e-3 * abs(mg.common)
+    assert mg.dE_dt[0] == pytest.approx(mg.common, rel=1e-9)
+    fl = C.move_floors(cycle, ct.moves)
+    for k in range(2):
+        falling = best.index_m[k] <= fl.index_m[k]
+        e, below, above = _frontier_quotients(cycle, k, best.tf[k], fl.index_m[k], falling, 1e-6 * best.tf[k])
+        assert e[1] == pytest.approx(best.energy[k], rel=1e-9)
+        assert below == pytest.approx(mg.dE_dt_minus[k], rel=1e-4)
+        assert above == pytest.approx(mg.dE_dt_plus[k], rel=1e-4)
 
 
 def test_ga_within_1e4_of_the_exact_split(energy_answers):

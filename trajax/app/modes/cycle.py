@@ -275,8 +275,11 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals
-    extra = [{"dE_dt_J_per_s": float(mg.dE_dt[k]), "interior": bool(mg.interior[k]),
-              "at_bound": bool(mg.at_bound[k]), "limits_active": bool(mg.limited[k])} for k in range(len(points))]
+    fin = lambda v: float(v) if np.isfinite(v) else None
+    extra = [{"dE_dt_J_per_s": fin(mg.dE_dt[k]), "dE_dt_minus_J_per_s": fin(mg.dE_dt_minus[k]),
+              "dE_dt_plus_J_per_s": fin(mg.dE_dt_plus[k]), "interior": bool(mg.interior[k]),
+              "at_bound": bool(mg.at_bound[k]), "limits_active": bool(mg.limited[k]), "kinked": bool(mg.kinked[k])}
+             for k in range(len(points))]
     doc.update({"energy_J": float(sum(p.energy_J for p in points)), "per_move": move_rows(cfg, points, extra),
                 "optimality": mg.to_json(),
                 "equal_split_mid_index_m": ref,
@@ -292,12 +295,24 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
                  ("equal split", f"{ref['energy_J']:.6f} J at index_m {INDEX_M_MID:.6f} "
                                  f"({'feasible' if ref['feasible'] else 'infeasible'}): saved "
                                  f"{100 * doc['energy_saved_relative']:.2f} %"),
-                 ("marginals dE*/dt", ", ".join(f"{v:.6g}" + ("" if i else " (at bound)")
-                                                for v, i in zip(mg.dE_dt, mg.interior))
-                  + f" J/s; interior moves: common {mg.common:.6g} J/s, spread {mg.spread:.2e} "
-                    f"({'holds' if mg.holds else 'does NOT hold'} at {C.MARGINAL_RTOL:g})"),
+                 ("marginals dE*/dt", marginal_text(mg)),
                  ("min cycle time", f"{ct.cycle_time:.6f} s")])
     return doc
+
+
+def marginal_text(mg) -> str:
+    """The optimality condition in one line: each move's marginal dE_k*/dt_k (J/s), both one-sided values at
+    a kink, "at bound" for t_k = tmin_k; the multiplier and the condition's spread."""
+    parts = []
+    for k in range(len(mg.dE_dt)):
+        if mg.at_bound[k]:
+            parts.append(f"{mg.dE_dt_plus[k]:.6g} (at bound)")
+        elif mg.kinked[k]:
+            parts.append(f"[{mg.dE_dt_minus[k]:.6g}, {mg.dE_dt_plus[k]:.6g}] (kink)")
+        else:
+            parts.append(f"{mg.dE_dt[k]:.6g}")
+    return (", ".join(parts) + f" J/s; multiplier {mg.common:.9g} J/s, spread {mg.spread:.1e} (smooth moves "
+            f"{mg.smooth_spread:.1e}): {'holds' if mg.holds else 'does NOT hold'} at {C.MARGINAL_RTOL:g}")
 
 
 def _sweep(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
