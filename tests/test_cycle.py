@@ -280,3 +280,25 @@ def test_stick_breaking_covers_the_simplex():
     np.testing.assert_allclose(t[1], [1.1, 0.2, 0.3], rtol=1e-14)
     np.testing.assert_allclose(t[2], [0.1, 1.2, 0.3], rtol=1e-14)
     assert m[1, 1] == INDEX_M_MAX and m[1, 0] == INDEX_M_MIN
+
+
+def test_holding_a_configuration_costs_the_copper_loss_against_gravity(robot):
+    """A dwell on the PUMA 560 (drives): the holding torque is the gravity torque rnea(q, 0, 0), which is also
+    the gradient of the potential energy (an identity), and the bus power is sum_i R_i (tau_i / (N_i k_t_i))^2
+    by hand from the robot's drive constants; without drives (the thesis robot) holding costs nothing."""
+    from trajax.dynamics import potential_energy, rnea
+    from trajax.robot import builtin_robot
+
+    puma = builtin_robot("puma560")
+    q = np.radians([10.0, -30.0, 40.0, 15.0, 20.0, -5.0])
+    h = C.holding(puma, q)
+    tau = np.asarray(rnea(puma, jax.numpy.asarray(q), jax.numpy.zeros(6), jax.numpy.zeros(6)))
+    np.testing.assert_allclose(h.torque, tau, rtol=1e-14, atol=1e-12)
+    np.testing.assert_allclose(h.torque, np.asarray(jax.grad(lambda x: potential_energy(puma, x))(q)), rtol=1e-10,
+                               atol=1e-10)
+    current = tau / (np.asarray(puma.gear_ratio) * np.asarray(puma.torque_constant))
+    np.testing.assert_allclose(h.current, current, rtol=1e-14, atol=1e-15)
+    power = float(np.sum(np.asarray(puma.resistance) * current**2))
+    assert h.power > 1.0 and h.power == pytest.approx(power, rel=1e-13)
+    assert C.dwell_energy(puma, q, 0.4) == {"thesis": 0.0, "electrical": pytest.approx(0.4 * power, rel=1e-13)}
+    assert not robot.has_drives and C.holding(robot, q).power == 0.0

@@ -83,3 +83,52 @@ def test_bad_cycles_exit_2_with_one_line(tmp_path, capsys, text, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and message in err[0], err
     assert not out.exists()
+
+
+PUMA_CYCLE = ('[robot]\nmodel = "puma560"\n[[moves]]\nkind = "joint"\nq_start_deg = [0, -30, 40, 0, 20, 0]\n'
+              'q_end_deg = [30, -20, 30, 0, 30, 0]\nindex_m = 1.8\ntf = 1.0\ndwell_s = 0.3\n[[moves]]\nkind = "joint"\n'
+              'q_end_deg = [0, -30, 40, 0, 20, 0]\nindex_m = 1.6\ntf = 0.8\ndwell_s = 0.5\n' + TRAJ)
+
+
+def test_a_dwell_under_the_drive_model_costs_holding_against_gravity(tmp_path):
+    """A two-move cycle of joint moves on the PUMA 560 (drives), a dwell after each: each dwell costs the copper
+    loss of holding the move's end configuration, by hand from rnea(q_end, 0, 0) and the drive constants
+    (R i^2, i = tau / (N k_t)), and nothing under the thesis's objective; the totals say which objective each
+    number belongs to; the CSV's dwell rows hold still with the holding torque and bus power, the bus power
+    the move's own last sample (at rest) shows."""
+    import jax.numpy as jnp
+
+    from trajax.dynamics import rnea
+    from trajax.robot import builtin_robot
+
+    code, out = _run(tmp_path, "puma", PUMA_CYCLE)
+    assert code == 0
+    doc = json.loads((out / "result.json").read_text())
+    puma = builtin_robot("puma560")
+    ends = np.radians([[30, -20, 30, 0, 30, 0], [0, -30, 40, 0, 20, 0]])
+    head, rows = _csv(out / "trajectory.csv")
+    col = {name: rows[:, i] for i, name in enumerate(head)}
+    for k, (q_end, dwell) in enumerate(zip(ends, (0.3, 0.5))):
+        tau = np.asarray(rnea(puma, jnp.asarray(q_end), jnp.zeros(6), jnp.zeros(6)))
+        power = float(np.sum(np.asarray(puma.resistance) * (tau / (np.asarray(puma.gear_ratio)
+                                                                   * np.asarray(puma.torque_constant)))**2))
+        row = doc["per_move"][k]
+        assert row["dwell_energy_thesis_J"] == 0.0 and power > 1.0
+        assert row["dwell_bus_power_W"] == pytest.approx(power, rel=1e-12)
+        assert row["dwell_energy_electrical_J"] == pytest.approx(power * dwell, rel=1e-12)
+        np.testing.assert_allclose(row["dwell_holding_torque_Nm"], tau, rtol=1e-12, atol=1e-12)
+        move = np.flatnonzero(col["move"] == k + 1)
+        rest, last = move[-1], move[-2]  # the dwell row, then the move's last sample (at rest, at q_end)
+        assert col["t"][rest] - col["t"][last] == pytest.approx(dwell, rel=1e-12)
+        for j in range(6):
+            assert col[f"qd{j + 1}"][rest] == 0.0 and col[f"qdd{j + 1}"][rest] == 0.0
+            assert col[f"q{j + 1}"][rest] == col[f"q{j + 1}"][last]
+        np.testing.assert_allclose([col[f"tau{j + 1}"][rest] for j in range(6)], tau, rtol=1e-10, atol=1e-10)
+        assert col["P"][rest] == pytest.approx(power, rel=1e-10) and col["P"][last] == pytest.approx(power, rel=1e-9)
+    motion = sum(m["energy_electrical_J"] for m in doc["per_move"])
+    dwells = sum(m["dwell_energy_electrical_J"] for m in doc["per_move"])
+    assert doc["motion_energy_electrical_J"] == pytest.approx(motion, rel=1e-14)
+    assert doc["dwell_energy_electrical_J"] == pytest.approx(dwells, rel=1e-14)
+    assert doc["energy_electrical_J"] == pytest.approx(motion + dwells, rel=1e-14)
+    assert doc["energy_J"] == pytest.approx(sum(m["energy_J"] for m in doc["per_move"]), rel=1e-14)
+    assert set(doc["energy_objectives"]) == {"energy_J", "energy_electrical_J"}

@@ -182,6 +182,39 @@ def continue_line(robot, route: Route, q_prev, branch: Optional[Branch] = None, 
 
 
 # ----------------------------------------------------------------------------------------------------------
+# Dwells
+# ----------------------------------------------------------------------------------------------------------
+
+class Holding(NamedTuple):
+    """The drives holding the arm at rest (a dwell after a move)."""
+
+    torque: np.ndarray  # [n] N m, the drive torque tau_d = g(q)
+    current: np.ndarray  # [n] A, tau_d / (N k_t) (motor side)
+    power: float  # W, the bus power sum_i R_i i_i^2
+
+
+def holding(robot, q) -> Holding:
+    """Holding the configuration q [n] rad at rest: qd = qdd = 0, so the drive torque (``trajax.drives``) is
+    the gravity torque g(q) = rnea(q, 0, 0) (the rotor-inertia and viscous terms vanish with qdd and qd, and
+    Coulomb friction at standstill counts 0, ``trajax.drives.coulomb_sign``), and the bus power is the copper
+    loss sum_i R_i i_i^2 (no motion: no mechanical power, nothing to regenerate). Without drives (the
+    thesis's rigid-body model) the power is tau . qd = 0. A dwell of d s costs power * d J of electrical energy
+    (``dwell_energy``); under the thesis's objective, eq. 5.2 (|tau| |qd| integrated), it costs nothing."""
+    from trajax.drives import bus_power, drive_torque, motor_current
+    from trajax.dynamics import gravity_torque
+
+    q = jnp.asarray(q, jnp.float64)
+    zero = jnp.zeros_like(q)
+    tau = drive_torque(robot, gravity_torque(robot, q), zero, zero)
+    return Holding(np.asarray(tau), np.asarray(motor_current(robot, tau)), float(bus_power(robot, tau, zero)))
+
+
+def dwell_energy(robot, q, dwell_s: float) -> dict:
+    """A dwell of ``dwell_s`` s at q [n] rad: {"thesis": 0.0, "electrical": holding power * dwell_s} (J)."""
+    return {"thesis": 0.0, "electrical": holding(robot, q).power * float(dwell_s)}
+
+
+# ----------------------------------------------------------------------------------------------------------
 # The stacked evaluator
 # ----------------------------------------------------------------------------------------------------------
 

@@ -13,7 +13,9 @@ runs cycles.
 Files: result.json (totals and a per-move table); for evaluate / time / energy: trajectory.csv (the whole
 cycle: a ``move`` column, continuous time with the dwells as rests), torques_speeds.png (move boundaries
 marked), animation.gif; for sweep: cycle_energy.png. Under the thesis's objective (eq. 5.2) a dwell costs no
-energy.
+energy; under the drive model (a robot with drives) it costs the copper loss of holding the end configuration
+against gravity (``trajax.cycle.holding``), reported per move and in the electrical totals; the CSV's dwell
+row carries the holding torque and bus power.
 """
 
 from __future__ import annotations
@@ -97,17 +99,60 @@ def _point(ev, m, t) -> Point:
     return Point.of(m, t, ev(jnp.asarray([m]), jnp.asarray([t])), 0)
 
 
-def move_rows(cfg, points, extra=None) -> list[dict]:
+def holdings(robot, paths) -> list:
+    """The drives holding each move's end configuration (``trajax.cycle.holding``): its dwell's torque, current
+    and bus power."""
+    return [C.holding(robot, C.path_end_configurations(p)[1]) for p in paths]
+
+
+def _dwell_fields(cfg, hold) -> list[dict]:
+    """Per move: the dwell's energy under each objective (the thesis's charges 0), and with drives its holding
+    torque, current and bus power."""
+    out = []
+    for mv, h in zip(cfg.moves, hold):
+        d = {"dwell_energy_thesis_J": 0.0}
+        if cfg.robot.has_drives:
+            d.update({"dwell_energy_electrical_J": h.power * mv.dwell_s, "dwell_holding_torque_Nm": h.torque.tolist(),
+                      "dwell_holding_current_A": h.current.tolist(), "dwell_bus_power_W": h.power})
+        out.append(d)
+    return out
+
+
+def move_rows(cfg, points, hold, extra=None) -> list[dict]:
     rows = []
-    for k, (mv, p) in enumerate(zip(cfg.moves, points)):
+    for k, (mv, p, dw) in enumerate(zip(cfg.moves, points, _dwell_fields(cfg, hold))):
         binding, joint = p.binding
         rows.append({"move": mv.number, **p.to_json(), "binding": binding, "binding_joint": joint,
-                     "dwell_s": mv.dwell_s, **({} if extra is None else extra[k])})
+                     "dwell_s": mv.dwell_s, **dw, **({} if extra is None else extra[k])})
     return rows
 
 
-def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation) -> list:
-    """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move)."""
+ENERGY_OBJECTIVES = {
+    "energy_J": "the thesis's objective (eq. 5.2): sum over the moves of int sum_i |tau_i| |qd_i| dt (the drive "
+                "torques where the robot has drives); a dwell costs 0 under it",
+    "energy_electrical_J": "electrical energy at the drives' DC bus (trajax.drives: copper loss, friction, "
+                           "regeneration) over the moves, plus each dwell's copper loss of holding against gravity",
+}
+
+
+def energy_totals(cfg, points, hold) -> dict:
+    """The cycle's energy under each objective (J), with the objectives named: the thesis's (the moves only;
+    dwells are free under it) and, for a robot with drives, the electrical energy of the moves plus the dwells'
+    holding energy."""
+    out = {"energy_J": float(sum(p.energy_J for p in points))}
+    if cfg.robot.has_drives:
+        motion = float(sum(p.energy_electrical_J for p in points))
+        dwell = float(sum(h.power * mv.dwell_s for h, mv in zip(hold, cfg.moves)))
+        out.update({"energy_electrical_J": motion + dwell, "motion_energy_electrical_J": motion,
+                    "dwell_energy_electrical_J": dwell})
+    out["energy_objectives"] = {k: v for k, v in ENERGY_OBJECTIVES.items() if k in out}
+    return out
+
+
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold) -> list:
+    """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move; a dwell
+    is one more row at its end: the end configuration held, qd = qdd = 0, the holding torque and bus power of
+    ``hold``, the moves' ``trajax.cycle.Holding``)."""
     results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
     cols, t0, bounds = {}, 0.0, []
     parts = []
@@ -121,6 +166,11 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation) 
         if mv.dwell_s > 0:  # the rest: the end sample held (q fixed, qd = qdd = 0, tau = the holding torque)
             rest = {key: v[-1:].copy() for key, v in c.items()}
             rest["t"] = rest["t"] + mv.dwell_s
+            for j in range(robot.n_joints):
+                rest[f"qd{j + 1}"][:] = rest[f"qdd{j + 1}"][:] = 0.0
+                rest[f"tau{j + 1}"][:] = hold[k].torque[j]
+            if "P" in rest:
+                rest["P"][:] = hold[k].power
             parts.append(rest)
             t0 += mv.dwell_s
             bounds.append(t0)
@@ -159,7 +209,9 @@ def _head(cfg, meetings) -> dict:
             "meetings": [m._asdict() for m in meetings],
             "dwell_time_s": float(sum(m.dwell_s for m in cfg.moves)),
             "note": "rest-to-rest moves (no blending through the waypoints); dwells cost no energy under the "
-                    "thesis's objective (eq. 5.2)",
+                    "thesis's objective (eq. 5.2)" + ("; under the drive model a dwell costs the copper loss of "
+                                                      "holding against gravity (dwell_energy_electrical_J)"
+                                                      if cfg.robot.has_drives else ""),
             **({"robot_warnings": list(cfg.robot_warnings)} if cfg.robot_warnings else {})}
 
 
@@ -173,31 +225,41 @@ def run(cfg, files, opts):
     # evaluate needs no tables (the direct evaluator per move)
     cycle = None if cfg.kind == "evaluate" else C.make_cycle_evaluator(robot, paths, samples=traj.samples)
     dwells = [m.dwell_s for m in cfg.moves]
+    hold = holdings(robot, paths)
     head = _head(cfg, meetings)
     fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
-    doc = fn(cfg, files, opts, robot, paths, cycle, dwells)
+    doc = fn(cfg, files, opts, robot, paths, cycle, dwells, hold)
     doc["search_s"] = time.perf_counter() - t_start
     return CycleRun({**head, **doc})
 
 
-def _totals(points, dwells) -> dict:
+def _totals(cfg, points, dwells, hold) -> dict:
     motion = float(sum(p.tf for p in points))
     return {"motion_time_s": motion, "cycle_time_s": motion + float(sum(dwells)),
-            "energy_J": float(sum(p.energy_J for p in points)), "feasible": all(p.feasible for p in points)}
+            **energy_totals(cfg, points, hold), "feasible": all(p.feasible for p in points)}
 
 
-def _evaluate(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+def _electrical_rows(tot) -> list:
+    """The printed lines of the electrical totals (a robot with drives)."""
+    if "energy_electrical_J" not in tot:
+        return []
+    return [("electrical energy", f"{tot['energy_electrical_J']:.6f} J (moves {tot['motion_energy_electrical_J']:.6f} "
+                                  f"J + dwells holding against gravity {tot['dwell_energy_electrical_J']:.6f} J; "
+                                  "dwells cost 0 under eq. 5.2)")]
+
+
+def _evaluate(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mv.index_m for mv in cfg.moves]
     t = [mv.tf for mv in cfg.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t, f"{cfg.name}: cycle of {len(paths)} moves",
-                                 opts.animation)
+                                 opts.animation, hold)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
-    tot = _totals(points, dwells)
+    tot = _totals(cfg, points, dwells, hold)
     print(f"trajax evaluate: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, direct evaluator")
     _print_moves(points, dwells)
     print_table([("cycle time", f"{tot['cycle_time_s']:.6f} s (motion {tot['motion_time_s']:.6f} s)"),
-                 ("energy", f"{tot['energy_J']:.6f} J"), ("feasible", str(tot["feasible"]))])
-    return {"objective": "evaluate", "evaluator": "direct", **tot, "per_move": move_rows(cfg, points)}
+                 ("energy", f"{tot['energy_J']:.6f} J"), *_electrical_rows(tot), ("feasible", str(tot["feasible"]))])
+    return {"objective": "evaluate", "evaluator": "direct", **tot, "per_move": move_rows(cfg, points, hold)}
 
 
 def _print_moves(points, dwells) -> None:
@@ -219,21 +281,22 @@ def _min_time(cfg, robot, paths, cycle, dwells, method):
                                ga_cfg=cfg.ga.config, samples=cfg.trajectory.samples)
 
 
-def _time(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     ct = _min_time(cfg, robot, paths, cycle, dwells, cfg.objective.method)
     m = [mt.index_m for mt in ct.moves]
     t = [mt.tf for mt in ct.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t,
-                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation)
+                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
+    tot = _totals(cfg, points, dwells, hold)
     print(f"trajax time: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, {ct.method}")
     _print_moves(points, dwells)
     print_table([("min cycle time", f"{ct.cycle_time:.6f} s (motion {ct.motion_time:.6f} s + dwells "
-                                    f"{ct.dwell_time:g} s)"), ("feasible", str(ct.feasible))])
+                                    f"{ct.dwell_time:g} s)"), *_electrical_rows(tot), ("feasible", str(ct.feasible))])
     return {"objective": "time", "method": ct.method, "feasible": ct.feasible,
             "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
-            **{k: v for k, v in _totals(points, dwells).items() if k not in ("feasible",)},
-            "per_move": move_rows(cfg, points)}
+            **{k: v for k, v in tot.items() if k not in ("feasible",)},
+            "per_move": move_rows(cfg, points, hold)}
 
 
 def equal_split_reference(cycle, total) -> dict:
@@ -244,7 +307,7 @@ def equal_split_reference(cycle, total) -> dict:
             "per_move_energy_J": s.energy.tolist(), "per_move_ratio": s.ratio.tolist()}
 
 
-def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+def _energy(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     spec = cfg.cycle
     total = cfg.trajectory.cycle_time
     # the floors: each move's minimum time, exact on 2^min(bits, 16) genomes of the GA's grid, refined
@@ -271,7 +334,7 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
         return {**doc, "note": msg}
     split = res.split
     results = write_cycle_answer(files, cfg, robot, paths, split.index_m, split.tf,
-                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation)
+                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals
@@ -280,7 +343,8 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
               "dE_dt_plus_J_per_s": fin(mg.dE_dt_plus[k]), "interior": bool(mg.interior[k]),
               "at_bound": bool(mg.at_bound[k]), "limits_active": bool(mg.limited[k]), "kinked": bool(mg.kinked[k])}
              for k in range(len(points))]
-    doc.update({"energy_J": float(sum(p.energy_J for p in points)), "per_move": move_rows(cfg, points, extra),
+    tot = energy_totals(cfg, points, hold)
+    doc.update({**tot, "per_move": move_rows(cfg, points, hold, extra),
                 "optimality": mg.to_json(),
                 "equal_split_mid_index_m": ref,
                 "energy_saved_J": ref["energy_J"] - split.total,
@@ -291,7 +355,7 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
         doc["ga"] = {"generations": int(res.ga.generations), "evaluations": int(res.ga.evaluations),
                      "converged": bool(res.ga.converged)}
     _print_moves(points, dwells)
-    print_table([("energy", f"{doc['energy_J']:.6f} J"),
+    print_table([("energy", f"{doc['energy_J']:.6f} J"), *_electrical_rows(tot),
                  ("equal split", f"{ref['energy_J']:.6f} J at index_m {INDEX_M_MID:.6f} "
                                  f"({'feasible' if ref['feasible'] else 'infeasible'}): saved "
                                  f"{100 * doc['energy_saved_relative']:.2f} %"),
@@ -315,7 +379,7 @@ def marginal_text(mg) -> str:
             f"{mg.smooth_spread:.1e}): {'holds' if mg.holds else 'does NOT hold'} at {C.MARGINAL_RTOL:g}")
 
 
-def _sweep(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
+def _sweep(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     spec = cfg.cycle
     ct = C.min_cycle_time_exact(cycle, dwells, bits=16)
     grid_m = np.linspace(INDEX_M_MIN, INDEX_M_MAX, spec.index_m_num)
@@ -327,6 +391,10 @@ def _sweep(cfg, files, opts, robot, paths, cycle, dwells) -> dict:
     print(f"trajax sweep: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves: E*(T) on {spec.t_steps} steps")
     print_table([("min cycle time", f"{ct.cycle_time:.6f} s"),
                  ("points", f"{int(ok.sum())} feasible cycle times up to {spec.cycle_time_max + dwell:g} s")])
+    held = {}
+    if robot.has_drives:  # the dwells' holding energy: a constant of the waypoints, outside the curve's objective
+        held = {"dwell_energy_electrical_J": float(sum(h.power * d for h, d in zip(hold, dwells)))}
     return {"objective": "sweep", "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
             "curve": {"cycle_time_s": (curve.motion_time[ok] + dwell).tolist(), "energy_J": curve.energy[ok].tolist(),
-                      "t_step_s": curve.tables.h, "index_m_num": int(grid_m.size)}}
+                      "t_step_s": curve.tables.h, "index_m_num": int(grid_m.size),
+                      "energy_objective": ENERGY_OBJECTIVES["energy_J"]}, **held}
