@@ -294,8 +294,8 @@ def test_holding_a_configuration_costs_the_copper_loss_against_gravity(robot):
     h = C.holding(puma, q)
     tau = np.asarray(rnea(puma, jax.numpy.asarray(q), jax.numpy.zeros(6), jax.numpy.zeros(6)))
     np.testing.assert_allclose(h.torque, tau, rtol=1e-14, atol=1e-12)
-    np.testing.assert_allclose(h.torque, np.asarray(jax.grad(lambda x: potential_energy(puma, x))(q)), rtol=1e-10,
-                               atol=1e-10)
+    grad_pe = jax.jit(jax.grad(lambda x: potential_energy(puma, x)))(q)  # jitted: op by op it takes 1.3 s
+    np.testing.assert_allclose(h.torque, np.asarray(grad_pe), rtol=1e-10, atol=1e-10)
     current = tau / (np.asarray(puma.gear_ratio) * np.asarray(puma.torque_constant))
     np.testing.assert_allclose(h.current, current, rtol=1e-14, atol=1e-15)
     power = float(np.sum(np.asarray(puma.resistance) * current**2))

@@ -1,5 +1,6 @@
-"""The command line over [[moves]]: a one-move cycle is today's single route, and every bad cycle input is
-one line naming the key, exit 2, with no output folder left behind."""
+"""The command line over [[moves]]: a one-move cycle is today's single route, a dwell is a rest that costs the
+copper loss of holding against gravity under the drive model, and every bad cycle input is one line naming the
+key, exit 2, with no output folder left behind."""
 
 from __future__ import annotations
 
@@ -30,30 +31,66 @@ def _csv(path):
     return rows[0], np.array(rows[1:], float)
 
 
-def test_a_cycle_move_reproduces_the_single_route_and_dwells_are_rests(tmp_path):
-    """One command-line run of a two-move cycle (route 1 with a dwell, then a line on) against one run of
-    route 1 alone: the cycle's first move is the single route exactly, the dwell is a held sample, time runs
-    on through the second move (two runs in all, to keep the suite's time)."""
-    code, single = _run(tmp_path, "single", ROBOT + "[route]\n" + ROUTE1 + TRAJ + "index_m = 1.8\ntf = 1.0\n")
+PUMA = '[robot]\nmodel = "puma560"\n'
+MOVE1 = 'kind = "joint"\nq_start_deg = [0, -30, 40, 0, 20, 0]\nq_end_deg = [30, -20, 30, 0, 30, 0]\n'
+PUMA_CYCLE = (PUMA + "[[moves]]\n" + MOVE1 + "index_m = 1.8\ntf = 1.0\ndwell_s = 0.3\n[[moves]]\nkind = \"joint\"\n"
+              "q_end_deg = [0, -30, 40, 0, 20, 0]\nindex_m = 1.6\ntf = 0.7\ndwell_s = 0.5\n" + TRAJ)
+
+
+def test_a_cycle_move_reproduces_the_single_route_and_dwells_hold_against_gravity(tmp_path):
+    """One command-line run of a two-move cycle on the PUMA 560 (drives; joint moves out and back, a dwell after
+    each) against one run of its first move alone (two runs in all, to keep the suite's time): the cycle's
+    first move is the single route exactly, time runs on through the dwells and the second move, and each
+    dwell costs the copper loss of holding the move's end configuration, by hand from rnea(q_end, 0, 0) and the
+    drive constants (R i^2, i = tau / (N k_t)), and nothing under the thesis's objective; the totals say which
+    objective each number belongs to; the CSV's dwell rows hold still with the holding torque and bus power,
+    the bus power the move's own last sample (at rest) shows."""
+    import jax.numpy as jnp
+
+    from trajax.dynamics import rnea
+    from trajax.robot import builtin_robot
+
+    code, single = _run(tmp_path, "single", PUMA + "[route]\n" + MOVE1 + TRAJ + "index_m = 1.8\ntf = 1.0\n")
     assert code == 0
-    code, cyc = _run(tmp_path, "cycle", ROBOT + "[[moves]]\n" + ROUTE1 + "index_m = 1.8\ntf = 1.0\ndwell_s = 0.3\n"
-                     "[[moves]]\nend = [0.15, 0.25, 0.5]\nindex_m = 1.6\ntf = 0.7\n" + TRAJ)
+    code, cyc = _run(tmp_path, "cycle", PUMA_CYCLE)
     assert code == 0
     a, b = (json.loads((d / "result.json").read_text()) for d in (single, cyc))
-    assert b["per_move"][0]["energy_J"] == a["energy_J"]
-    for key in ("max_torque_ratio", "max_speed_ratio", "work_J", "feasible"):
+    for key in ("energy_J", "energy_electrical_J", "max_torque_ratio", "max_speed_ratio", "work_J", "feasible"):
         assert b["per_move"][0][key] == a[key]
-    assert b["cycle_time_s"] == pytest.approx(1.0 + 0.3 + 0.7, rel=1e-14)
-    assert sum(m["energy_J"] for m in b["per_move"]) == pytest.approx(b["energy_J"], rel=1e-14)
+    assert b["cycle_time_s"] == pytest.approx(1.0 + 0.3 + 0.7 + 0.5, rel=1e-14)
     ha, ra = _csv(single / "trajectory.csv")
     hb, rb = _csv(cyc / "trajectory.csv")
     assert hb == ["move"] + ha and np.array_equal(rb[:51, 1:], ra) and np.all(rb[:51, 0] == 1)
-    t = rb[:, hb.index("t")]
-    assert np.all(np.diff(t) >= 0) and t[-1] == pytest.approx(2.0, rel=1e-12)
-    rest = rb[51]  # the held end of move 1, 0.3 s later
-    assert rest[0] == 1 and rest[hb.index("t")] == pytest.approx(1.3) and rest[hb.index("qd1")] == 0.0
-    assert rb[52][0] == 2 and rb[52][hb.index("t")] == pytest.approx(1.3) and np.all(rb[52:, 0] == 2)
+    col = {name: rb[:, i] for i, name in enumerate(hb)}
+    assert np.all(np.diff(col["t"]) >= 0) and col["t"][-1] == pytest.approx(2.5, rel=1e-12)
+    assert rb[52][0] == 2 and col["t"][52] == pytest.approx(1.3) and np.all(rb[52:, 0] == 2)
     assert {"torques_speeds.png", "trajectory.csv", "result.json"} <= {p.name for p in cyc.iterdir()}
+    # the dwells
+    puma = builtin_robot("puma560")
+    for k, (q_end, dwell) in enumerate(zip(np.radians([[30, -20, 30, 0, 30, 0], [0, -30, 40, 0, 20, 0]]), (0.3, 0.5))):
+        tau = np.asarray(rnea(puma, jnp.asarray(q_end), jnp.zeros(6), jnp.zeros(6)))
+        power = float(np.sum(np.asarray(puma.resistance)
+                             * (tau / (np.asarray(puma.gear_ratio) * np.asarray(puma.torque_constant)))**2))
+        row = b["per_move"][k]
+        assert row["dwell_energy_thesis_J"] == 0.0 and power > 1.0
+        assert row["dwell_bus_power_W"] == pytest.approx(power, rel=1e-12)
+        assert row["dwell_energy_electrical_J"] == pytest.approx(power * dwell, rel=1e-12)
+        np.testing.assert_allclose(row["dwell_holding_torque_Nm"], tau, rtol=1e-12, atol=1e-12)
+        move = np.flatnonzero(col["move"] == k + 1)
+        rest, last = move[-1], move[-2]  # the dwell row, then the move's last sample (at rest, at q_end)
+        assert col["t"][rest] - col["t"][last] == pytest.approx(dwell, rel=1e-12)
+        for j in range(6):
+            assert col[f"qd{j + 1}"][rest] == 0.0 and col[f"qdd{j + 1}"][rest] == 0.0
+            assert col[f"q{j + 1}"][rest] == col[f"q{j + 1}"][last]
+        np.testing.assert_allclose([col[f"tau{j + 1}"][rest] for j in range(6)], tau, rtol=1e-10, atol=1e-10)
+        assert col["P"][rest] == pytest.approx(power, rel=1e-10) and col["P"][last] == pytest.approx(power, rel=1e-9)
+    motion = sum(m["energy_electrical_J"] for m in b["per_move"])
+    dwells = sum(m["dwell_energy_electrical_J"] for m in b["per_move"])
+    assert b["motion_energy_electrical_J"] == pytest.approx(motion, rel=1e-14)
+    assert b["dwell_energy_electrical_J"] == pytest.approx(dwells, rel=1e-14)
+    assert b["energy_electrical_J"] == pytest.approx(motion + dwells, rel=1e-14)
+    assert b["energy_J"] == pytest.approx(sum(m["energy_J"] for m in b["per_move"]), rel=1e-14)
+    assert set(b["energy_objectives"]) == {"energy_J", "energy_electrical_J"}
 
 
 JOINT2 = '[[moves]]\nkind = "joint"\nq_start_deg = [0, 0, 0, 0, 0, 0]\nq_end_deg = [20, 10, 0, 0, 0, 0]\n'
@@ -84,51 +121,3 @@ def test_bad_cycles_exit_2_with_one_line(tmp_path, capsys, text, message):
     assert code == 2 and len(err) == 1 and message in err[0], err
     assert not out.exists()
 
-
-PUMA_CYCLE = ('[robot]\nmodel = "puma560"\n[[moves]]\nkind = "joint"\nq_start_deg = [0, -30, 40, 0, 20, 0]\n'
-              'q_end_deg = [30, -20, 30, 0, 30, 0]\nindex_m = 1.8\ntf = 1.0\ndwell_s = 0.3\n[[moves]]\nkind = "joint"\n'
-              'q_end_deg = [0, -30, 40, 0, 20, 0]\nindex_m = 1.6\ntf = 0.8\ndwell_s = 0.5\n' + TRAJ)
-
-
-def test_a_dwell_under_the_drive_model_costs_holding_against_gravity(tmp_path):
-    """A two-move cycle of joint moves on the PUMA 560 (drives), a dwell after each: each dwell costs the copper
-    loss of holding the move's end configuration, by hand from rnea(q_end, 0, 0) and the drive constants
-    (R i^2, i = tau / (N k_t)), and nothing under the thesis's objective; the totals say which objective each
-    number belongs to; the CSV's dwell rows hold still with the holding torque and bus power, the bus power
-    the move's own last sample (at rest) shows."""
-    import jax.numpy as jnp
-
-    from trajax.dynamics import rnea
-    from trajax.robot import builtin_robot
-
-    code, out = _run(tmp_path, "puma", PUMA_CYCLE)
-    assert code == 0
-    doc = json.loads((out / "result.json").read_text())
-    puma = builtin_robot("puma560")
-    ends = np.radians([[30, -20, 30, 0, 30, 0], [0, -30, 40, 0, 20, 0]])
-    head, rows = _csv(out / "trajectory.csv")
-    col = {name: rows[:, i] for i, name in enumerate(head)}
-    for k, (q_end, dwell) in enumerate(zip(ends, (0.3, 0.5))):
-        tau = np.asarray(rnea(puma, jnp.asarray(q_end), jnp.zeros(6), jnp.zeros(6)))
-        power = float(np.sum(np.asarray(puma.resistance) * (tau / (np.asarray(puma.gear_ratio)
-                                                                   * np.asarray(puma.torque_constant)))**2))
-        row = doc["per_move"][k]
-        assert row["dwell_energy_thesis_J"] == 0.0 and power > 1.0
-        assert row["dwell_bus_power_W"] == pytest.approx(power, rel=1e-12)
-        assert row["dwell_energy_electrical_J"] == pytest.approx(power * dwell, rel=1e-12)
-        np.testing.assert_allclose(row["dwell_holding_torque_Nm"], tau, rtol=1e-12, atol=1e-12)
-        move = np.flatnonzero(col["move"] == k + 1)
-        rest, last = move[-1], move[-2]  # the dwell row, then the move's last sample (at rest, at q_end)
-        assert col["t"][rest] - col["t"][last] == pytest.approx(dwell, rel=1e-12)
-        for j in range(6):
-            assert col[f"qd{j + 1}"][rest] == 0.0 and col[f"qdd{j + 1}"][rest] == 0.0
-            assert col[f"q{j + 1}"][rest] == col[f"q{j + 1}"][last]
-        np.testing.assert_allclose([col[f"tau{j + 1}"][rest] for j in range(6)], tau, rtol=1e-10, atol=1e-10)
-        assert col["P"][rest] == pytest.approx(power, rel=1e-10) and col["P"][last] == pytest.approx(power, rel=1e-9)
-    motion = sum(m["energy_electrical_J"] for m in doc["per_move"])
-    dwells = sum(m["dwell_energy_electrical_J"] for m in doc["per_move"])
-    assert doc["motion_energy_electrical_J"] == pytest.approx(motion, rel=1e-14)
-    assert doc["dwell_energy_electrical_J"] == pytest.approx(dwells, rel=1e-14)
-    assert doc["energy_electrical_J"] == pytest.approx(motion + dwells, rel=1e-14)
-    assert doc["energy_J"] == pytest.approx(sum(m["energy_J"] for m in doc["per_move"]), rel=1e-14)
-    assert set(doc["energy_objectives"]) == {"energy_J", "energy_electrical_J"}

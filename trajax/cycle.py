@@ -881,9 +881,11 @@ def exact_cycle_energy(cycle: CycleEvaluator, total: float, min_time, *, t_steps
                        index_m_grid: Optional[np.ndarray] = None, polish_steps: int = 60) -> CycleEnergy:
     """Minimum of sum_k E_k(m_k, t_k) subject to sum_k t_k = T = ``total`` and every move feasible: tables on
     t_j = j T / t_steps (the min-plus optimum is exact on that grid and on ``index_m_grid``, default 257 points),
-    then ``polish_split``. min_time: the CycleTime of ``min_cycle_time_exact`` (its moves' (index_m, tf) are
-    the bounds t_k >= tmin_k of the polish and of the optimality condition) or just the minimum motion time
-    (no bounds). T below the minimum motion time is an answer: feasible False."""
+    then ``polish_split`` (at most ``polish_steps`` bracketing sweeps; 0: the grid optimum, with its optimality
+    condition) and its ``Marginals``. min_time: the CycleTime of ``min_cycle_time_exact`` (its moves' (index_m,
+    tf) are the bounds t_k >= tmin_k of the polish and of the optimality condition) or just the minimum motion
+    time (the bounds then from ``move_floors``). T below the minimum motion time is an answer: feasible
+    False."""
     min_motion_time = min_time.motion_time if isinstance(min_time, CycleTime) else float(min_time)
     if total < min_motion_time:
         return CycleEnergy("exact", False, float(total), float(min_motion_time), None, None, None)
