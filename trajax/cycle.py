@@ -444,9 +444,10 @@ def min_plus_split(tables: EnergyTables) -> GridSplit:
 # across every move's bracket (one batched evaluation for all moves; E_k* is differentiable at all of them but
 # a null set), which bounds sum_k t_k(mu) from both sides for every mu, hence mu* to an interval and every t_k
 # to a narrower bracket, by ~_SWEEP_POINTS / (K + 1) a sweep. Kinks and bounds need no special case: a bracket
-# closes onto a kink, whose one-sided marginals are then dE*/dt at the bracket's two ends. The answer is
-# feasible by construction (every evaluated point is), sum_k t_k = T to rounding, and it is kept only when it
-# is no worse than the grid optimum it starts from (it is better unless some E_k* is not convex there).
+# closes onto a kink, whose one-sided marginals are then dE*/dt at the bracket's two ends. Every inner minimiser
+# is feasible by construction (t >= tf_min(m) (1 + FRONTIER_RTOL), stepped inwards where rounding puts it
+# outside), the answer is checked by the evaluator, sum_k t_k = T to rounding, and it is kept only when it is
+# no worse than the grid optimum it starts from (it is better unless some E_k* is not convex there).
 
 POLISH_BATCH = 64  # rows per batched call of the polish and the optimality report (one compiled shape [64, K])
 BOUND_RTOL = 1e-9  # a move is at its bound when t_k <= tmin_k (1 + BOUND_RTOL)
