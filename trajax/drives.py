@@ -25,9 +25,9 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.robot import Robot
 
 
@@ -124,7 +124,7 @@ def breakdown(robot: Robot, tau_d, qd, dt, pe_start=0.0, pe_end=0.0, ke_start=0.
         copper=trapezoid(copper, dt))
 
 
-@jax.jit
+@persistent_jit
 def trajectory_breakdown(robot: Robot, q, qd, tau_d, dt) -> EnergyBreakdown:
     """``breakdown`` of one sampled trajectory q, qd, tau_d [N, n] with the end energies from
     ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples). Jitted."""

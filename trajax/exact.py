@@ -31,6 +31,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tf_min
 from trajax.objectives import ENERGY_MODELS, energy_value
@@ -144,12 +145,12 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
 # Exact optima on the genome grid
 # --------------------------------------------------------------------------------------------------------
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+@persistent_jit(static_argnames=("samples", "profile"))
 def _time_objective(tables, robot, index_m, *, samples, profile):
     return (tf_min(tables, robot, index_m, samples=samples, profile=profile),)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile", "energy"))
+@persistent_jit(static_argnames=("samples", "profile", "energy"))
 def _energy_objective(tables, robot, index_m, tf, *, samples, profile, energy="thesis"):
     s = path_summary(tables, robot, index_m, jnp.full(index_m.shape, tf), samples=samples, profile=profile)
     return (jnp.where(s.feasible, energy_value(s, energy), jnp.inf),)

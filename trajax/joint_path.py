@@ -29,6 +29,7 @@ from typing import NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
 from trajax.robot import Robot
@@ -383,7 +384,7 @@ def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples:
     return path
 
 
-@jax.jit
+@persistent_jit
 def _diagnose(path, s):
     return path.solve(s)[1]
 
@@ -426,7 +427,7 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
-@jax.jit
+@persistent_jit
 def _path_q(path, s):
     return path.sample(s, order=2).q
 

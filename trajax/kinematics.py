@@ -33,6 +33,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trajax.aot import persistent_jit
 from trajax.errors import NoClosedFormIK, UnreachableError
 from trajax.robot import Robot
 
@@ -294,7 +295,7 @@ def reach_excess(robot: Robot, position, rotation):
     return lateral + best
 
 
-@jax.jit
+@persistent_jit
 def _route_excess(robot: Robot, route, s):
     """reach_excess at the route's path parameters s [N] (one compiled program for every route)."""
     from trajax.route import orientation, point

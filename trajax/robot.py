@@ -136,6 +136,10 @@ class _Labels:
     def __hash__(self) -> int:
         return 0
 
+    def __aot_key__(self) -> tuple:
+        """The part of it a compiled program depends on (``trajax.aot``): none."""
+        return ()
+
     def __repr__(self) -> str:
         return f"_Labels({self.name!r})"
 

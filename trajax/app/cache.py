@@ -12,6 +12,11 @@ turns it off. Only public ``jax.config`` options are used: ``jax_compilation_cac
 many small programs of a run are cached too, ``jax_persistent_cache_min_compile_time_secs = 0`` and
 ``jax_persistent_cache_min_entry_size_bytes = -1`` (no size threshold, no filesystem override).
 
+Beside it, in the subfolder ``executables``, ``trajax.aot`` keeps the whole compiled programs of the library's
+stable entry points (the path tables, the GA, the answer's evaluation ...) under a key known before tracing,
+so that a second run skips Python tracing and lowering too; ``--no-cache`` / ``TRAJAX_NO_CACHE`` turn it off
+as well.
+
 Call it once, before the first compilation of the process. JAX reads the folder when it first compiles;
 later changes of the folder in the same process are not picked up. The cache is trusted code: it must not be
 writable by other users (the folder is created with mode 0700).
@@ -24,9 +29,12 @@ from pathlib import Path
 
 import jax
 
+from trajax import aot
+
 ENV_DIR = "TRAJAX_CACHE_DIR"
 ENV_OFF = "TRAJAX_NO_CACHE"
 _TRUE = {"1", "true", "yes", "on"}
+EXECUTABLES = "executables"  # the subfolder of trajax.aot's whole compiled programs
 
 
 def cache_dir() -> Path:
@@ -48,7 +56,9 @@ def enable_compilation_cache(disabled: bool = False) -> Path | None:
     """Turn on JAX's persistent compilation cache; return the folder used, or None when it is off.
 
     Off when ``disabled`` (``--no-cache``) or ``TRAJAX_NO_CACHE`` is set. If the folder cannot be created the
-    run goes on without a cache (None): a cache is an optimisation, never a reason to fail.
+    run goes on without a cache (None): a cache is an optimisation, never a reason to fail. The executable
+    cache (``trajax.aot``, off in a fresh process) is turned on with it, in ``<folder>/executables``; when
+    the cache is off nothing is changed (neither cache is turned on).
     """
     if disabled or cache_disabled_by_env():
         return None
@@ -63,4 +73,5 @@ def enable_compilation_cache(disabled: bool = False) -> Path | None:
     jax.config.update("jax_compilation_cache_dir", str(folder))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     jax.config.update("jax_persistent_cache_min_entry_size_bytes", -1)
+    aot.set_cache_dir(folder / EXECUTABLES)
     return folder

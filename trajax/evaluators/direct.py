@@ -20,6 +20,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
@@ -69,10 +70,10 @@ def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, 
     return evaluate(robot, path, shape, tf, samples=samples, profile=profile).summary
 
 
-_evaluate_jit = jax.jit(evaluate, static_argnames=("samples", "profile"))
+_evaluate_jit = persistent_jit(evaluate, static_argnames=("samples", "profile"))
 
 
-@functools.partial(jax.jit, static_argnames=("samples",))
+@persistent_jit(static_argnames=("samples",))
 def _with_drives(robot: Robot, rigid: EvalResult, tf, *, samples: int) -> EvalResult:
     """The drive terms on a rigid-body trajectory: tau_d, eq. 5.2, the work, E_elec and the limits."""
     tau = drive_torque(robot, rigid.tau, rigid.qd, rigid.qdd)

@@ -1,0 +1,366 @@
+"""Whole compiled programs on disk, found before tracing: ``persistent_jit`` is ``jax.jit`` whose compiled
+executable a later process loads without tracing or lowering the function again (warm starts).
+
+JAX's persistent compilation cache (``jax_compilation_cache_dir``) saves XLA's compile, but a process still
+traces the Python function and lowers it to find the cache entry: for the nested derivatives of the path
+tables and the GA that is seconds per run. ``persistent_jit`` keys a program by what it is made of, known
+before tracing, and stores the executable (``jax.experimental.serialize_executable``) under that key:
+
+- the function (module and qualified name) and the source of every module of the ``trajax`` library (all
+  of ``trajax/**.py`` except the application, ``trajax/app``);
+- the arguments: the pytree structure (node types and their static data), each leaf's shape, dtype, weak
+  type, sharding and whether it is committed to a device; the static arguments' values;
+- the platform: jax, jaxlib, numpy, ml_dtypes and Python versions, the backend and its version, the devices
+  (kind, id, process), the CPU (model and feature flags), ``XLA_FLAGS`` and every ``jax.config`` value (x64,
+  matmul precision, ...).
+
+Anything it cannot key exactly runs the plain ``jax.jit`` path instead: a tracer among the arguments (a call
+inside another jit), a static argument or pytree node of a type outside builtins, numpy, jax and the
+``trajax`` library (a callable, an application object). A miss compiles the program (without JAX's
+persistent cache: an executable read back from that cache does not serialise whole) and stores it; a failure
+to store, to read or to load an entry, or to call what was loaded, falls back to ``jax.jit`` silently. A
+cache is an optimisation, never a reason to fail.
+
+The executable is the one ``jax.jit`` compiles for the same arguments (the same lowered program and
+compile options), so results are bit-identical with the cache on, off or cold.
+
+Off by default: ``set_cache_dir(folder)`` turns it on for the process (the command line does, in
+``trajax.app.cache``; ``None`` turns it off). Entries are trusted code, like JAX's cache: the folder must
+not be writable by other users. Each library version gets its own subfolder; the oldest beyond
+``KEEP_VERSIONS`` are removed when a new one is made.
+"""
+
+from __future__ import annotations
+
+import collections
+import contextlib
+import dataclasses
+import enum
+import functools
+import hashlib
+import inspect
+import os
+import pickle
+import platform
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+FORMAT = 1  # of the entries on disk: a new value orphans the old ones
+KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
+SUFFIX = ".jaxexe"
+
+_STATE: dict = {"folder": None, "fingerprint": None, "source": None}
+
+# What this process did, for the benchmark and the tests: "loaded" (from disk; "load_s" seconds), "compiled"
+# (traced, lowered, compiled and stored; "compile_s" seconds), "memory" (reused in this process), "uncacheable"
+# (plain jit: a tracer or an unkeyable argument), "fallback" (an entry could not be written, read, loaded or
+# called: plain jit)
+stats: collections.Counter = collections.Counter()
+
+
+def set_cache_dir(folder: str | os.PathLike | None) -> None:
+    """Store and load executables under ``folder`` (created when first written); None: off."""
+    _STATE["folder"] = None if folder is None else Path(folder)
+    _STATE["fingerprint"] = None
+
+
+def cache_dir() -> Path | None:
+    """The folder in use, or None when the executable cache is off."""
+    return _STATE["folder"]
+
+
+class _Uncacheable(Exception):
+    """An argument the key cannot describe exactly: the call takes the plain jit path."""
+
+
+def persistent_jit(fun=None, *, static_argnames: tuple[str, ...] = ()):
+    """``jax.jit(fun, static_argnames=...)`` whose executables are stored in and loaded from ``cache_dir()``
+    (when set). Static arguments are keyed when passed by keyword (a call passing one by position takes the
+    plain jit path). Every attribute of the jitted function (``lower``, ``trace``, ...) is available on the
+    result."""
+    if fun is None:
+        return functools.partial(persistent_jit, static_argnames=static_argnames)
+    return PersistentJit(fun, tuple(static_argnames))
+
+
+class PersistentJit:
+    """See ``persistent_jit``."""
+
+    def __init__(self, fun, static_argnames: tuple[str, ...]):
+        self._jit = jax.jit(fun, static_argnames=static_argnames)
+        self._static = frozenset(static_argnames)
+        positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+        params = list(inspect.signature(fun).parameters.values())
+        # more positional arguments than this passes a static one by position: plain jit
+        self._max_args = min((i for i, p in enumerate(params) if p.name in self._static and p.kind in positional),
+                             default=sys.maxsize)
+        self._name = f"{fun.__module__}.{fun.__qualname__}"
+        self._memory: dict = {}  # in-process key -> (Compiled, its entry), or None (the plain jit path)
+        functools.update_wrapper(self, fun)
+
+    def __getattr__(self, name):
+        return getattr(self._jit, name)
+
+    def clear_cache(self) -> None:
+        """Forget this function's programs in this process (the jitted function's and the loaded ones)."""
+        self._memory.clear()
+        self._jit.clear_cache()
+
+    def __call__(self, *args, **kwargs):
+        folder = _STATE["folder"]
+        if folder is None or len(args) > self._max_args:
+            return self._jit(*args, **kwargs)
+        static = {k: v for k, v in kwargs.items() if k in self._static}
+        dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
+        try:
+            key = self._key(args, dynamic, static)
+        except Exception:  # _Uncacheable, or an argument the key cannot describe (plain jit judges it)
+            stats["uncacheable"] += 1
+            return self._jit(*args, **kwargs)
+        entry = self._memory.get(key, _MISSING)
+        if entry is _MISSING:
+            entry = self._memory[key] = self._obtain(folder, key, args, kwargs)
+        else:
+            stats["memory"] += 1
+        if entry is None:
+            return self._jit(*args, **kwargs)
+        compiled, path = entry
+        try:
+            return compiled(*args, **dynamic)
+        except Exception:  # whatever went wrong, plain jit gives the answer (or raises the real error)
+            stats["fallback"] += 1
+            self._memory[key] = None
+            with contextlib.suppress(OSError):
+                path.unlink()  # a program that cannot run here is not offered to the next process either
+            return self._jit(*args, **kwargs)
+
+    # ------------------------------------------------------------------------------------------------
+    def _key(self, args, dynamic: dict, static: dict) -> tuple:
+        leaves, tree = jax.tree_util.tree_flatten((args, dynamic))
+        return (self._name, _tree_key(tree), tuple(_leaf_key(x) for x in leaves),
+                tuple(sorted((k, _canon(v)) for k, v in static.items())), tuple(jax.config.values.values()))
+
+    def _obtain(self, folder: Path, key: tuple, args, kwargs):
+        """(Compiled, its entry's path) of ``key``: loaded from disk, else compiled and stored; None: plain
+        jit."""
+        try:
+            path = _entry_path(folder, self._name, key)
+        except Exception:
+            stats["fallback"] += 1
+            return None
+        t0 = time.perf_counter()
+        loaded = _load(path)
+        if loaded is not None:
+            stats["loaded"] += 1
+            stats["load_s"] += time.perf_counter() - t0
+            return loaded, path
+        try:
+            lowered = self._jit.lower(*args, **kwargs)
+            with _without_jax_cache():
+                compiled = lowered.compile()
+        except Exception:  # let plain jit raise the real error, if there is one
+            stats["fallback"] += 1
+            return None
+        _store(path, compiled)
+        stats["compiled"] += 1
+        stats["compile_s"] += time.perf_counter() - t0
+        return compiled, path
+
+
+_MISSING = object()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# The key
+# ----------------------------------------------------------------------------------------------------------
+
+_SAFE_MODULES = ("builtins", "collections", "numpy", "jax", "jaxlib", "ml_dtypes", "trajax")
+
+
+def _type_name(t: type) -> str:
+    mod = t.__module__ or ""
+    root = mod.split(".")[0]
+    if root not in _SAFE_MODULES or mod == "trajax.app" or mod.startswith("trajax.app."):
+        raise _Uncacheable(f"{mod}.{t.__qualname__}")
+    return f"{mod}.{t.__qualname__}"
+
+
+def _canon(x) -> Any:
+    """A hashable description of a static value that is equal exactly when the value is (stricter is safe:
+    a miss; looser would load a wrong program, so anything not understood is uncacheable)."""
+    if x is None or isinstance(x, (bool, int, float, complex, str, bytes)):
+        return (type(x).__name__, repr(x))
+    if hasattr(type(x), "__aot_key__"):  # a type that says what of it matters to a program
+        return (_type_name(type(x)), _canon(x.__aot_key__()))
+    if isinstance(x, enum.Enum):
+        return (_type_name(type(x)), x.name)
+    if isinstance(x, (tuple, list)):
+        return (_type_name(type(x)), tuple(_canon(v) for v in x))
+    if isinstance(x, dict):
+        return ("dict", tuple(sorted((_canon(k), _canon(v)) for k, v in x.items())))
+    if isinstance(x, (np.ndarray, np.generic)):
+        a = np.asarray(x)
+        return ("ndarray", a.dtype.str, a.shape, hashlib.sha256(a.tobytes()).hexdigest())
+    if isinstance(x, np.dtype):
+        return ("dtype", x.str)
+    if isinstance(x, type):
+        return ("type", _type_name(x))
+    if dataclasses.is_dataclass(x):
+        return (_type_name(type(x)), tuple((f.name, _canon(getattr(x, f.name))) for f in dataclasses.fields(x)))
+    raise _Uncacheable(type(x).__qualname__)
+
+
+_TREE_KEYS: dict = {}  # PyTreeDef -> _tree_key: trees equal for jit (which shares a program between them) share one
+
+
+def _tree_key(tree) -> Any:
+    key = _TREE_KEYS.get(tree)
+    if key is None:
+        key = _TREE_KEYS[tree] = _tree_key_of(tree)
+    return key
+
+
+def _tree_key_of(tree) -> Any:
+    data = tree.node_data()
+    if data is None:
+        return "*"
+    node, aux = data
+    return (_type_name(node), _canon(aux), tuple(_tree_key_of(c) for c in tree.children()))
+
+
+def _leaf_key(x) -> tuple:
+    if isinstance(x, jax.core.Tracer):
+        raise _Uncacheable("tracer")
+    if isinstance(x, jax.Array):  # the sharding and dtype objects: hashable, and their repr is exact
+        return ("array", x.shape, x.dtype, x.weak_type, x.committed, x.sharding)
+    if isinstance(x, (np.ndarray, np.generic)):
+        return ("ndarray", x.shape, x.dtype.str)
+    if type(x) in (bool, int, float, complex):
+        return ("scalar", type(x).__name__)
+    raise _Uncacheable(type(x).__qualname__)
+
+
+def _library_source() -> str:
+    """sha256 of the trajax library's Python files (trajax/**.py without trajax/app), by relative path."""
+    if _STATE["source"] is None:
+        root = Path(__file__).resolve().parent
+        h = hashlib.sha256()
+        for p in sorted(root.rglob("*.py")):
+            rel = p.relative_to(root).as_posix()
+            if rel.startswith("app/"):
+                continue
+            h.update(rel.encode() + b"\0" + p.read_bytes() + b"\0")
+        _STATE["source"] = h.hexdigest()
+    return _STATE["source"]
+
+
+def _cpu() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8", errors="replace") as f:
+            lines = [ln for ln in f.read(65536).splitlines() if ln.startswith(("model name", "flags", "Features"))]
+        return "|".join(dict.fromkeys(lines))  # the first processor's lines, each once
+    except OSError:
+        return platform.processor()
+
+
+def _fingerprint() -> str:
+    """The platform part of every key (computed once per process and folder)."""
+    if _STATE["fingerprint"] is None:
+        import jaxlib
+        import ml_dtypes
+
+        backend = jax.devices()[0].client
+        parts = (FORMAT, jax.__version__, jaxlib.__version__, np.__version__, ml_dtypes.__version__,
+                 sys.version, platform.machine(), _cpu(), backend.platform, backend.platform_version,
+                 tuple((d.device_kind, d.id, d.process_index) for d in jax.devices()),
+                 os.environ.get("XLA_FLAGS", ""), _library_source())
+        _STATE["fingerprint"] = hashlib.sha256(repr(parts).encode()).hexdigest()
+    return _STATE["fingerprint"]
+
+
+def _entry_path(folder: Path, name: str, key: tuple) -> Path:
+    fp = _fingerprint()
+    digest = hashlib.sha256(repr((fp, key)).encode()).hexdigest()
+    return folder / f"v{FORMAT}-{fp[:16]}" / f"{name.rsplit('.', 1)[-1].lstrip('_')}-{digest[:40]}{SUFFIX}"
+
+
+# ----------------------------------------------------------------------------------------------------------
+# Entries on disk
+# ----------------------------------------------------------------------------------------------------------
+
+def _load(path: Path):
+    """The Compiled stored at ``path``, or None (absent, unreadable, or not loadable here)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        from jax.experimental.serialize_executable import deserialize_and_load
+
+        fmt, blob, in_tree, out_tree = pickle.loads(data)
+        if fmt != FORMAT:
+            return None
+        compiled = deserialize_and_load(blob, in_tree, out_tree)
+    except Exception:
+        stats["fallback"] += 1
+        return None
+    with contextlib.suppress(OSError):
+        os.utime(path.parent)  # this version is in use (the pruning keeps the most recently used)
+    return compiled
+
+
+def _store(path: Path, compiled) -> None:
+    try:
+        from jax.experimental.serialize_executable import serialize
+
+        blob, in_tree, out_tree = serialize(compiled)
+        data = pickle.dumps((FORMAT, blob, in_tree, out_tree), protocol=pickle.HIGHEST_PROTOCOL)
+        new_version = not path.parent.exists()
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=SUFFIX)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)  # atomic: a concurrent reader sees the whole entry or none
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+        if new_version:
+            _prune(path.parent)
+    except Exception:
+        stats["fallback"] += 1
+
+
+def _prune(current: Path) -> None:
+    """Remove the least recently used library versions beyond KEEP_VERSIONS (never ``current``)."""
+    try:
+        versions = [p for p in current.parent.iterdir() if p.is_dir() and p.name.startswith("v") and p != current]
+        versions.sort(key=lambda p: p.stat().st_mtime, reverse=True)
+        for old in versions[KEEP_VERSIONS - 1:]:
+            shutil.rmtree(old, ignore_errors=True)
+    except OSError:
+        pass
+
+
+@contextlib.contextmanager
+def _without_jax_cache():
+    """Compile without JAX's persistent cache: an executable it read back from disk serialises without part
+    of its code (jaxlib 0.10 on CPU: "Function ... not found" when the re-serialised copy runs)."""
+    from jax.experimental.compilation_cache import compilation_cache as cc
+
+    was = jax.config.values["jax_enable_compilation_cache"]
+    jax.config.update("jax_enable_compilation_cache", False)
+    cc.reset_cache()
+    try:
+        yield
+    finally:
+        jax.config.update("jax_enable_compilation_cache", was)
+        cc.reset_cache()
