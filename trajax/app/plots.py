@@ -34,22 +34,46 @@ Functions and the thesis figures they reproduce
 
 from __future__ import annotations
 
+import importlib
 import io
 import math
 import warnings
 from pathlib import Path
 from typing import Callable, Mapping, NamedTuple, Sequence
 
-import matplotlib
 import numpy as np
-from matplotlib import cm, colors
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
-from matplotlib.ticker import MaxNLocator
 
 from trajax.app.outputs import atomic_write_bytes
+
+
+class _Lazy:
+    """A matplotlib module (or one of its names) imported on first use: importing matplotlib takes about
+    0.3 s, which a run would otherwise spend at start, before its search, although it draws only after it."""
+
+    __slots__ = ("_module", "_name")
+
+    def __init__(self, module: str, name: str | None = None):
+        self._module, self._name = module, name
+
+    def _target(self):
+        obj = importlib.import_module(self._module)
+        return obj if self._name is None else getattr(obj, self._name)
+
+    def __getattr__(self, attr):
+        return getattr(self._target(), attr)
+
+    def __call__(self, *args, **kwargs):
+        return self._target()(*args, **kwargs)
+
+
+matplotlib = _Lazy("matplotlib")
+cm = _Lazy("matplotlib.cm")
+colors = _Lazy("matplotlib.colors")
+FigureCanvasAgg = _Lazy("matplotlib.backends.backend_agg", "FigureCanvasAgg")
+Figure = _Lazy("matplotlib.figure", "Figure")
+Line2D = _Lazy("matplotlib.lines", "Line2D")
+Patch = _Lazy("matplotlib.patches", "Patch")
+MaxNLocator = _Lazy("matplotlib.ticker", "MaxNLocator")
 
 __all__ = [
     "ArmAnimation",
