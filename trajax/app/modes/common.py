@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+import time
 from typing import Callable
 
 import jax
@@ -38,6 +39,24 @@ class RunOptions:
     def from_args(cls, args) -> "RunOptions":
         return cls(animation=not getattr(args, "no_animation", False), resume=bool(getattr(args, "resume", False)),
                    distributed=bool(getattr(args, "distributed", False)), on_chunk=getattr(args, "on_chunk", None))
+
+
+_SEARCH_STARTED: list[float] = []  # time.perf_counter() of the process's first search_clock()
+
+
+def search_clock() -> float:
+    """``time.perf_counter()`` where a mode's timed search starts (its ``search_s`` counts from here). The
+    first of the process is kept (``search_started``): experiments/bench_warm_start.py reports the time
+    before it."""
+    now = time.perf_counter()
+    if not _SEARCH_STARTED:
+        _SEARCH_STARTED.append(now)
+    return now
+
+
+def search_started() -> float | None:
+    """The ``time.perf_counter()`` of the process's first ``search_clock()`` (None: no search started)."""
+    return _SEARCH_STARTED[0] if _SEARCH_STARTED else None
 
 
 @dataclasses.dataclass(frozen=True)

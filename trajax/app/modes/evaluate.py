@@ -11,7 +11,7 @@ import time
 
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, evaluate_answer_path,
-                                     model_and_path, position_limit_note, print_table,
+                                     model_and_path, position_limit_note, print_table, search_clock,
                                      write_answer)
 from trajax.app.outputs import OutputDir
 
@@ -37,7 +37,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
     robot, jpath = model_and_path(cfg, limits="report")
     limits = position_limit_note(cfg.robot, jpath)  # evaluate mode still writes the trajectory
     evaluator = "path" if traj.evaluator == "path" else "direct"
-    t0 = time.perf_counter()
+    t0 = search_clock()
     if evaluator == "path":
         from trajax.evaluators.path_tables import make_path_evaluator
 

@@ -15,7 +15,7 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, print_table,
-                                     write_answer)
+                                     search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
 from trajax.app.progress import Progress
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
@@ -55,7 +55,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     spec, traj = cfg.objective, cfg.trajectory
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
-    t0 = time.perf_counter()
+    t0 = search_clock()
     population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
                                                 evaluator=evaluator)
     grid = default_exhaustive_grid(spec.step)

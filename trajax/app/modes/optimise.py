@@ -22,7 +22,7 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, note,
-                                     print_table, write_answer)
+                                     print_table, search_clock, write_answer)
 from trajax.app.outputs import OutputDir
 from trajax.app.progress import Progress
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
@@ -284,7 +284,7 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     tf = cfg.trajectory.tf
     objective = "energy_electrical" if _energy_model(cfg) == "electrical" else "energy"
     call, compile_s = compile_search(cfg, robot, jpath, objective, evaluator)
-    t0 = time.perf_counter()
+    t0 = search_clock()
     res = jax.block_until_ready(call(jax.random.PRNGKey(cfg.ga.seed), tf, cfg.ga.config.max_generations))
     search_s = time.perf_counter() - t0
     ga_run = GARun.of(res)
@@ -337,7 +337,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
         runs.append((tf, res))
         return float(res.best_index_m), float(res.best_objective)
 
-    t0 = time.perf_counter()
+    t0 = search_clock()
     bis = bisect_min_time(ratio_ga, spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
                           max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap)
     search_s = time.perf_counter() - t0
@@ -416,7 +416,7 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
     a 2^14-point genome grid at tf; for time, at tf_max_cap) is the answer, with ``"feasible": false``."""
     from trajax.exact import exhaustive_search, genome_grid
 
-    t0 = time.perf_counter()
+    t0 = search_clock()
     path = _path(cfg, robot, jpath)
     ex = _exact(cfg, path, cfg.trajectory.tf)
     if not isinstance(ex, str):

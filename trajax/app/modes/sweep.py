@@ -32,7 +32,8 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
-from trajax.app.modes.common import Timing, base_result, dtype_of, model_and_path, note, print_table
+from trajax.app.modes.common import (Timing, base_result, dtype_of, model_and_path, note, print_table,
+                                     search_clock)
 from trajax.app.outputs import OutputDir, device_description, write_npz
 from trajax.app.progress import Progress
 from trajax.app.sweep_store import ChunkStore, effective_chunk, grid_hash
@@ -119,7 +120,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
     out = files.out
     hidden = out / ".sweep_chunks"
 
-    t0 = time.perf_counter()
+    t0 = search_clock()
     done = _finished(out, digest) if opts.resume and n_proc == 1 else None
     reused = None
     first_chunk_s = None
