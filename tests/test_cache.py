@@ -9,6 +9,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from trajax.app import cache
@@ -101,3 +102,170 @@ def test_disabled_argument_changes_nothing(monkeypatch, tmp_path):
     assert cache.enable_compilation_cache(disabled=True) is None
     assert jax.config.jax_compilation_cache_dir == before
     assert not (tmp_path / "c").exists()
+
+
+# ----------------------------------------------------------------------------------------------------------
+# trajax.aot: whole compiled programs keyed before tracing (the executables subfolder)
+# ----------------------------------------------------------------------------------------------------------
+
+TINY = """
+[robot]
+model = "thesis"
+[route]
+kind = "joint"
+q_start_deg = [0.0, -30.0, 20.0, 0.0, 40.0, 0.0]
+q_end_deg = [40.0, -10.0, 50.0, 20.0, 60.0, 30.0]
+[trajectory]
+samples = 51
+index_m = 1.8
+tf = 1.0
+[objective]
+kind = "evaluate"
+"""
+TIMINGS = ("wall_s", "search_s")  # evaluate mode's timings: the only keys that differ between runs
+
+
+def _cli(cfg: Path, out: Path, env_extra: dict, tmp_path: Path) -> None:
+    env = {k: v for k, v in os.environ.items() if k not in (cache.ENV_DIR, cache.ENV_OFF, "JAX_COMPILATION_CACHE_DIR")}
+    env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "xdg"), JAX_PLATFORMS="cpu", **env_extra)
+    proc = subprocess.run([sys.executable, "-m", "trajax.run", str(cfg), "--no-animation", "--out", str(out)],
+                          env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def _answer(out: Path) -> tuple[bytes, dict]:
+    doc = json.loads((out / "result.json").read_text())
+    for key in TIMINGS:
+        doc.pop(key)
+    return (out / "trajectory.csv").read_bytes(), doc
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in _files(folder)}
+
+
+def test_warm_cold_and_uncached_runs_are_bit_identical(tmp_path):
+    """The same config run with --no-cache, then twice with a fresh cache folder (cold: compiles and stores
+    every program; warm: loads them, writing nothing): trajectory.csv and result.json (but for its timings)
+    byte for byte the same. A joint-space move: no IK in the programs, the cheapest to compile."""
+    cfg = tmp_path / "tiny.toml"
+    cfg.write_text(TINY)
+    folder = tmp_path / "jaxcache"
+    _cli(cfg, tmp_path / "plain", {cache.ENV_DIR: str(folder), cache.ENV_OFF: "1"}, tmp_path)
+    assert not folder.exists()
+    _cli(cfg, tmp_path / "cold", {cache.ENV_DIR: str(folder)}, tmp_path)
+    names = {p.name.split("-")[0] for p in _files(folder / cache.EXECUTABLES)}
+    assert {"evaluate", "trajectory_breakdown"} <= names, names
+    written = _snapshot(folder)
+    _cli(cfg, tmp_path / "warm", {cache.ENV_DIR: str(folder)}, tmp_path)
+    assert _snapshot(folder) == written, "the warm run compiled and wrote again"
+    plain, cold, warm = (_answer(tmp_path / d) for d in ("plain", "cold", "warm"))
+    assert cold == plain and warm == plain
+
+
+@pytest.fixture
+def aot_folder(tmp_path):
+    """trajax.aot on in a fresh folder for one test (the session's folder restored afterwards)."""
+    from trajax import aot
+
+    before = aot.cache_dir()
+    aot.set_cache_dir(tmp_path / "exe")
+    aot.stats.clear()
+    yield tmp_path / "exe"
+    aot.set_cache_dir(before)
+
+
+def _tiny_fn():
+    """A fresh persistent_jit function (its programs compile in milliseconds)."""
+    import jax.numpy as jnp
+
+    from trajax.aot import persistent_jit
+
+    @persistent_jit(static_argnames=("k",))
+    def f(x, y, *, k=2):
+        return jnp.sin(x) * k + y ** 3
+
+    return f
+
+
+def _bits(a) -> bytes:
+    return np.asarray(a).tobytes()
+
+
+def test_executable_key_separates_what_changes_the_program(aot_folder):
+    """A new static value, shape, dtype, weak type or jax.config value stores a program of its own; the same
+    arguments again reuse it; every result is the plain jit's, bit for bit."""
+    import jax
+    import jax.numpy as jnp
+
+    from trajax import aot
+
+    f = _tiny_fn()
+    x = jnp.linspace(0.0, 1.0, 5)
+    variants = [((x, 1.0), {"k": 2}), ((x, 1.0), {"k": 3}), ((x, jnp.asarray(1.0)), {"k": 2}),
+                ((x[:4], 1.0), {"k": 2}), ((x.astype(jnp.float32), 1.0), {"k": 2}), ((x, 1), {"k": 2})]
+    for i, (args, kw) in enumerate(variants, 1):
+        assert _bits(f(*args, **kw)) == _bits(f._jit(*args, **kw))
+        assert len(_files(aot_folder)) == i, f"variant {i} did not store a program of its own"
+    for args, kw in variants:  # the same arguments again: this process's programs, nothing new
+        f(*args, **kw)
+    assert len(_files(aot_folder)) == len(variants) and aot.stats["compiled"] == len(variants)
+    assert aot.stats["memory"] == len(variants)
+    with jax.default_matmul_precision("highest"):
+        f(x, 1.0, k=2)
+    assert len(_files(aot_folder)) == len(variants) + 1
+
+
+def test_a_new_process_loads_what_one_stored(aot_folder):
+    """A second function object of the same name and source (a new process, as far as trajax.aot can tell)
+    loads the stored program instead of compiling, and gives the same bits."""
+    import jax.numpy as jnp
+
+    from trajax import aot
+
+    x = jnp.linspace(-1.0, 2.0, 7)
+    first = _tiny_fn()(x, 0.5, k=3)
+    assert aot.stats["compiled"] == 1 and aot.stats["loaded"] == 0
+    again = _tiny_fn()(x, 0.5, k=3)
+    assert aot.stats["compiled"] == 1 and aot.stats["loaded"] == 1
+    assert _bits(again) == _bits(first)
+
+
+def test_what_cannot_be_keyed_takes_the_plain_jit_path(aot_folder):
+    """A callable static argument, a static argument passed by position and a call inside another jit run
+    the plain jit path: nothing stored, the right answer."""
+    import functools
+
+    import jax
+    import jax.numpy as jnp
+
+    from trajax import aot
+    from trajax.aot import persistent_jit
+
+    @persistent_jit(static_argnames=("g",))
+    def apply(x, g):
+        return g(x) + 1.0
+
+    x = jnp.arange(3.0)
+    assert _bits(apply(x, g=jnp.cos)) == _bits(jnp.cos(x) + 1.0)  # a callable: not keyable
+    assert _bits(apply(x, jnp.cos)) == _bits(jnp.cos(x) + 1.0)  # static by position
+    f = _tiny_fn()
+    inner = jax.jit(functools.partial(f, k=2))(x, 1.0)  # tracers inside another jit
+    assert _bits(inner) == _bits(f._jit(x, 1.0, k=2))
+    assert _files(aot_folder) == [] and aot.stats["uncacheable"] >= 2
+
+
+def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):
+    """A cache is an optimisation: an entry that cannot be read is ignored (the program is compiled again and
+    stored whole), silently."""
+    import jax.numpy as jnp
+
+    from trajax import aot
+
+    x = jnp.linspace(0.0, 3.0, 6)
+    want = _bits(_tiny_fn()(x, 2.0, k=2))
+    (entry,) = _files(aot_folder)
+    entry.write_bytes(b"not an executable")
+    assert _bits(_tiny_fn()(x, 2.0, k=2)) == want
+    assert aot.stats["fallback"] == 1 and aot.stats["compiled"] == 2
+    assert _bits(_tiny_fn()(x, 2.0, k=2)) == want and aot.stats["loaded"] == 1  # rewritten whole
