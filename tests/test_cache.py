@@ -269,3 +269,42 @@ def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):
     assert _bits(_tiny_fn()(x, 2.0, k=2)) == want
     assert aot.stats["fallback"] == 1 and aot.stats["compiled"] == 2
     assert _bits(_tiny_fn()(x, 2.0, k=2)) == want and aot.stats["loaded"] == 1  # rewritten whole
+
+
+TWO_DEVICES = r"""
+import json, sys
+import jax, jax.numpy as jnp, numpy as np
+from jax.sharding import NamedSharding, PartitionSpec
+from trajax import aot
+
+aot.set_cache_dir(sys.argv[1])
+
+@aot.persistent_jit
+def f(x):
+    return jnp.sin(x) * 2.0 + x ** 3
+
+x = jnp.linspace(0.0, 1.0, 8)
+split = jax.device_put(x, NamedSharding(jax.make_mesh((2,), ("d",)), PartitionSpec("d")))
+bits = lambda a: np.asarray(a).tobytes().hex()
+print(json.dumps({"one": bits(f(x)), "two": bits(f(split)), "plain": bits(f._jit(x)),
+                  "plain_two": bits(f._jit(split)), "stats": dict(aot.stats)}))
+"""
+
+
+def test_two_devices_load_one_and_two_device_programs(tmp_path):
+    """With two devices, a one-device program and a program over both are stored and loaded on the devices
+    they were compiled for, with the plain jit's bits."""
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "JAX_PLATFORMS": "cpu",
+           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    runs = []
+    for _ in range(2):
+        out = subprocess.run([sys.executable, "-c", TWO_DEVICES, str(tmp_path / "exe")], env=env,
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stderr
+        runs.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    first, second = runs
+    assert first["stats"].get("compiled") == 2 and second["stats"].get("loaded") == 2
+    assert "fallback" not in second["stats"] and "compiled" not in second["stats"]
+    for r in runs:
+        assert r["one"] == r["plain"] and r["two"] == r["plain_two"]
+    assert second["one"] == first["one"] and second["two"] == first["two"]

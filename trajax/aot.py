@@ -16,7 +16,8 @@ before tracing, and stores the executable (``jax.experimental.serialize_executab
 
 Anything it cannot key exactly runs the plain ``jax.jit`` path instead: a tracer among the arguments (a call
 inside another jit), a static argument or pytree node of a type outside builtins, numpy, jax and the
-``trajax`` library (a callable, an application object). A miss compiles the program (without JAX's
+``trajax`` library (a callable, an application object), a run over several processes (``jax.distributed``).
+An executable is loaded onto the devices it was compiled for. A miss compiles the program (without JAX's
 persistent cache: an executable read back from that cache does not serialise whole) and stores it; a failure
 to store, to read or to load an entry, or to call what was loaded, falls back to ``jax.jit`` silently. A
 cache is an optimisation, never a reason to fail.
@@ -52,7 +53,7 @@ from typing import Any
 import jax
 import numpy as np
 
-FORMAT = 1  # of the entries on disk: a new value orphans the old ones
+FORMAT = 2  # of the entries on disk: a new value orphans the old ones
 KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
 SUFFIX = ".jaxexe"
 
@@ -151,6 +152,8 @@ class PersistentJit:
         """(Compiled, its entry's path) of ``key``: loaded from disk, else compiled and stored; None: plain
         jit."""
         try:
+            if jax.process_count() > 1:  # a program over several processes' devices: plain jit
+                return None
             path = _entry_path(folder, self._name, key)
         except Exception:
             stats["fallback"] += 1
@@ -304,10 +307,13 @@ def _load(path: Path):
     try:
         from jax.experimental.serialize_executable import deserialize_and_load
 
-        fmt, blob, in_tree, out_tree = pickle.loads(data)
+        fmt, blob, in_tree, out_tree, device_ids = pickle.loads(data)
         if fmt != FORMAT:
             return None
-        compiled = deserialize_and_load(blob, in_tree, out_tree)
+        by_id = {d.id: d for d in jax.devices()}
+        # on the devices it was compiled for (by default it would be loaded on all of them: a one-device
+        # program on two devices expects two shards of every argument)
+        compiled = deserialize_and_load(blob, in_tree, out_tree, execution_devices=[by_id[i] for i in device_ids])
     except Exception:
         stats["fallback"] += 1
         return None
@@ -321,7 +327,8 @@ def _store(path: Path, compiled) -> None:
         from jax.experimental.serialize_executable import serialize
 
         blob, in_tree, out_tree = serialize(compiled)
-        data = pickle.dumps((FORMAT, blob, in_tree, out_tree), protocol=pickle.HIGHEST_PROTOCOL)
+        device_ids = [d.id for d in compiled.runtime_executable().local_devices()]
+        data = pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids), protocol=pickle.HIGHEST_PROTOCOL)
         new_version = not path.parent.exists()
         path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=SUFFIX)
