@@ -22,7 +22,9 @@ Phases (seconds, from the process's start):
   after search answer evaluation, plots (``plots`` of it), result files
   exit         from the end of the run to the process's exit
 and, inside "before search": Python tracing, lowering to MLIR, XLA compiles or JAX-cache loads (JAX's
-monitoring events), and the executable cache's loads and compiles (``trajax.aot``).
+monitoring events), and the executable cache's loads and compiles (``trajax.aot``; its compiles include their
+own tracing, lowering and XLA compile). A mode that does not mark its search's start (``search_clock``)
+counts its whole run as setup (search and after search: "—").
 
 The results of the first and second runs are compared byte for byte (trajectory.csv; result.json without
 its timings). Timings are of this machine and its load at the time: not asserted anywhere.
@@ -123,8 +125,11 @@ def child(config: str, out: str, jax_only: bool) -> None:
     rc = cli.main([config, "--no-animation", "--out", out])
     t_end = time.perf_counter()
     doc = json.loads((Path(out) / "result.json").read_text())
-    started = common.search_started()
     config_end = marks["config"][0][1]
+    started = common.search_started()
+    marked = started is not None
+    if not marked:  # a mode without search_clock(): the whole run counts as its setup
+        started = t_end
     search_s = float(doc.get("search_s", 0.0))
 
     def inside(kinds, source, lo=T0, hi=started):
@@ -135,8 +140,9 @@ def child(config: str, out: str, jax_only: bool) -> None:
         "setup": started - config_end, "before_search_from_t0": started - T0,
         "tracing": inside({"trace"}, events), "lowering": inside({"lower"}, events),
         "xla": inside({"xla"}, events), "aot_load": inside({"loaded"}, aot_events),
-        "aot_compile": inside({"compiled"}, aot_events), "search": search_s,
-        "after_search": t_end - (started + search_s), "plots": sum(b - a for a, b in marks.get("plots", [])),
+        "aot_compile": inside({"compiled"}, aot_events), "search": search_s if marked else float("nan"),
+        "after_search": t_end - (started + search_s) if marked else float("nan"),
+        "plots": sum(b - a for a, b in marks.get("plots", [])),
         "run_end_wall": T0_WALL + (t_end - T0), "aot_stats": dict(aot.stats),
     }
     print("BENCH " + json.dumps(report), flush=True)
@@ -250,7 +256,7 @@ def main(argv=None) -> int:
         key = ROW_KEYS[row]
         vals = [statistics.median(r[key] for r in runs[c]) for c in columns]
         label = f"**{row}**" if row == "before search" else row.replace("  ", "· ")
-        print(f"| {label} | " + " | ".join(f"{v:.2f}" for v in vals) + " |")
+        print(f"| {label} | " + " | ".join("—" if v != v else f"{v:.2f}" for v in vals) + " |")
     print()
     print("first and second runs' answers (trajectory.csv, result.json without timings) byte for byte: "
           + ("identical" if identical else "DIFFERENT"))

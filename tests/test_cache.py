@@ -253,6 +253,9 @@ def test_what_cannot_be_keyed_takes_the_plain_jit_path(aot_folder):
     inner = jax.jit(functools.partial(f, k=2))(x, 1.0)  # tracers inside another jit
     assert _bits(inner) == _bits(f._jit(x, 1.0, k=2))
     assert _files(aot_folder) == [] and aot.stats["uncacheable"] >= 2
+    for wrapper in (functools.partial(jnp.sin), jax.jacfwd(jnp.sin)):  # names and code not their own
+        with pytest.raises(TypeError, match="not a plain function"):
+            persistent_jit(wrapper)
 
 
 def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):

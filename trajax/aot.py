@@ -6,8 +6,8 @@ traces the Python function and lowers it to find the cache entry: for the nested
 tables and the GA that is seconds per run. ``persistent_jit`` keys a program by what it is made of, known
 before tracing, and stores the executable (``jax.experimental.serialize_executable``) under that key:
 
-- the function (module and qualified name) and the source of every module of the ``trajax`` library (all
-  of ``trajax/**.py`` except the application, ``trajax/app``);
+- the function (module, qualified name and its compiled code) and the source of every module of the
+  ``trajax`` library (all of ``trajax/**.py`` except the application, ``trajax/app``);
 - the arguments: the pytree structure (node types and their static data), each leaf's shape, dtype, weak
   type, sharding and whether it is committed to a device; the static arguments' values;
 - the platform: jax, jaxlib, numpy, ml_dtypes and Python versions, the backend and its version, the devices
@@ -40,6 +40,7 @@ import enum
 import functools
 import hashlib
 import inspect
+import marshal
 import os
 import pickle
 import platform
@@ -95,6 +96,10 @@ class PersistentJit:
     """See ``persistent_jit``."""
 
     def __init__(self, fun, static_argnames: tuple[str, ...]):
+        if not inspect.isfunction(fun) or hasattr(fun, "__wrapped__"):
+            # a wrapper (functools.wraps, jax.jacfwd, a partial) would share its name, even its code, with
+            # other functions: decorate a def that calls it
+            raise TypeError(f"persistent_jit: {fun!r} is not a plain function")
         self._jit = jax.jit(fun, static_argnames=static_argnames)
         self._static = frozenset(static_argnames)
         positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
@@ -103,6 +108,9 @@ class PersistentJit:
         self._max_args = min((i for i, p in enumerate(params) if p.name in self._static and p.kind in positional),
                              default=sys.maxsize)
         self._name = f"{fun.__module__}.{fun.__qualname__}"
+        # its own code (with its line numbers, constants and nested functions): two lambdas or redefinitions
+        # of one name are two programs, and a function outside the library is keyed by its code too
+        self._code = hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
         self._memory: dict = {}  # in-process key -> (Compiled, its entry), or None (the plain jit path)
         functools.update_wrapper(self, fun)
 
@@ -145,7 +153,7 @@ class PersistentJit:
     # ------------------------------------------------------------------------------------------------
     def _key(self, args, dynamic: dict, static: dict) -> tuple:
         leaves, tree = jax.tree_util.tree_flatten((args, dynamic))
-        return (self._name, _tree_key(tree), tuple(_leaf_key(x) for x in leaves),
+        return (self._name, self._code, _tree_key(tree), tuple(_leaf_key(x) for x in leaves),
                 tuple(sorted((k, _canon(v)) for k, v in static.items())), tuple(jax.config.values.values()))
 
     def _obtain(self, folder: Path, key: tuple, args, kwargs):

@@ -243,8 +243,13 @@ def _newton(robot: Robot, q, position, rotation, steps: int):
     return jax.lax.fori_loop(0, steps, body, q)
 
 
-_residual_jit = jax.jit(pose_residual)
-_jacobian_jit = jax.jit(jax.jacfwd(pose_residual, argnums=1))
+_residual_jit = persistent_jit(pose_residual)
+
+
+@persistent_jit
+def _jacobian_jit(robot: Robot, q, position, rotation):
+    """dF/dq [6, 6] of ``pose_residual``."""
+    return jax.jacfwd(pose_residual, argnums=1)(robot, q, position, rotation)
 
 
 def solve_pose(robot: Robot, position, rotation, q_seed, *, max_iter: int = 200, tol: float = IK_TOLERANCE):
