@@ -29,6 +29,7 @@ from typing import NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
 from trajax.robot import Robot
@@ -242,8 +243,13 @@ def _newton(robot: Robot, q, position, rotation, steps: int):
     return jax.lax.fori_loop(0, steps, body, q)
 
 
-_residual_jit = jax.jit(pose_residual)
-_jacobian_jit = jax.jit(jax.jacfwd(pose_residual, argnums=1))
+_residual_jit = persistent_jit(pose_residual)
+
+
+@persistent_jit
+def _jacobian_jit(robot: Robot, q, position, rotation):
+    """dF/dq [6, 6] of ``pose_residual``."""
+    return jax.jacfwd(pose_residual, argnums=1)(robot, q, position, rotation)
 
 
 def solve_pose(robot: Robot, position, rotation, q_seed, *, max_iter: int = 200, tol: float = IK_TOLERANCE):
@@ -383,7 +389,7 @@ def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples:
     return path
 
 
-@jax.jit
+@persistent_jit
 def _diagnose(path, s):
     return path.solve(s)[1]
 
@@ -426,7 +432,7 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
-@jax.jit
+@persistent_jit
 def _path_q(path, s):
     return path.sample(s, order=2).q
 

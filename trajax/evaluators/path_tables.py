@@ -41,6 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
@@ -120,7 +121,7 @@ def hermite_coefficients(nodes, h):
 _BUILD_COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
 
 
-@functools.partial(jax.jit, static_argnames=("grid",), compiler_options=_BUILD_COMPILER_OPTIONS)
+@persistent_jit(static_argnames=("grid",), compiler_options=_BUILD_COMPILER_OPTIONS)
 def _rigid_nodes(robot: Robot, path, *, grid: int):
     """s [G], the joint path's points to third order and the rigid-body rows [G, 8 n] (the expensive part:
     compiled once per path type and rigid-body robot structure, with or without drives)."""
@@ -131,7 +132,7 @@ def _rigid_nodes(robot: Robot, path, *, grid: int):
     return s, pts, nodes
 
 
-@jax.jit
+@persistent_jit
 def _finish_tables(robot: Robot, s, pts, nodes, length) -> PathTables:
     if robot.has_drives:
         nodes = _drive_nodes(robot, nodes, pts.dddq)

@@ -17,14 +17,13 @@ whole GA is one ``lax.while_loop``.
 
 from __future__ import annotations
 
-import functools
 import math
-import time
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 
+from trajax.aot import persistent_jit
 from trajax.evaluators.path_tables import build_tables, tile_for
 from trajax.evaluators.population import make_population_evaluator
 from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
@@ -64,7 +63,7 @@ def _population_eval(robot, operand, samples: int, profile: str, evaluator: str,
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
-@functools.partial(jax.jit, static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"))
+@persistent_jit(static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"))
 def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
                profile: str, evaluator: str) -> ga.GAResult:
     fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
@@ -93,8 +92,7 @@ class GATrace(NamedTuple):
     history_mean: jax.Array  # [G] mean ratio of each generation
 
 
-@functools.partial(jax.jit, static_argnames=("ga_cfg", "samples", "profile", "evaluator", "max_steps",
-                                             "max_doublings"))
+@persistent_jit(static_argnames=("ga_cfg", "samples", "profile", "evaluator", "max_steps", "max_doublings"))
 def _ga_bisection(robot, operand, key, tf_init, generations, tf_lo, tol_tf, tol_r, tf_max_cap, *,
                   ga_cfg: ga.GAConfig, samples: int, profile: str, evaluator: str, max_steps: int,
                   max_doublings: int) -> CompiledBisection:
@@ -162,7 +160,4 @@ def compile_ga_bisection(robot, path, key, tf_init: float = 1.0, **kwargs):
     """``ga_bisect_min_time`` compiled ahead of the call: (run() -> CompiledBisection, compile seconds), so
     that a caller can report the search and the compilation apart (the time mode). Same keywords."""
     args, static = _bisection_call(robot, path, key, tf_init, **kwargs)
-    t0 = time.perf_counter()
-    compiled = _ga_bisection.lower(*args, **static).compile()
-    seconds = time.perf_counter() - t0
-    return (lambda: compiled(*args)), seconds
+    return _ga_bisection.precompile(*args, **static)  # loaded from trajax.aot's cache when it is there
