@@ -144,23 +144,23 @@ def _snapshot(folder: Path) -> dict:
     return {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in _files(folder)}
 
 
-def test_warm_cold_and_uncached_runs_are_bit_identical(tmp_path):
-    """The same config run with --no-cache, then twice with a fresh cache folder (cold: compiles and stores
-    every program; warm: loads them, writing nothing): trajectory.csv and result.json (but for its timings)
-    byte for byte the same. A joint-space move: no IK in the programs, the cheapest to compile."""
+def test_warm_and_cold_runs_are_bit_identical(tmp_path):
+    """The same config run twice with a fresh cache folder (cold: compiles and stores every program; warm:
+    loads them, writing nothing): trajectory.csv and result.json (but for its timings) byte for byte the
+    same. A joint-space move: no IK in the programs, the cheapest to compile. (That a stored program computes
+    plain jit's bits: test_executable_key_separates_what_changes_the_program and the two-device test below;
+    that --no-cache writes nothing: test_no_cache_env_writes_nothing.)"""
     cfg = tmp_path / "tiny.toml"
     cfg.write_text(TINY)
     folder = tmp_path / "jaxcache"
-    _cli(cfg, tmp_path / "plain", {cache.ENV_DIR: str(folder), cache.ENV_OFF: "1"}, tmp_path)
-    assert not folder.exists()
     _cli(cfg, tmp_path / "cold", {cache.ENV_DIR: str(folder)}, tmp_path)
     names = {p.name.split("-")[0] for p in _files(folder / cache.EXECUTABLES)}
     assert {"evaluate", "trajectory_breakdown"} <= names, names
     written = _snapshot(folder)
     _cli(cfg, tmp_path / "warm", {cache.ENV_DIR: str(folder)}, tmp_path)
     assert _snapshot(folder) == written, "the warm run compiled and wrote again"
-    plain, cold, warm = (_answer(tmp_path / d) for d in ("plain", "cold", "warm"))
-    assert cold == plain and warm == plain
+    cold, warm = (_answer(tmp_path / d) for d in ("cold", "warm"))
+    assert warm == cold
 
 
 @pytest.fixture

@@ -179,7 +179,7 @@ class PersistentJit:
     def _key(self, args, dynamic: dict, static: dict) -> tuple:
         leaves, tree = jax.tree_util.tree_flatten((args, dynamic))
         return (self._name, self._code, _tree_key(tree), tuple(_leaf_key(x) for x in leaves),
-                tuple(sorted((k, _canon(v)) for k, v in static.items())), tuple(jax.config.values.values()),
+                tuple(sorted((k, _canon(v)) for k, v in static.items())), _config_key(),
                 tuple((k, _canon(v)) for k, v in self._options))
 
     def _obtain(self, folder: Path, key: tuple, args, kwargs):
@@ -212,6 +212,14 @@ class PersistentJit:
 
 
 _MISSING = object()
+# jax.config values that do not shape a program: the CPU device count (the devices themselves are in the
+# fingerprint), so that a process that set it (the command line) and one that did not (a test session on
+# the default device) share programs
+_CONFIG_NOT_KEYED = frozenset({"jax_num_cpu_devices"})
+
+
+def _config_key() -> tuple:
+    return tuple((k, v) for k, v in jax.config.values.items() if k not in _CONFIG_NOT_KEYED)
 
 
 # ----------------------------------------------------------------------------------------------------------
