@@ -68,10 +68,19 @@ def test_second_process_reads_what_the_first_wrote(tmp_path):
     assert not (tmp_path / "xdg").exists(), "TRAJAX_CACHE_DIR must override XDG_CACHE_HOME"
 
 
-@pytest.mark.parametrize("value", ["1", "true", "YES"])
-def test_no_cache_env_writes_nothing(tmp_path, value):
+def test_no_cache_env_spellings(monkeypatch):
+    for value in ("1", "true", "YES", " on "):
+        monkeypatch.setenv(cache.ENV_OFF, value)
+        assert cache.cache_disabled_by_env(), value
+    for value in ("", "0", "no", "off"):
+        monkeypatch.setenv(cache.ENV_OFF, value)
+        assert not cache.cache_disabled_by_env(), value
+
+
+def test_no_cache_env_writes_nothing(tmp_path):
+    """One subprocess (the spellings: test_no_cache_env_spellings)."""
     folder = tmp_path / "jaxcache"
-    res = _run({cache.ENV_DIR: str(folder), cache.ENV_OFF: value}, tmp_path)
+    res = _run({cache.ENV_DIR: str(folder), cache.ENV_OFF: "YES"}, tmp_path)
     assert res["folder"] is None
     assert res["hits"] == 0
     assert not folder.exists() and not (tmp_path / "xdg").exists()
