@@ -265,3 +265,15 @@ class TinySweep:
 @pytest.fixture(scope="session")
 def tiny_sweep():
     return TinySweep
+
+
+# The modules whose tests take longest (subprocesses, the UR5's numerical IK) run first, so that the two
+# workers finish together instead of one waiting on a long test at the end (the order within a module, and so
+# its module-scoped fixtures, is kept).
+SLOW_FIRST = ("test_cli_urdf.py", "test_parallel.py", "test_cache.py", "test_run.py", "test_bench.py",
+              "test_cli_optimise.py", "test_joint_path.py", "test_ga.py")
+
+
+def pytest_collection_modifyitems(session, config, items):
+    rank = {name: i for i, name in enumerate(SLOW_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(SLOW_FIRST)))
