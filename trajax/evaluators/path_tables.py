@@ -207,6 +207,28 @@ def _as_population(tables: PathTables, index_m, tf=None):
     return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
 
 
+def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int):
+    """Per sample, from tau and qd with the joints along ``joint_axis`` (-1: [..., n]; 0: [n, ...]): the
+    integrands of the energy sum_k |tau_k| |qd_k| (eq. 5.2), of the work sum_k tau_k qd_k, and of the
+    electrical energy, the bus power (``trajax.drives``: + sum_k R_k i_k^2 with drives) with braking power
+    recovered at ``robot.regen_efficiency``. Both kernels use it, so they compute the same bits."""
+    n = tau.shape[joint_axis]
+    if joint_axis == 0:
+        pick, along = (lambda a, k: a[k]), (lambda v: v.reshape((n,) + (1,) * (tau.ndim - 1)))
+    else:
+        pick, along = (lambda a, k: a[..., k]), (lambda v: v)
+    power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
+    # Joint sums written out: a reduce here would be a separate (slower) kernel.
+    power = sum(pick(power, k) for k in range(n))
+    rate = sum(pick(rate, k) for k in range(n))
+    bus = rate
+    if robot.has_drives:
+        copper = along(robot.resistance) * jnp.square(tau / along(robot.gear_ratio * robot.torque_constant))
+        bus = rate + sum(pick(copper, k) for k in range(n))
+    eta = robot.regen_efficiency
+    return power, rate, jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
+
+
 def tile_for(population: int) -> int:
     """Samples per scan step of the gather kernel for a population of this size (the whole population, not a
     device's share, so that one and several devices run the same per-element program): small populations
@@ -245,7 +267,6 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     sd_scale = length / tf
     sdd_scale = sd_scale / tf
 
-    eta = robot.regen_efficiency
     drives = robot.has_drives
     c_ = drive_column(n)
     if tile < 1:
@@ -278,15 +299,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
-        power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
-        # Joint sums written out: a reduce here would be a separate (slower) kernel.
-        power = sum(power[..., k] for k in range(n))
-        rate = sum(rate[..., k] for k in range(n))
-        bus = rate
-        if drives:
-            copper = robot.resistance * jnp.square(tau / (robot.gear_ratio * robot.torque_constant))
-            bus = rate + sum(copper[..., k] for k in range(n))
-        drawn = jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
+        power, rate, drawn = _sample_powers(robot, tau, qd, joint_axis=-1)
         if tile == 1:
             return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
                     energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
@@ -348,7 +361,6 @@ def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
     length = tables.length
     sd_scale = length / tf_b
     sdd_scale = sd_scale / tf_b
-    eta = robot.regen_efficiency
 
     def tau_qd(coef, t, sd, sdd):
         """[2 n, nb, b]: tau (drive torque with drives) and qd from coef(q, k), coefficient q of function k."""
@@ -398,15 +410,7 @@ def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
 
         both = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
         tau, qd = both[:n], both[n:]
-        power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
-        power = sum(power[k] for k in range(n))
-        rate = sum(rate[k] for k in range(n))
-        bus = rate
-        if drives:
-            copper = robot.resistance[:, None, None] * jnp.square(
-                tau / (robot.gear_ratio * robot.torque_constant)[:, None, None])
-            bus = rate + sum(copper[k] for k in range(n))
-        drawn = jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
+        power, rate, drawn = _sample_powers(robot, tau, qd, joint_axis=0)
         return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
                 energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
 
