@@ -106,6 +106,7 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 import _pin_chain as peer  # noqa: E402
+from _machine import cpu_model  # noqa: E402
 import _roofline as roofline  # noqa: E402
 
 from trajax.dynamics import rnea  # noqa: E402
@@ -151,14 +152,7 @@ summarize_jit = jax.jit(summarize, static_argnames=("samples", "profile"))
 
 
 def machine() -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import jaxlib
     import pinocchio
 

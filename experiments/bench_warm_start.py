@@ -48,6 +48,8 @@ T0 = time.perf_counter()
 T0_WALL = time.time()
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+from _machine import cpu_model  # noqa: E402
 ROOT = HERE.parent
 DEFAULT_CONFIGS = [HERE / "route1_energy.toml", HERE / "route1_time.toml"]
 TIMING_KEYS = ("wall_s", "search_s", "compile_s")
@@ -189,14 +191,7 @@ ROW_KEYS = {"start": "start", "imports": "imports", "config": "config", "setup":
 
 
 def machine() -> str:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+    cpu = cpu_model()
     import jax
     import jaxlib
 
