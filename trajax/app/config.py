@@ -266,7 +266,7 @@ class ExhaustiveSpec(NamedTuple):
 
     target: str  # "energy" or "ratio"
     step: float
-    chunk: int  # trajectories per compiled call
+    chunk: int | None  # trajectories per compiled call (None: ``trajax.exact.default_chunk()``)
 
     def to_json(self) -> dict:
         return {"kind": "exhaustive", **self._asdict()}
@@ -515,7 +515,7 @@ def _objective(t: Table, kind: str, traj: TrajectorySpec) -> ObjectiveSpec:
     elif kind == "exhaustive":
         spec = ExhaustiveSpec(t.string("target", "energy", ("energy", "ratio")),
                               t.number("step", 1e-6, gt=0.0, le=INDEX_M_MAX - INDEX_M_MIN),
-                              t.number("chunk", 65536, integer=True, ge=1))
+                              t.number("chunk", None, integer=True, ge=1, allow_none=True))
     else:
         spec = EvaluateSpec()
     for key in t.data:
