@@ -248,15 +248,22 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     materialises them so that XLA does not recompute the interpolation in each of the four accumulator updates
     (max |tau|, max |qd|, energy and work).
 
-    kernel: "gather" (any population) or "window" (``_window_summary``: the same values, several times faster
-    when index_m is sorted, as on a sweep's or an exhaustive search's grid). tile (gather kernel): samples per
+    kernel: "gather" (any population), "window" (``_window_summary``: the same values, several times faster
+    when index_m is sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
+    the population sorted by index_m, the window kernel on it, the results put back in the caller's order; the
+    same values, faster for large unsorted populations) or "auto" ("sorted" for a batch of at least
+    SORTED_MIN trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
     (``tile_for`` picks it for a GA population).
     """
     index_m, tf = _as_population(tables, index_m, tf)
+    if kernel == "auto":
+        kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
     if kernel == "window":
         return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile)
+    if kernel == "sorted":
+        return _sorted_summary(tables, robot, index_m, tf, samples=samples, profile=profile)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -321,7 +328,27 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
 # Sorted populations (``kernel="window"``): trajectories per block and table rows per block and sample.
 WINDOW_BLOCK = 64
 _WINDOW_ROWS = 2
-KERNELS = ("gather", "window")
+KERNELS = ("gather", "window", "sorted", "auto")
+# Unsorted populations (``kernel="sorted"``): sorted, a random population of B trajectories has neighbours
+# ~0.73 / B apart in index_m, and a block of b spans ~4096 * 0.119 * 0.73 b / B = 356 b / B table rows at the
+# worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
+# block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows). Measured on route 1, two host
+# devices, random (index_m, tf), 20,000 per device: blocks of 32 95,000 traj/s, of 64 48,000, the gather
+# kernel 15,600. SORTED_MIN: the smallest batch (a device's) sorted by "auto" (1,000 per device: blocks of 4,
+# 31,000 traj/s against 17,600 gathered).
+SORTED_MIN = 1024
+
+
+def sorted_block(count: int) -> int:
+    """Trajectories per block of the window kernel for a sorted random population of ``count``."""
+    block = 4
+    while block < 64 and 2 * block * 625 <= count:
+        block *= 2
+    return block
+
+# Trajectories per pass of the window kernel: a longer batch runs as consecutive passes (``lax.map``), so that
+# a pass's carries and per-step arrays stay in a core's L2 (``trajax.exact.CHUNK_PER_DEVICE``).
+WINDOW_PASS = 4096
 
 
 def _window_fits(j, rows: int = _WINDOW_ROWS):
@@ -330,11 +357,46 @@ def _window_fits(j, rows: int = _WINDOW_ROWS):
     return j_lo, jnp.all(jnp.max(j, axis=1) - j_lo < rows)
 
 
-def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str) -> Summary:
+def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str) -> Summary:
+    """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
+    blocks of ``sorted_block(B)``, and every output put back in the caller's order. Each trajectory's values are the
+    gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
+    shape = index_m.shape
+    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    order = jnp.argsort(m_flat, stable=True)
+    out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
+                          block=sorted_block(m_flat.shape[0]))
+    inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
+    back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])
+    return Summary(*(back(a) for a in out))
+
+
+def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+                    block: int = WINDOW_BLOCK) -> Summary:
+    """``_window_pass`` over a sorted batch of any length: a batch longer than WINDOW_PASS runs as the fewest
+    passes of at most WINDOW_PASS trajectories (a whole number of blocks; ``lax.map`` over consecutive slices,
+    the last padded by repeating the batch's last trajectory). Each trajectory's values do not depend on the
+    passes."""
+    shape = index_m.shape
+    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    count = m_flat.shape[0]
+    if count <= WINDOW_PASS:
+        return _window_pass(tables, robot, index_m, tf, samples=samples, profile=profile, block=block)
+    passes = -(-count // WINDOW_PASS)
+    size = -(-count // (passes * block)) * block
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (passes * size - count,))])
+    run = lambda mt: _window_pass(tables, robot, mt[0], mt[1], samples=samples, profile=profile, block=block)
+    out = jax.lax.map(run, (pad(m_flat).reshape(passes, size), pad(tf_flat).reshape(passes, size)))
+    flat = lambda a: a.reshape((passes * size,) + a.shape[2:])[:count].reshape(shape + a.shape[2:])
+    return Summary(*(None if a is None else flat(a) for a in out))
+
+
+def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+                 block: int) -> Summary:
     """``path_summary`` for a population whose index_m [B] are sorted (a sweep's or an exhaustive search's
     grid): same samples, trapezoid rule and per-sample formulas, another memory layout.
 
-    Trajectories are cut into blocks of WINDOW_BLOCK neighbours (the batch padded by repeating its last one).
+    Trajectories are cut into blocks of ``block`` neighbours (the batch padded by repeating its last one).
     At one sample u_i, s = L (sigma0(u_i) + m sigma1(u_i)) is linear in m, so the trajectories of a block lie
     within a few table intervals: when every block's rows j_lo, j_lo + 1 cover all of its trajectories, the
     step reads those two rows per block (broadcast over the block, one select per coefficient) instead of
@@ -346,7 +408,7 @@ def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
     count = m_flat.shape[0]
-    block = min(WINDOW_BLOCK, count)
+    block = min(block, count)
     n_blocks = -(-count // block)
     pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (n_blocks * block - count,))])
     m_b, tf_b = pad(m_flat).reshape(n_blocks, block), pad(tf_flat).reshape(n_blocks, block)

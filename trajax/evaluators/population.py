@@ -22,15 +22,16 @@ EVALUATORS = ("direct", "path")
 
 def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
                               evaluator: str = "direct", tables: PathTables | None = None,
-                              kernel: str = "gather", tile: int = 1) -> PopulationEvaluator:
+                              kernel: str = "auto", tile: int = 1) -> PopulationEvaluator:
     """A function ``(shape [B], tf [B]) -> Summary [B]``, jitted, reusable for any B without side effects.
 
     path: a joint path (``trajax.joint_path``). evaluator: "direct" (``batch_summary``) or "path" (tables
     built here, once, and passed to the sharded call as operands, not constants; or ``tables``, the path's
     ``build_tables(robot, path)`` built by the caller, and then ``path`` is not used). kernel: the path
-    evaluator's kernel (``path_summary``): "gather" for any population, "window" for sorted ones (sweeps and
-    exhaustive searches: the same values, faster); tile: its samples per step (``tile_for`` of the whole
-    population, the same values).
+    evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a device's batch of at least
+    SORTED_MIN trajectories, else "gather"), "gather", "sorted", or "window" for sorted populations (sweeps
+    and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
+    the gather kernel's samples per step (``tile_for`` of the whole population, the same values).
     """
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
