@@ -21,7 +21,11 @@ least disturbed by other processes on a shared machine). Serial and peer are tim
 populations (flagged ``extrapolated``); a batched call that would not fit in memory is run in equal
 sub-batches through one compiled function (flagged ``sub_batches``).
 
-Three more sections (each can be switched off):
+Four more sections (each can be switched off):
+
+  kernels   the path evaluator's "gather" kernel against its default "auto" (sorted: the population sorted by
+            index_m, the window kernel, results put back in order) on random populations of
+            ``--kernel-populations`` (10,000 and 100,000), checked identical bit for bit (skipped by --quick)
 
   roofline  this machine's measured float64 FMA peak and table-read (gather) bandwidth (experiments/_roofline.py),
             measured before and after the throughput runs (the best of the two: other processes only slow a
@@ -73,6 +77,9 @@ def parse_args(argv=None):
     p.add_argument("--no-roofline", action="store_true", help="skip the FMA peak / gather bandwidth section")
     p.add_argument("--no-mjx", action="store_true", help="skip the MuJoCo MJX peer")
     p.add_argument("--no-tables", action="store_true", help="skip the table build timings")
+    p.add_argument("--no-kernels", action="store_true", help="skip the path-kernel comparison (skipped by --quick)")
+    p.add_argument("--kernel-populations", type=int, nargs="+", default=[10000, 100000],
+                   help="populations of the path-kernel comparison")
     p.add_argument("--mjx-populations", type=int, nargs="+",
                    help="trajectories whose N samples each are the MJX / RNEA states (default 1 10 100; quick 1)")
     p.add_argument("--mjx-chunk", type=int, default=10010, help="most states per vmapped MJX / RNEA call")
@@ -83,6 +90,7 @@ def parse_args(argv=None):
     a.mjx_populations = a.mjx_populations or ([1] if a.quick else [1, 10, 100])
     if a.quick:
         a.no_breakdown = True
+        a.no_kernels = True
     a.min_time = (0.0 if a.quick else 1.0) if a.min_time is None else a.min_time
     a.max_reps = (2 if a.quick else 5) if a.max_reps is None else a.max_reps
     if a.host_devices is None:
@@ -361,8 +369,10 @@ def best_ceilings(measurements) -> tuple[dict, dict]:
     return fma, gather
 
 
-def roofline_section(args, results, measurements, log) -> dict:
-    """Measured FMA peak and gather bandwidth; the path evaluator's fraction of each (float64)."""
+def roofline_section(args, results, measurements, log, kernels=None) -> dict:
+    """Measured FMA peak and gather bandwidth; the path evaluator's fraction of each (float64); with the
+    kernel comparison, the sorted kernel's fraction of the FMA peak (it reads two rows per block, not a row
+    per trajectory)."""
     grid = path_tables.DEFAULT_GRID
     fma, gather = best_ceilings(measurements)
     # the measured table nearest the evaluator's grid
@@ -380,9 +390,44 @@ def roofline_section(args, results, measurements, log) -> dict:
                      "read_bytes_per_s": read_rate, "fraction_of_fma_peak": fma_rate / fma["fma_per_s"],
                      "fraction_of_random_read": read_rate / bw["random"]["bytes_per_s"],
                      "fraction_of_sequential_read": read_rate / bw["sequential"]["bytes_per_s"]})
+    sorted_rows = [{"population": r["population"], "traj_per_s": r["auto"]["traj_per_s"],
+                    "fraction_of_fma_peak": r["auto"]["samples_per_s"] * PATH_FMA_PER_SAMPLE / fma["fma_per_s"]}
+                   for r in (kernels or {}).get("rows", [])]
     return {"fma": fma, "gather": gather, "measurements": measurements, "path_fma_per_sample": PATH_FMA_PER_SAMPLE,
             "path_bytes_per_sample": PATH_BYTES_PER_SAMPLE, "path_grid": grid, "bandwidth_table_nodes": int(bw_nodes),
-            "path_float64": path}
+            "path_float64": path, "path_sorted_float64": sorted_rows}
+
+
+def kernels_section(args, log) -> dict:
+    """The path evaluator's kernels on the same random populations (float64, all local devices): "gather"
+    (a table row per trajectory and sample) and "auto", the population evaluator's default ("sorted" for a
+    device's batch of at least SORTED_MIN: sorted by index_m, the window kernel, results put back). Their
+    values are checked equal bit for bit before timing."""
+    robot = builtin_robot("thesis")
+    route = closed_form_path(robot, thesis_route(ROUTE))
+    tables = path_tables.build_tables(robot, route)
+    rows = []
+    for pop in args.kernel_populations:
+        m_np, tf_np = population(pop, seed=1)
+        m, tf = jnp.asarray(m_np), jnp.asarray(tf_np)
+        row = {"population": pop}
+        outs = {}
+        for kernel in ("gather", "auto"):
+            fn = make_population_evaluator(robot, None, samples=args.samples, evaluator="path", tables=tables,
+                                           kernel=kernel)
+            outs[kernel] = jax.block_until_ready(fn(m, tf))
+            first, steady, reps = timed(lambda: jax.block_until_ready(fn(m, tf)), args.min_time, args.max_reps)
+            row[kernel] = entry(pop, pop, steady, first, reps, args.samples, extrapolated=False)
+        row["identical"] = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
+                               zip(outs["gather"], outs["auto"]) if a is not None)
+        if not row["identical"]:
+            raise SystemExit(f"bench_throughput: the path kernels differ at population {pop}")
+        row["auto/gather"] = row["auto"]["traj_per_s"] / row["gather"]["traj_per_s"]
+        log(f"  path kernels P={pop:>7}: gather {row['gather']['traj_per_s']:10.1f} traj/s, auto (sorted) "
+            f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, identical bits")
+        rows.append(row)
+    return {"route": ROUTE, "devices": len(jax.local_devices()), "sorted_min_per_device": path_tables.SORTED_MIN,
+            "rows": rows}
 
 
 def trajectory_states(robot, route, m, tf, n):
@@ -513,10 +558,11 @@ def main(args) -> int:
     # the ceilings before and after the throughput runs (once with --quick); the best of them is used
     ceilings = [] if args.no_roofline or args.quick else [measure_ceilings(args)]
     results = {p: bench_precision(args, p, log) for p in args.precisions}
+    kernels = None if args.no_kernels else kernels_section(args, log)
     mjx_res = mjx_section(args, log)
     if not args.no_roofline:
         ceilings.append(measure_ceilings(args))
-    roof = roofline_section(args, results, ceilings, log) if ceilings else None
+    roof = roofline_section(args, results, ceilings, log, kernels) if ceilings else None
     ratios = {}
     for prec, res in results.items():
         peer_res = results.get("float64", {}).get("peer") or []
@@ -564,6 +610,9 @@ def main(args) -> int:
             log(f"{e['population']:>6} {e['traj_per_s']:10.1f} {e['fma_per_s'] / 1e9:8.2f} "
                 f"{100 * e['fraction_of_fma_peak']:7.2f}% {e['read_bytes_per_s'] / 1e9:7.2f} "
                 f"{100 * e['fraction_of_random_read']:7.2f}% {100 * e['fraction_of_sequential_read']:7.2f}%")
+        for e in roof["path_sorted_float64"]:
+            log(f"{e['population']:>6} {e['traj_per_s']:10.1f} {'':>8} {100 * e['fraction_of_fma_peak']:7.2f}%  "
+                "(the population evaluator's default kernel, sorted)")
     if mjx_res.get("timings"):
         log("")
         log(f"MuJoCo MJX {mjx_res['versions'].get('mujoco_mjx', '?')} vs trajax rnea (float64, states/s)")
@@ -587,7 +636,7 @@ def main(args) -> int:
                         "local_devices": len(jax.local_devices()), "min_time_s": args.min_time,
                         "max_reps": args.max_reps, "statistic": "best of reps"},
            "results": results, "ratios": ratios, "breakdown_ms_per_traj": bd, "targets": targets,
-           "roofline": roof, "mjx": mjx_res, "table_build": tables,
+           "roofline": roof, "mjx": mjx_res, "table_build": tables, "path_kernels": kernels,
            "wall_s": time.perf_counter() - t_start}
     write_json(out_dir / "bench_throughput.json", json.loads(json.dumps(doc, default=float)))
     series = {}
