@@ -7,7 +7,7 @@ import pytest
 
 from trajax.dynamics import gravity_torque, mass_matrix
 from trajax.evaluators.direct import evaluate_jit
-from trajax.evaluators.path_tables import DEFAULT_GRID, path_summary
+from trajax.evaluators.path_tables import DEFAULT_GRID, path_summary, tf_min
 from trajax.evaluators.population import make_population_evaluator
 
 # Requirements of the issue: energy within 1e-8 relative, ratios within 1e-9 absolute (N = 1001). The tables
@@ -119,7 +119,8 @@ def _summaries_equal(a, b):
 def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
     """The sorted-population kernel (two table rows per block of WINDOW_BLOCK neighbours) gives the gather
     kernel's values bit for bit: on a sorted grid, where every step takes its window branch (checked), and on a
-    random population, where its steps fall back to a gather (with drives: tests/test_drives.py)."""
+    random population, where its steps fall back to a gather (with drives: tests/test_drives.py); so does
+    tf_min's window kernel."""
     from trajax.evaluators.path_tables import WINDOW_BLOCK, _window_fits, octic_terms
 
     count = 4 * WINDOW_BLOCK
@@ -137,6 +138,8 @@ def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
     for m, t in ((grid, tf), (m_random, tf_random)):
         want = path_summary(tables[2], robot, m, t, samples=N_FAST)
         _summaries_equal(path_summary(tables[2], robot, m, t, samples=N_FAST, kernel="window"), want)
+        np.testing.assert_array_equal(tf_min(tables[2], robot, m, samples=N_FAST, kernel="window"),
+                                      tf_min(tables[2], robot, m, samples=N_FAST))
     with pytest.raises(ValueError, match="kernel"):
         path_summary(tables[2], robot, grid, tf, samples=N_FAST, kernel="scalar")
 

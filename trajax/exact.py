@@ -161,7 +161,8 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
 # The objectives of the enumerations, per element; their compiled programs split a chunk over the local
 # devices (``shard_batched``: the same values bit for bit on one device or several).
 def _time_values(tables, robot, index_m, *, samples, profile):
-    return tf_min(tables, robot, index_m, samples=samples, profile=profile)
+    return tf_min(tables, robot, index_m, samples=samples, profile=profile,
+                  kernel="window")  # the genome grid and the zoom's points are sorted
 
 
 def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):

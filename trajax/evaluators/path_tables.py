@@ -487,8 +487,9 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
                         tables.reachable, flat(elec) * dt)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
-def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic"):
+@functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))
+def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
+           kernel: str = "gather"):
     """Smallest travel time meeting every torque and speed limit at the N samples: index_m [...] -> tf [...] s.
 
     With x = 1 / tf^2 > 0, tau_i = A_i x + g_i at each sample, and |tau_i| <= tau_max_i reads
@@ -499,39 +500,114 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
     tf_min is the square root of the largest bound over samples and joints (+inf when unreachable or not
     finite). At tf_min the evaluators' max ratio is 1 (the binding constraint active), above it <= 1.
     Piecewise smooth in index_m (a max of smooth functions); differentiable almost everywhere.
+
+    kernel: "gather" (any index_m) or "window" (sorted index_m, as the exact method's genome grid: the table
+    rows read once per block of WINDOW_BLOCK as in ``path_summary``; the same values bit for bit). A robot
+    with drives takes its own (gather) path either way.
     """
     index_m = _as_population(tables, index_m)
     if robot.has_drives:
         return _tf_min_drives(tables, robot, index_m, samples=samples, profile=profile)
-    n = tables.q.shape[1]
-    qp_, a_, b_, g_ = columns(n)
+    if kernel not in ("gather", "window"):
+        raise ValueError(f"tf_min: kernel must be 'gather' or 'window', got {kernel!r}")
     dtype = index_m.dtype
-    u, _, terms = _scan_inputs(samples, profile, dtype)
-    length = tables.length
-    tau_max = robot.tau_max
-    inv_qd_max = 1.0 / robot.qd_max
+    if kernel == "window":
+        bound = _tf_min_bound_window(tables, robot, index_m, samples=samples, profile=profile)
+    else:
+        u, _, terms = _scan_inputs(samples, profile, dtype)
 
-    def body(bound, xs):
-        u_i, term_i = xs
-        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
-        f = interpolate(tables, length * sig)
-        ld = (length * dsig)[..., None]
-        big_a = f[..., a_] * (length * ddsig)[..., None] + f[..., b_] * (ld * ld)
-        g = f[..., g_]
-        up, down = tau_max - g, tau_max + g
-        inside = (up > 0) & (down > 0)
-        # A > 0 binds against tau_max - g, A < 0 against tau_max + g: one division.
-        room = jnp.where(inside, jnp.where(big_a > 0, up, down), 1.0)  # NaN-safe gradients
-        torque = jnp.where(inside, jnp.abs(big_a) / room, jnp.inf)
-        speed = jnp.square(f[..., qp_] * ld * inv_qd_max)
-        worst = jnp.maximum(torque, speed)
-        for k in range(n):  # written out: a reduce here would be a separate (slower) kernel
-            bound = jnp.maximum(bound, worst[..., k])
-        return bound, None
+        def body(bound, xs):
+            u_i, term_i = xs
+            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+            f = interpolate(tables, tables.length * sig)
+            worst = _time_bounds(robot, f, dsig, ddsig, tables.length, joint_axis=-1)
+            for k in range(worst.shape[-1]):  # written out: a reduce here would be a separate (slower) kernel
+                bound = jnp.maximum(bound, worst[..., k])
+            return bound, None
 
-    bound, _ = jax.lax.scan(body, jnp.zeros(index_m.shape, dtype), (u, terms))
+        bound, _ = jax.lax.scan(body, jnp.zeros(index_m.shape, dtype), (u, terms))
     ok = tables.reachable & ~jnp.isnan(bound)
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
+
+
+def _time_bounds(robot: Robot, f, dsig, ddsig, length, *, joint_axis: int):
+    """Per joint at one sample, the lower bound on tf^2 of ``tf_min`` from the interpolated rows f (q', a, b,
+    g along ``joint_axis``: -1 for [..., 4 n], 0 for [4 n, ...]) and sigma', sigma'' [...]."""
+    n = f.shape[joint_axis] // 4
+    if joint_axis == 0:
+        col = lambda k: f[k * n:(k + 1) * n]
+        ld, ldd = (length * dsig)[None], (length * ddsig)[None]
+        tau_max, qd_max = robot.tau_max[:, None, None], robot.qd_max[:, None, None]
+    else:
+        col = lambda k: f[..., k * n:(k + 1) * n]
+        ld, ldd = (length * dsig)[..., None], (length * ddsig)[..., None]
+        tau_max, qd_max = robot.tau_max, robot.qd_max
+    big_a = col(1) * ldd + col(2) * (ld * ld)
+    g = col(3)
+    up, down = tau_max - g, tau_max + g
+    inside = (up > 0) & (down > 0)
+    # A > 0 binds against tau_max - g, A < 0 against tau_max + g: one division.
+    room = jnp.where(inside, jnp.where(big_a > 0, up, down), 1.0)  # NaN-safe gradients
+    torque = jnp.where(inside, jnp.abs(big_a) / room, jnp.inf)
+    speed = jnp.square(col(0) * ld * (1.0 / qd_max))
+    return jnp.maximum(torque, speed)
+
+
+def _tf_min_bound_window(tables: PathTables, robot: Robot, index_m, *, samples: int, profile: str):
+    """The largest tf^2 bound over samples and joints of ``tf_min`` for sorted index_m [...]: the window
+    kernel's layout (blocks of WINDOW_BLOCK, two rows per block and step, a gather where a block does not
+    fit; passes of at most WINDOW_PASS trajectories), the same values as the gather loop."""
+    shape = index_m.shape
+    m_flat = index_m.reshape(-1)
+    count = m_flat.shape[0]
+    passes = max(1, -(-count // WINDOW_PASS))
+    block = min(WINDOW_BLOCK, -(-count // passes))
+    size = -(-count // (passes * block)) * block
+    m_p = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (passes * size - count,))])
+    m_p = m_p.reshape(passes, size // block, block)
+    coeffs = tables.coeffs
+    n_int, width = coeffs.shape[0], coeffs.shape[1] // 4
+    n = width // 4
+    dtype = m_p.dtype
+    u, _, terms = _scan_inputs(samples, profile, dtype)
+    length = tables.length
+
+    def one_pass(m_b):
+        def body(bound, xs):
+            u_i, term_i = xs
+            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
+            x = (length * sig) * (n_int / length)
+            j = jnp.clip(jnp.floor(x), 0, n_int - 1)
+            t = x - j
+            j = j.astype(jnp.int32)
+            j_lo, fits = _window_fits(j)
+
+            def window(_):
+                first = jnp.minimum(j_lo, n_int - _WINDOW_ROWS)
+                rows = coeffs.at[first[:, None] + jnp.arange(_WINDOW_ROWS)].get(mode="promise_in_bounds")
+                upper = (j - first[:, None]) == 1
+
+                def f(k):
+                    c = [jnp.where(upper, rows[:, 1, q * width + k][:, None], rows[:, 0, q * width + k][:, None])
+                         for q in range(4)]
+                    return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
+                return _time_bounds(robot, jnp.stack([f(k) for k in range(4 * n)]), dsig, ddsig, length,
+                                    joint_axis=0)
+
+            def gather(_):
+                f = interpolate(tables, length * sig)
+                return jnp.moveaxis(_time_bounds(robot, f, dsig, ddsig, length, joint_axis=-1), -1, 0)
+
+            worst = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
+            for k in range(n):
+                bound = jnp.maximum(bound, worst[k])
+            return bound, None
+
+        bound, _ = jax.lax.scan(body, jnp.zeros(m_b.shape, dtype), (u, terms))
+        return bound
+
+    bound = jax.lax.map(one_pass, m_p) if passes > 1 else one_pass(m_p[0])[None]
+    return bound.reshape(-1)[:count].reshape(shape)
 
 
 # x = 1 / tf passes of the fixed-point iteration of ``_tf_min_drives`` (2 when the binding constraint's feasible
