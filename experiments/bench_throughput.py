@@ -250,7 +250,9 @@ def bench_precision(args, dtype_name: str, log) -> dict:
     for name, fn in (("vmap", batched), ("sharded", sharded), ("path", path_fn)):
         for pop in args.populations:
             m_np, tf_np = population(pop)
-            sub = min(pop, max_batch)
+            # the direct evaluator's memory cap (its per-sample intermediates); the path evaluator's own memory
+            # is its tables and a few numbers per trajectory: the whole population in one call
+            sub = pop if name == "path" else min(pop, max_batch)
             n_sub = math.ceil(pop / sub)
             m = jnp.asarray(np.resize(m_np, n_sub * sub), dtype).reshape(n_sub, sub)
             tf = jnp.asarray(np.resize(tf_np, n_sub * sub), dtype).reshape(n_sub, sub)
