@@ -290,8 +290,10 @@ def bench_precision(args, dtype_name: str, log) -> dict:
                 + (" (extrapolated)" if tp != pop else ""))
         out["peer_stages_s_per_traj"] = {s: float(np.median([t[s] for t in stage_times])) for s in stage_times[0]}
         # agreement of the peer with trajax (finite differences vs exact rates)
-        ref = batch_summary(builtin_robot("thesis"), closed_form_path(builtin_robot("thesis"), r64), jnp.asarray(m_np[:4]), jnp.asarray(tf_np[:4]), samples=n)
-        got = [peer.evaluate(model, data, chain, start, end, rot, m_np[i], tf_np[i], n).energy for i in range(4)]
+        few = min(4, kp)  # the first (at most) 4 individuals
+        ref = batch_summary(builtin_robot("thesis"), closed_form_path(builtin_robot("thesis"), r64),
+                            jnp.asarray(m_np[:few]), jnp.asarray(tf_np[:few]), samples=n)
+        got = [peer.evaluate(model, data, chain, start, end, rot, m_np[i], tf_np[i], n).energy for i in range(few)]
         out["peer_energy_rel_diff"] = float(np.max(np.abs(np.array(got) / np.asarray(ref.energy) - 1.0)))
     return out
 
