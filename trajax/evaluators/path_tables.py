@@ -520,7 +520,7 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
             u_i, term_i = xs
             sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
             f = interpolate(tables, tables.length * sig)
-            worst = _time_bounds(robot, f, dsig, ddsig, tables.length, joint_axis=-1)
+            worst = _time_bounds(robot, f, dsig, ddsig, tables.length)
             for k in range(worst.shape[-1]):  # written out: a reduce here would be a separate (slower) kernel
                 bound = jnp.maximum(bound, worst[..., k])
             return bound, None
@@ -530,26 +530,24 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
 
 
-def _time_bounds(robot: Robot, f, dsig, ddsig, length, *, joint_axis: int):
-    """Per joint at one sample, the lower bound on tf^2 of ``tf_min`` from the interpolated rows f (q', a, b,
-    g along ``joint_axis``: -1 for [..., 4 n], 0 for [4 n, ...]) and sigma', sigma'' [...]."""
-    n = f.shape[joint_axis] // 4
-    if joint_axis == 0:
-        col = lambda k: f[k * n:(k + 1) * n]
-        ld, ldd = (length * dsig)[None], (length * ddsig)[None]
-        tau_max, qd_max = robot.tau_max[:, None, None], robot.qd_max[:, None, None]
-    else:
-        col = lambda k: f[..., k * n:(k + 1) * n]
-        ld, ldd = (length * dsig)[..., None], (length * ddsig)[..., None]
-        tau_max, qd_max = robot.tau_max, robot.qd_max
-    big_a = col(1) * ldd + col(2) * (ld * ld)
-    g = col(3)
+def _time_bounds(robot: Robot, f, dsig, ddsig, length):
+    """Per joint at one sample, the lower bound on tf^2 of ``tf_min`` [..., n] from the interpolated rows f
+    [..., 4 n] (q', a, b, g) and sigma', sigma'' [...]."""
+    n = f.shape[-1] // 4
+    col = lambda k: f[..., k * n:(k + 1) * n]
+    ld, ldd = (length * dsig)[..., None], (length * ddsig)[..., None]
+    return _joint_bounds(col(0), col(1), col(2), col(3), ld, ldd, robot.tau_max, robot.qd_max)
+
+
+def _joint_bounds(qp, a, b, g, ld, ldd, tau_max, qd_max):
+    """The bound of ``_time_bounds`` from q', a, b, g and L sigma', L sigma'' (broadcasting: one joint or all)."""
+    big_a = a * ldd + b * (ld * ld)
     up, down = tau_max - g, tau_max + g
     inside = (up > 0) & (down > 0)
     # A > 0 binds against tau_max - g, A < 0 against tau_max + g: one division.
     room = jnp.where(inside, jnp.where(big_a > 0, up, down), 1.0)  # NaN-safe gradients
     torque = jnp.where(inside, jnp.abs(big_a) / room, jnp.inf)
-    speed = jnp.square(col(0) * ld * (1.0 / qd_max))
+    speed = jnp.square(qp * ld * (1.0 / qd_max))
     return jnp.maximum(torque, speed)
 
 
@@ -591,12 +589,13 @@ def _tf_min_bound_window(tables: PathTables, robot: Robot, index_m, *, samples: 
                     c = [jnp.where(upper, rows[:, 1, q * width + k][:, None], rows[:, 0, q * width + k][:, None])
                          for q in range(4)]
                     return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
-                return _time_bounds(robot, jnp.stack([f(k) for k in range(4 * n)]), dsig, ddsig, length,
-                                    joint_axis=0)
+                ld, ldd = length * dsig, length * ddsig
+                return jnp.stack([_joint_bounds(f(k), f(n + k), f(2 * n + k), f(3 * n + k), ld, ldd,
+                                                robot.tau_max[k], robot.qd_max[k]) for k in range(n)])
 
             def gather(_):
                 f = interpolate(tables, length * sig)
-                return jnp.moveaxis(_time_bounds(robot, f, dsig, ddsig, length, joint_axis=-1), -1, 0)
+                return jnp.moveaxis(_time_bounds(robot, f, dsig, ddsig, length), -1, 0)
 
             worst = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
             for k in range(n):
