@@ -357,6 +357,49 @@ def _window_fits(j, rows: int = _WINDOW_ROWS):
     return j_lo, jnp.all(jnp.max(j, axis=1) - j_lo < rows)
 
 
+def _window_sample(tables: PathTables, sig):
+    """The window kernels' view of one sample, sigma [nb, b] of blocks of sorted trajectories -> (fits,
+    functions): fits, every block within two table rows; functions(), to be called inside the branch taken
+    when they fit, reads each block's two rows once and returns f, f(k) [nb, b] the cubic Hermite of table
+    function k (the coefficient picked per trajectory by one select, then the gather kernel's Horner step,
+    so the same bits as ``interpolate``)."""
+    coeffs = tables.coeffs
+    n_int, width = coeffs.shape[0], coeffs.shape[1] // 4
+    x = (tables.length * sig) * (n_int / tables.length)
+    j = jnp.clip(jnp.floor(x), 0, n_int - 1)
+    t = x - j
+    j = j.astype(jnp.int32)
+    j_lo, fits = _window_fits(j)
+
+    def functions():
+        first = jnp.minimum(j_lo, n_int - _WINDOW_ROWS)
+        rows = coeffs.at[first[:, None] + jnp.arange(_WINDOW_ROWS)].get(mode="promise_in_bounds")
+        upper = (j - first[:, None]) == 1
+
+        def f(k):
+            c = [jnp.where(upper, rows[:, 1, q * width + k][:, None], rows[:, 0, q * width + k][:, None])
+                 for q in range(4)]
+            return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
+        return f
+
+    return fits, functions
+
+
+def _by_passes(run, inputs: tuple, block: int):
+    """run(*inputs) for a sorted batch, inputs [count] each: one call up to WINDOW_PASS trajectories, else the
+    fewest passes of at most WINDOW_PASS (a whole number of blocks; ``lax.map`` over consecutive slices, the
+    last padded by repeating the batch's last trajectory). Returns run's pytree of [count, ...] arrays. Each
+    trajectory's values do not depend on the passes."""
+    count = inputs[0].shape[0]
+    if count <= WINDOW_PASS:
+        return run(*inputs)
+    passes = -(-count // WINDOW_PASS)
+    size = -(-count // (passes * block)) * block
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (passes * size - count,))])
+    out = jax.lax.map(lambda xs: run(*xs), tuple(pad(x).reshape(passes, size) for x in inputs))
+    return jax.tree_util.tree_map(lambda a: a.reshape((passes * size,) + a.shape[2:])[:count], out)
+
+
 def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str) -> Summary:
     """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
     blocks of ``sorted_block(B)``, and every output put back in the caller's order. Each trajectory's values are the
@@ -373,22 +416,11 @@ def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
 
 def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
                     block: int = WINDOW_BLOCK) -> Summary:
-    """``_window_pass`` over a sorted batch of any length: a batch longer than WINDOW_PASS runs as the fewest
-    passes of at most WINDOW_PASS trajectories (a whole number of blocks; ``lax.map`` over consecutive slices,
-    the last padded by repeating the batch's last trajectory). Each trajectory's values do not depend on the
-    passes."""
+    """``_window_pass`` over a sorted batch of any length (``_by_passes``)."""
     shape = index_m.shape
-    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
-    count = m_flat.shape[0]
-    if count <= WINDOW_PASS:
-        return _window_pass(tables, robot, index_m, tf, samples=samples, profile=profile, block=block)
-    passes = -(-count // WINDOW_PASS)
-    size = -(-count // (passes * block)) * block
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (passes * size - count,))])
-    run = lambda mt: _window_pass(tables, robot, mt[0], mt[1], samples=samples, profile=profile, block=block)
-    out = jax.lax.map(run, (pad(m_flat).reshape(passes, size), pad(tf_flat).reshape(passes, size)))
-    flat = lambda a: a.reshape((passes * size,) + a.shape[2:])[:count].reshape(shape + a.shape[2:])
-    return Summary(*(None if a is None else flat(a) for a in out))
+    run = lambda m, t: _window_pass(tables, robot, m, t, samples=samples, profile=profile, block=block)
+    out = _by_passes(run, (index_m.reshape(-1), tf.reshape(-1)), block)
+    return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
 
 
 def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
@@ -415,8 +447,6 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     c_ = drive_column(n)
-    coeffs = tables.coeffs
-    n_int, width = coeffs.shape[0], coeffs.shape[1] // 4
     drives = robot.has_drives
     dtype = m_b.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
@@ -424,11 +454,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     sd_scale = length / tf_b
     sdd_scale = sd_scale / tf_b
 
-    def tau_qd(coef, t, sd, sdd):
-        """[2 n, nb, b]: tau (drive torque with drives) and qd from coef(q, k), coefficient q of function k."""
-        def f(k):
-            c = [coef(q, k) for q in range(4)]
-            return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
+    def tau_qd(f, sd, sdd):
+        """[2 n, nb, b]: tau (drive torque with drives) and qd from f(k), table function k."""
         qd = [f(k) * sd for k in range(n)]
         tau = [f(n + k) * sdd + f(2 * n + k) * (sd * sd) for k in range(n)]
         if drives:
@@ -442,22 +469,12 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
         tmax, smax, energy, work, elec = carry
         u_i, w_i, term_i = xs
         sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
-        x = (length * sig) * (n_int / length)
-        j = jnp.clip(jnp.floor(x), 0, n_int - 1)
-        t = x - j
-        j = j.astype(jnp.int32)
+        fits, functions = _window_sample(tables, sig)
         sd = sd_scale * dsig
         sdd = sdd_scale * ddsig
-        j_lo, fits = _window_fits(j)
 
         def window(_):
-            first = jnp.minimum(j_lo, n_int - _WINDOW_ROWS)
-            rows = coeffs.at[first[:, None] + jnp.arange(_WINDOW_ROWS)].get(mode="promise_in_bounds")
-            upper = (j - first[:, None]) == 1
-            def coef(q, k):
-                col = q * width + k
-                return jnp.where(upper, rows[:, 1, col][:, None], rows[:, 0, col][:, None])
-            return tau_qd(coef, t, sd, sdd)
+            return tau_qd(functions(), sd, sdd)
 
         def gather(_):  # the gather kernel's row-major arithmetic (the same bits as the window branch)
             f = interpolate(tables, length * sig)
@@ -554,59 +571,45 @@ def _joint_bounds(qp, a, b, g, ld, ldd, tau_max, qd_max):
 def _tf_min_bound_window(tables: PathTables, robot: Robot, index_m, *, samples: int, profile: str):
     """The largest tf^2 bound over samples and joints of ``tf_min`` for sorted index_m [...]: the window
     kernel's layout (blocks of WINDOW_BLOCK, two rows per block and step, a gather where a block does not
-    fit; passes of at most WINDOW_PASS trajectories), the same values as the gather loop."""
-    shape = index_m.shape
-    m_flat = index_m.reshape(-1)
+    fit; ``_by_passes``), the same values as the gather loop."""
+    run = lambda m: _tf_min_window_pass(tables, robot, m, samples=samples, profile=profile, block=WINDOW_BLOCK)
+    return _by_passes(run, (index_m.reshape(-1),), WINDOW_BLOCK).reshape(index_m.shape)
+
+
+def _tf_min_window_pass(tables: PathTables, robot: Robot, m_flat, *, samples: int, profile: str, block: int):
+    """``_tf_min_bound_window`` for one pass, m_flat [count] sorted, in blocks of ``block`` (the batch padded
+    by repeating its last trajectory)."""
     count = m_flat.shape[0]
-    passes = max(1, -(-count // WINDOW_PASS))
-    block = min(WINDOW_BLOCK, -(-count // passes))
-    size = -(-count // (passes * block)) * block
-    m_p = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (passes * size - count,))])
-    m_p = m_p.reshape(passes, size // block, block)
-    coeffs = tables.coeffs
-    n_int, width = coeffs.shape[0], coeffs.shape[1] // 4
-    n = width // 4
-    dtype = m_p.dtype
-    u, _, terms = _scan_inputs(samples, profile, dtype)
+    block = min(block, count)
+    n_blocks = -(-count // block)
+    m_b = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (n_blocks * block - count,))])
+    m_b = m_b.reshape(n_blocks, block)
+    n = tables.q.shape[1]
+    u, _, terms = _scan_inputs(samples, profile, m_b.dtype)
     length = tables.length
 
-    def one_pass(m_b):
-        def body(bound, xs):
-            u_i, term_i = xs
-            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
-            x = (length * sig) * (n_int / length)
-            j = jnp.clip(jnp.floor(x), 0, n_int - 1)
-            t = x - j
-            j = j.astype(jnp.int32)
-            j_lo, fits = _window_fits(j)
+    def body(bound, xs):
+        u_i, term_i = xs
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
+        fits, functions = _window_sample(tables, sig)
 
-            def window(_):
-                first = jnp.minimum(j_lo, n_int - _WINDOW_ROWS)
-                rows = coeffs.at[first[:, None] + jnp.arange(_WINDOW_ROWS)].get(mode="promise_in_bounds")
-                upper = (j - first[:, None]) == 1
+        def window(_):
+            f = functions()
+            ld, ldd = length * dsig, length * ddsig
+            return jnp.stack([_joint_bounds(f(k), f(n + k), f(2 * n + k), f(3 * n + k), ld, ldd,
+                                            robot.tau_max[k], robot.qd_max[k]) for k in range(n)])
 
-                def f(k):
-                    c = [jnp.where(upper, rows[:, 1, q * width + k][:, None], rows[:, 0, q * width + k][:, None])
-                         for q in range(4)]
-                    return ((c[3] * t + c[2]) * t + c[1]) * t + c[0]
-                ld, ldd = length * dsig, length * ddsig
-                return jnp.stack([_joint_bounds(f(k), f(n + k), f(2 * n + k), f(3 * n + k), ld, ldd,
-                                                robot.tau_max[k], robot.qd_max[k]) for k in range(n)])
+        def gather(_):
+            f = interpolate(tables, length * sig)
+            return jnp.moveaxis(_time_bounds(robot, f, dsig, ddsig, length), -1, 0)
 
-            def gather(_):
-                f = interpolate(tables, length * sig)
-                return jnp.moveaxis(_time_bounds(robot, f, dsig, ddsig, length), -1, 0)
+        worst = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
+        for k in range(n):
+            bound = jnp.maximum(bound, worst[k])
+        return bound, None
 
-            worst = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
-            for k in range(n):
-                bound = jnp.maximum(bound, worst[k])
-            return bound, None
-
-        bound, _ = jax.lax.scan(body, jnp.zeros(m_b.shape, dtype), (u, terms))
-        return bound
-
-    bound = jax.lax.map(one_pass, m_p) if passes > 1 else one_pass(m_p[0])[None]
-    return bound.reshape(-1)[:count].reshape(shape)
+    bound, _ = jax.lax.scan(body, jnp.zeros(m_b.shape, m_b.dtype), (u, terms))
+    return bound.reshape(-1)[:count]
 
 
 # x = 1 / tf passes of the fixed-point iteration of ``_tf_min_drives`` (2 when the binding constraint's feasible
