@@ -51,6 +51,11 @@ def default_chunk() -> int:
     return CHUNK_PER_DEVICE * jax.local_device_count()
 
 
+def _chunk_for(chunk: int | None, size: int) -> int:
+    """The chunk a call uses: ``chunk`` (None: ``default_chunk()``), never more than the grid's ``size``."""
+    return int(min(chunk or default_chunk(), size))
+
+
 # tf of a time optimum = tf_min (1 + TF_MARGIN): the ratio falls by 2 (1 - g / tau_max) TF_MARGIN (torque) or
 # TF_MARGIN (speed) below 1, far more than the tables' error (< 1e-12), and stays within 1e-9 of 1.
 TF_MARGIN = 1e-10
@@ -132,7 +137,7 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     grid = default_exhaustive_grid() if index_m_grid is None else np.asarray(index_m_grid, np.float64)
     if grid.ndim != 1 or grid.size == 0:
         raise ValueError("exhaustive_search: index_m_grid must be a non-empty 1-D array")
-    chunk = int(min(chunk or default_chunk(), grid.size))
+    chunk = _chunk_for(chunk, grid.size)
     tf_chunk = jnp.full(chunk, tf, jnp.float64)
 
     @jax.jit
@@ -202,8 +207,7 @@ def _zoom(objective, centre: float, half_width: float, lo: float, hi: float) -> 
 
 
 def _grid_minimum(objective, grid: np.ndarray, chunk: int, on_progress):
-    chunk = int(min(chunk or default_chunk(), grid.size))  # no padding beyond K
-    (values,) = map_chunks(objective, (grid,), chunk, on_progress)
+    (values,) = map_chunks(objective, (grid,), _chunk_for(chunk, grid.size), on_progress)  # no padding beyond K
     finite = np.isfinite(values)
     if not np.any(finite):
         return -1, values
