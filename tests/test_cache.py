@@ -283,6 +283,51 @@ def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):
     assert _bits(_tiny_fn()(x, 2.0, k=2)) == want and aot.stats["loaded"] == 1  # rewritten whole
 
 
+def test_a_claimed_entry_is_waited_for_and_a_stale_claim_taken_over(aot_folder, tmp_path, monkeypatch):
+    """Two processes missing one entry compile it once: while another live process holds the entry's claim,
+    a caller waits and loads what it stores; a claim whose process is gone is taken over (compiled here)."""
+    import platform
+    import shutil
+    import threading
+    import time
+
+    import jax.numpy as jnp
+
+    from trajax import aot
+
+    monkeypatch.setattr(aot, "CLAIM_WAIT_S", 10.0)  # a claim not taken over would be waited out, then kept
+    x = jnp.linspace(0.0, 1.0, 5)
+    aot.set_cache_dir(tmp_path / "other")  # the entry, as the other process would store it
+    want = _bits(_tiny_fn()(x, 1.0, k=2))
+    (stored,) = _files(tmp_path / "other")
+    entry = aot_folder / stored.relative_to(tmp_path / "other")
+    lock = aot_folder / ".locks" / (entry.name + ".lock")
+    lock.parent.mkdir(parents=True)
+    lock.write_text(f"{platform.node()} {os.getpid()}")  # a live process's claim
+
+    def other_process_finishes():
+        time.sleep(0.5)
+        entry.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(stored, entry.with_suffix(".tmp"))
+        os.replace(entry.with_suffix(".tmp"), entry)
+        lock.unlink()
+
+    aot.set_cache_dir(aot_folder)
+    aot.stats.clear()
+    worker = threading.Thread(target=other_process_finishes)
+    worker.start()
+    got = _bits(_tiny_fn()(x, 1.0, k=2))
+    worker.join()
+    assert got == want and aot.stats["loaded"] == 1 and aot.stats["compiled"] == 0
+    # a claim left by a process that has exited: not waited for
+    entry.unlink()
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()
+    lock.write_text(f"{platform.node()} {gone.pid}")
+    assert _bits(_tiny_fn()(x, 1.0, k=2)) == want
+    assert aot.stats["compiled"] == 1 and entry.exists() and not lock.exists()  # taken over and released
+
+
 TWO_DEVICES = r"""
 import json, sys
 import jax, jax.numpy as jnp, numpy as np

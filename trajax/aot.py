@@ -17,7 +17,8 @@ before tracing, and stores the executable (``jax.experimental.serialize_executab
 Anything it cannot key exactly runs the plain ``jax.jit`` path instead: a tracer among the arguments (a call
 inside another jit), a static argument or pytree node of a type outside builtins, numpy, jax and the
 ``trajax`` library (a callable, an application object), a run over several processes (``jax.distributed``).
-An executable is loaded onto the devices it was compiled for. A miss compiles the program (without JAX's
+Two processes missing one entry at once compile it once: the first claims it (a lock file), the others wait
+for its entry and load it. An executable is loaded onto the devices it was compiled for. A miss compiles the program (without JAX's
 persistent cache: an executable read back from that cache does not serialise whole) and stores it; a failure
 to store, to read or to load an entry, or to call what was loaded, falls back to ``jax.jit`` silently. A
 cache is an optimisation, never a reason to fail.
@@ -101,6 +102,9 @@ class PersistentJit:
             # other functions: decorate a def that calls it
             raise TypeError(f"persistent_jit: {fun!r} is not a plain function")
         self._jit = jax.jit(fun, static_argnames=static_argnames, compiler_options=compiler_options)
+        # called inside another jit, where JAX takes no compiler options, the plain jit of fun (inlined into
+        # the caller's program and compiled with the caller's options)
+        self._nested = jax.jit(fun, static_argnames=static_argnames) if compiler_options else self._jit
         self._options = tuple(sorted((compiler_options or {}).items()))
         self._static = frozenset(static_argnames)
         positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
@@ -122,25 +126,32 @@ class PersistentJit:
         """Forget this function's programs in this process (the jitted function's and the loaded ones)."""
         self._memory.clear()
         self._jit.clear_cache()
+        self._nested.clear_cache()
+
+    def _plain(self, args, kwargs):
+        """The plain jit path (the nested jit inside another jit's trace)."""
+        if self._nested is not self._jit and _traced((args, kwargs)):
+            return self._nested(*args, **kwargs)
+        return self._jit(*args, **kwargs)
 
     def __call__(self, *args, **kwargs):
         folder = _STATE["folder"]
         if folder is None or len(args) > self._max_args:
-            return self._jit(*args, **kwargs)
+            return self._plain(args, kwargs)
         static = {k: v for k, v in kwargs.items() if k in self._static}
         dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
         try:
             key = self._key(args, dynamic, static)
         except Exception:  # _Uncacheable, or an argument the key cannot describe (plain jit judges it)
             stats["uncacheable"] += 1
-            return self._jit(*args, **kwargs)
+            return self._plain(args, kwargs)
         entry = self._memory.get(key, _MISSING)
         if entry is _MISSING:
             entry = self._memory[key] = self._obtain(folder, key, args, kwargs)
         else:
             stats["memory"] += 1
         if entry is None:
-            return self._jit(*args, **kwargs)
+            return self._plain(args, kwargs)
         compiled, path = entry
         try:
             return compiled(*args, **dynamic)
@@ -149,7 +160,7 @@ class PersistentJit:
             self._memory[key] = None
             with contextlib.suppress(OSError):
                 path.unlink()  # a program that cannot run here is not offered to the next process either
-            return self._jit(*args, **kwargs)
+            return self._plain(args, kwargs)
 
     def precompile(self, *args, **kwargs):
         """(run() -> the result of ``self(*args, **kwargs)``, seconds): the program loaded from the cache, or
@@ -194,24 +205,38 @@ class PersistentJit:
             return None
         t0 = time.perf_counter()
         loaded = _load(path)
+        claim = None if loaded is not None else _claim(path)
+        if loaded is None and claim is None:  # another live process is compiling this entry: wait for it
+            loaded = _wait_for(path)
+            if loaded is None:
+                claim = _claim(path)
         if loaded is not None:
             stats["loaded"] += 1
             stats["load_s"] += time.perf_counter() - t0
             return loaded, path
         try:
-            lowered = self._jit.lower(*args, **kwargs)
-            with _without_jax_cache():
-                compiled = lowered.compile()
-        except Exception:  # let plain jit raise the real error, if there is one
-            stats["fallback"] += 1
-            return None
-        _store(path, compiled)
+            try:
+                lowered = self._jit.lower(*args, **kwargs)
+                with _without_jax_cache():
+                    compiled = lowered.compile()
+            except Exception:  # let plain jit raise the real error, if there is one
+                stats["fallback"] += 1
+                return None
+            _store(path, compiled)
+        finally:
+            if claim is not None:
+                with contextlib.suppress(OSError):
+                    claim.unlink()
         stats["compiled"] += 1
         stats["compile_s"] += time.perf_counter() - t0
         return compiled, path
 
 
 _MISSING = object()
+
+
+def _traced(tree) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 # jax.config values that do not shape a program: the CPU device count (the devices themselves are in the
 # fingerprint), so that a process that set it (the command line) and one that did not (a test session on
 # the default device) share programs
@@ -339,6 +364,83 @@ def _entry_path(folder: Path, name: str, key: tuple) -> Path:
 # ----------------------------------------------------------------------------------------------------------
 # Entries on disk
 # ----------------------------------------------------------------------------------------------------------
+
+# Two processes that miss the same entry at once (two runs started together, the test suite's workers) would
+# both compile it. The first claims it with a lock file (``<folder>/.locks/<entry>.lock``, holding its host
+# and pid); the others wait for the entry, at most CLAIM_WAIT_S, and load it. A claim whose process is gone
+# (same host), or older than CLAIM_WAIT_S, is stale: it is taken over.
+CLAIM_WAIT_S = 600.0
+_CLAIM_POLL_S = 0.05
+
+
+def _claim_path(path: Path) -> Path:
+    return path.parent.parent / ".locks" / (path.name + ".lock")
+
+
+def _claim(path: Path) -> Path | None:
+    """Claim the right to compile ``path``'s entry: the lock file's path, or None while a live process holds
+    it. A lock that cannot be made at all (a read-only folder) is no reason to wait: the claim is given."""
+    lock = _claim_path(path)
+    for attempt in range(2):
+        try:
+            lock.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
+        except FileExistsError:
+            if attempt == 0 and _claim_is_stale(lock):
+                with contextlib.suppress(OSError):
+                    lock.unlink()
+                continue
+            return None
+        except OSError:
+            return _NO_LOCK
+        with os.fdopen(fd, "w") as f:
+            f.write(f"{platform.node()} {os.getpid()}")
+        return lock
+    return None
+
+
+class _NoLock:
+    """The claim given without a lock file (``unlink`` does nothing)."""
+
+    def unlink(self) -> None:
+        pass
+
+
+_NO_LOCK = _NoLock()
+
+
+def _claim_is_stale(lock: Path) -> bool:
+    try:
+        text = lock.read_text()
+        age = time.time() - lock.stat().st_mtime
+    except OSError:
+        return False  # released meanwhile: not stale, just gone (the caller's next try sees it)
+    if age > CLAIM_WAIT_S:
+        return True
+    host, _, pid = text.partition(" ")
+    if host == platform.node() and pid.isdigit():
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            return True
+        except OSError:
+            return False
+    return False
+
+
+def _wait_for(path: Path):
+    """The entry another process is compiling, once it is stored; None when its claim ends without one, goes
+    stale or lasts longer than CLAIM_WAIT_S."""
+    lock = _claim_path(path)
+    deadline = time.monotonic() + CLAIM_WAIT_S
+    while time.monotonic() < deadline:
+        if path.exists():
+            return _load(path)
+        if not lock.exists() or _claim_is_stale(lock):
+            return _load(path)
+        time.sleep(_CLAIM_POLL_S)
+    return None
+
 
 def _load(path: Path):
     """The Compiled stored at ``path``, or None (absent, unreadable, or not loadable here)."""
