@@ -21,6 +21,10 @@ import jax
 
 jax.config.update("jax_enable_x64", True)
 
+from trajax.xla_options import use_elemental_by_default  # noqa: E402
+
+use_elemental_by_default()  # before any array is made (trajax.xla_options)
+
 from trajax.dynamics import gravity_torque, kinetic_energy, mass_matrix, potential_energy, rnea  # noqa: E402
 from trajax.errors import ModelError, NoClosedFormIK, RouteError, TrajaxError, UnreachableError  # noqa: E402
 from trajax.evaluators import (EvalResult, PathEvaluator, PathTables, Summary, batch_summary,  # noqa: E402

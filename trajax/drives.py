@@ -28,6 +28,7 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
 from trajax.robot import Robot
 
 
@@ -124,7 +125,7 @@ def breakdown(robot: Robot, tau_d, qd, dt, pe_start=0.0, pe_end=0.0, ke_start=0.
         copper=trapezoid(copper, dt))
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def trajectory_breakdown(robot: Robot, q, qd, tau_d, dt) -> EnergyBreakdown:
     """``breakdown`` of one sampled trajectory q, qd, tau_d [N, n] with the end energies from
     ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples). Jitted."""

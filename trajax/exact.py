@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL, FUSION
 from trajax.batching import map_chunks
 from trajax.evaluators.sharding import shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tf_min
@@ -140,7 +141,7 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     chunk = _chunk_for(chunk, grid.size)
     tf_chunk = jnp.full(chunk, tf, jnp.float64)
 
-    @jax.jit
+    @functools.partial(jax.jit, compiler_options=FUSION or None)  # the window kernel's (trajax.xla_options)
     def values_of(index_m, tf_values):
         s = evaluator(index_m, tf_values)
         ratio = jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
@@ -176,13 +177,13 @@ def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):
     return jnp.where(s.feasible, energy_value(s, energy), jnp.inf)
 
 
-@persistent_jit(static_argnames=("samples", "profile"))
+@persistent_jit(static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
 def _time_objective(tables, robot, index_m, *, samples, profile):
     fn = functools.partial(_time_values, samples=samples, profile=profile)
     return (shard_batched(fn, tables, robot)(index_m),)
 
 
-@persistent_jit(static_argnames=("samples", "profile", "energy"))
+@persistent_jit(static_argnames=("samples", "profile", "energy"), compiler_options=FUSION)
 def _energy_objective(tables, robot, index_m, tf, *, samples, profile, energy="thesis"):
     fn = functools.partial(_energy_values, samples=samples, profile=profile, energy=energy)
     return (shard_batched(fn, tables, robot)(index_m, jnp.full(index_m.shape, tf)),)

@@ -30,6 +30,7 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
 from trajax.robot import Robot
@@ -243,10 +244,10 @@ def _newton(robot: Robot, q, position, rotation, steps: int):
     return jax.lax.fori_loop(0, steps, body, q)
 
 
-_residual_jit = persistent_jit(pose_residual)
+_residual_jit = persistent_jit(pose_residual, compiler_options=ELEMENTAL)
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def _jacobian_jit(robot: Robot, q, position, rotation):
     """dF/dq [6, 6] of ``pose_residual``."""
     return jax.jacfwd(pose_residual, argnums=1)(robot, q, position, rotation)
@@ -389,7 +390,7 @@ def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples:
     return path
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def _diagnose(path, s):
     return path.solve(s)[1]
 
@@ -432,7 +433,7 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def _path_q(path, s):
     return path.sample(s, order=2).q
 

@@ -34,6 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
 from trajax.errors import NoClosedFormIK, UnreachableError
 from trajax.robot import Robot
 
@@ -295,7 +296,7 @@ def reach_excess(robot: Robot, position, rotation):
     return lateral + best
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def _route_excess(robot: Robot, route, s):
     """reach_excess at the route's path parameters s [N] (one compiled program for every route)."""
     from trajax.route import orientation, point

@@ -4,6 +4,10 @@
 the ask/tell refactor (commit cb86ade, ``ga.make_runner`` / ``ga_search`` on ``ga.run``). The published
 case-study numbers depend on the GA's exact arithmetic and key threading, so ``tests/test_ga.py`` checks that
 every case still gives the same bits (float.hex) -- ``python tests/data/ga_pins.py --check`` does the same.
+Re-recorded once since, when the trajectory searches' programs moved to XLA CPU's elemental fusion emitters
+(``trajax.xla_options``): in ``route1_energy_tf1_seed0`` one entry of ``history_best`` and two of
+``history_mean`` moved by at most 3.6e-16 relative (the emitters contract multiply-adds differently); its best
+index_m, objective and generation count, and every other case, are unchanged bit for bit.
 
 Cases: the synthetic objective family of ``tests/test_ga.py`` on the thesis settings, elitism, an odd
 population and NaN objectives; and two trajectory searches (``ga_search``, path evaluator, N = 101): minimum

@@ -19,8 +19,11 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
+from trajax.xla_options import jit as xla_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
@@ -70,10 +73,10 @@ def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, 
     return evaluate(robot, path, shape, tf, samples=samples, profile=profile).summary
 
 
-_evaluate_jit = persistent_jit(evaluate, static_argnames=("samples", "profile"))
+_evaluate_jit = persistent_jit(evaluate, static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
 
 
-@persistent_jit(static_argnames=("samples",))
+@persistent_jit(static_argnames=("samples",), compiler_options=ELEMENTAL)
 def _with_drives(robot: Robot, rigid: EvalResult, tf, *, samples: int) -> EvalResult:
     """The drive terms on a rigid-body trajectory: tau_d, eq. 5.2, the work, E_elec and the limits."""
     tau = drive_torque(robot, rigid.tau, rigid.qd, rigid.qdd)
@@ -86,10 +89,20 @@ def _with_drives(robot: Robot, rigid: EvalResult, tf, *, samples: int) -> EvalRe
     return rigid._replace(tau=tau, summary=summary, power=power)
 
 
+def _as_array(x, robot: Robot):
+    """A concrete Python or numpy scalar as a () array of the robot's dtype; anything else as it is."""
+    if isinstance(x, (int, float, np.number, np.ndarray)) and np.ndim(x) == 0:
+        return jnp.asarray(x, robot.mass.dtype)
+    return x
+
+
 def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic") -> EvalResult:
     """``evaluate``, compiled. A robot with drives runs the rigid-body program (its drive switch cleared: one
-    compile shared with the rigid body) and then the drive terms in a second, small one."""
+    compile shared with the rigid body) and then the drive terms in a second, small one. A Python or numpy
+    scalar shape or tf is passed as an array of the robot's dtype, so that every caller of one robot, path and
+    sample count runs one program (the values are the same either way)."""
+    shape, tf = _as_array(shape, robot), _as_array(tf, robot)
     if not robot.has_drives:
         return _evaluate_jit(robot, path, shape, tf, samples=samples, profile=profile)
     rigid = _evaluate_jit(dataclasses.replace(robot, has_drives=False), path, shape, tf, samples=samples,
@@ -97,7 +110,7 @@ def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLE
     return _with_drives(robot, rigid, jnp.asarray(tf, rigid.t.dtype), samples=samples)
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
+@xla_jit(static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
 def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                   profile: str = "octic") -> Summary:
     """Summaries of a population: shape [B], tf [B] -> Summary of [B] arrays. One compiled call."""

@@ -42,6 +42,8 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL, FUSION
+from trajax.xla_options import jit as xla_jit
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
@@ -118,7 +120,7 @@ def hermite_coefficients(nodes, h):
 
 # XLA's costliest LLVM passes buy nothing measurable in this one-shot program (its run time is unchanged, its
 # values bit for bit the same) and take a third of its compile time (16 s -> 11 s on this project's CPU).
-_BUILD_COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True}
+_BUILD_COMPILER_OPTIONS = {"xla_llvm_disable_expensive_passes": True, **ELEMENTAL}
 
 
 @persistent_jit(static_argnames=("grid",), compiler_options=_BUILD_COMPILER_OPTIONS)
@@ -132,7 +134,7 @@ def _rigid_nodes(robot: Robot, path, *, grid: int):
     return s, pts, nodes
 
 
-@persistent_jit
+@persistent_jit(compiler_options=ELEMENTAL)
 def _finish_tables(robot: Robot, s, pts, nodes, length) -> PathTables:
     if robot.has_drives:
         nodes = _drive_nodes(robot, nodes, pts.dddq)
@@ -236,7 +238,7 @@ def tile_for(population: int) -> int:
     return 16 if population <= 256 else 1
 
 
-@functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel", "tile"))
+@xla_jit(static_argnames=("samples", "profile", "kernel", "tile"), compiler_options=FUSION)
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic", kernel: str = "gather", tile: int = 1) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.

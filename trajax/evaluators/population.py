@@ -15,6 +15,7 @@ from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
 from trajax.evaluators.direct import batch_summary
 from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
 from trajax.evaluators.sharding import shard_batched
+from trajax.xla_options import ELEMENTAL, FUSION
 
 PopulationEvaluator = Callable[..., Summary]
 EVALUATORS = ("direct", "path")
@@ -41,7 +42,8 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
                                tile=tile)
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
-    return shard_batched(fn)
+    # the options of the single-device program (batch_summary's, path_summary's) for the sharded one too
+    return shard_batched(fn, compiler_options=ELEMENTAL if evaluator == "direct" else FUSION)
 
 
 # Kinds whose population evaluation uses the path-dynamics tables when the config leaves the choice open.

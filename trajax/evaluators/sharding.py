@@ -26,6 +26,7 @@ import numpy as np
 from jax.sharding import Mesh, PartitionSpec
 
 from trajax.batching import pad_rows
+from trajax.xla_options import jit as xla_jit
 
 try:  # jax >= 0.6 exports shard_map at the top level
     _shard_map = jax.shard_map
@@ -79,7 +80,8 @@ def _isolated(fn: Callable, replicated: tuple) -> Callable:
     return call
 
 
-def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | None = None) -> Callable:
+def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | None = None,
+                  compiler_options: dict | None = None) -> Callable:
     """``g(*batched) = fn(*replicated, *batched)`` data-parallel over ``devices`` (default: all local devices).
 
     batched: arrays [B, ...] (B >= 1; B = 0 calls ``fn`` directly); outputs: a pytree of [B, ...] arrays.
@@ -91,7 +93,7 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
     ``fn`` must be a per-element map along axis 0 (a ``vmap``), which makes the result independent of the
     device count bit for bit. With a single device the result is ``fn`` itself (or ``partial(fn,
     *replicated)``): no padding, no copy, no extra compile. With D devices it compiles once per padded batch
-    size, a multiple of D.
+    size, a multiple of D; ``compiler_options`` are that program's (``trajax.xla_options``).
     """
     if isinstance(fn, functools.partial) and fn.args:
         replicated = tuple(fn.args) + tuple(replicated)
@@ -118,7 +120,7 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
             out = inner(*a[:n_rep], *(pad_rows(jnp.asarray(x), size) for x in a[n_rep:]))
             return out if size == batch else jax.tree_util.tree_map(lambda y: y[:batch], out)
 
-        return jax.jit(padded)
+        return xla_jit(padded, compiler_options=compiler_options)  # also when traced by a caller (the GA)
 
     def run(*batched):
         if int(np.shape(batched[0])[0]) == 0:

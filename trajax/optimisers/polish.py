@@ -23,9 +23,15 @@ import jax
 import jax.numpy as jnp
 import optax
 
+from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
+from trajax.xla_options import jit as xla_jit
+from trajax.evaluators.path_tables import PathTables, path_summary, tf_min
+from trajax.objectives import energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+from trajax.robot import Robot
 
-__all__ = ["PolishHistory", "PolishResult", "polish", "secant_newton"]
+__all__ = ["PolishHistory", "PolishResult", "polish", "polish_energy", "polish_time", "secant_newton"]
 
 
 class SecantState(NamedTuple):
@@ -89,8 +95,8 @@ def _value_and_grad(objective, x):
     return jnp.where(good, v, jnp.inf), jnp.where(good, g, 0.0), good
 
 
-@functools.partial(jax.jit, static_argnames=("objective", "steps", "optimiser"))
-def _polish(objective, x0, lo, hi, *, steps: int, optimiser) -> PolishResult:
+def _iterate(objective, x0, lo, hi, steps: int, optimiser) -> PolishResult:
+    """The polish iteration (traced inside a compiled caller): ``objective`` maps index_m () -> ()."""
     x0 = jnp.clip(jnp.asarray(x0, jnp.float64), lo, hi)
     v0, g0, _ = _value_and_grad(objective, x0)
     v_lo, g_lo, _ = _value_and_grad(objective, lo)
@@ -132,18 +138,52 @@ def _polish(objective, x0, lo, hi, *, steps: int, optimiser) -> PolishResult:
     return PolishResult(final.best_x, final.best_v, x0, v0, PolishHistory(xs, vs, gs, bests, widths))
 
 
-def polish(objective: Callable, x0, *, steps: int = 50, lo: float = INDEX_M_MIN, hi: float = INDEX_M_MAX,
-           optimiser: Optional[optax.GradientTransformation] = None) -> PolishResult:
-    """Refine index_m from x0 on ``objective`` (a jax-differentiable scalar function of index_m, e.g. energy at
-    a fixed tf or ``tf_min``) within [lo, hi]. One compiled scan of ``steps`` gradient evaluations (plus three
-    at the start: x0, lo, hi). Compiled once per (objective, steps, optimiser): pass the same function object
-    to reuse it. ``optimiser`` defaults to ``secant_newton(1e-3 (hi - lo))``.
-    Returns the best point seen, never worse than x0.
+@xla_jit(static_argnames=("objective", "steps", "optimiser"), compiler_options=ELEMENTAL)
+def _polish(objective, x0, lo, hi, args, *, steps: int, optimiser) -> PolishResult:
+    return _iterate(lambda m: objective(m, *args), x0, lo, hi, steps, optimiser)
+
+
+def polish(objective: Callable, x0, *, args: tuple = (), steps: int = 50, lo: float = INDEX_M_MIN,
+           hi: float = INDEX_M_MAX, optimiser: Optional[optax.GradientTransformation] = None) -> PolishResult:
+    """Refine index_m from x0 on ``objective(index_m, *args)`` (jax-differentiable and scalar in index_m, e.g.
+    energy at a fixed tf or ``tf_min``; ``args``: a tuple of pytrees, traced) within [lo, hi]. One compiled
+    scan of ``steps`` gradient evaluations (plus three at the start: x0, lo, hi). Compiled once per
+    (objective, steps, optimiser) and the shapes of ``args``: pass the same function object, with the data it
+    needs in ``args`` rather than in a closure, to reuse the program (a closure's arrays are compiled in as
+    constants). ``optimiser`` defaults to ``secant_newton(1e-3 (hi - lo))``.
+    Returns the best point seen, never worse than x0. ``polish_energy`` and ``polish_time`` are the path
+    evaluator's two objectives, compiled once per shape and kept on disk with the executable cache.
     """
     if optimiser is None:
         optimiser = _default_optimiser(float(hi - lo))
     return _polish(objective, jnp.asarray(x0, jnp.float64), jnp.asarray(lo, jnp.float64),
-                   jnp.asarray(hi, jnp.float64), steps=steps, optimiser=optimiser)
+                   jnp.asarray(hi, jnp.float64), tuple(args), steps=steps, optimiser=optimiser)
+
+
+def _energy_at(m, tables, robot, tf, samples, profile, energy):
+    summary = path_summary(tables, robot, m[None], tf[None], samples=samples, profile=profile)
+    return energy_value(summary, energy)[0]
+
+
+@persistent_jit(static_argnames=("samples", "profile", "energy", "steps"), compiler_options=ELEMENTAL)
+def polish_energy(tables: PathTables, robot: Robot, x0, tf, *, samples: int, profile: str = "octic",
+                  energy: str = "thesis", steps: int = 50) -> PolishResult:
+    """``polish`` of the path evaluator's energy (``energy_value``: "thesis", eq. 5.2, or "electrical") at
+    travel time tf (s) over index_m in [35/24, 35/16], from x0, with the default optimiser."""
+    tf = jnp.asarray(tf, jnp.float64)
+    fn = lambda m: _energy_at(m, tables, robot, tf, samples, profile, energy)
+    return _iterate(fn, x0, jnp.asarray(INDEX_M_MIN, jnp.float64), jnp.asarray(INDEX_M_MAX, jnp.float64), steps,
+                    _default_optimiser(float(INDEX_M_MAX - INDEX_M_MIN)))
+
+
+@persistent_jit(static_argnames=("samples", "profile", "steps"), compiler_options=ELEMENTAL)
+def polish_time(tables: PathTables, robot: Robot, x0, *, samples: int, profile: str = "octic",
+                steps: int = 50) -> PolishResult:
+    """``polish`` of the minimum travel time ``tf_min`` (s, eq. 5.7's limits) over index_m in [35/24, 35/16],
+    from x0, with the default optimiser."""
+    fn = lambda m: tf_min(tables, robot, m, samples=samples, profile=profile)
+    return _iterate(fn, x0, jnp.asarray(INDEX_M_MIN, jnp.float64), jnp.asarray(INDEX_M_MAX, jnp.float64), steps,
+                    _default_optimiser(float(INDEX_M_MAX - INDEX_M_MIN)))
 
 
 @functools.lru_cache(maxsize=None)

@@ -24,6 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
+from trajax.xla_options import ELEMENTAL
 from trajax.evaluators.path_tables import build_tables, tile_for
 from trajax.evaluators.population import make_population_evaluator
 from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
@@ -63,7 +64,7 @@ def _population_eval(robot, operand, samples: int, profile: str, evaluator: str,
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
-@persistent_jit(static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"))
+@persistent_jit(static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"), compiler_options=ELEMENTAL)
 def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
                profile: str, evaluator: str) -> ga.GAResult:
     fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
@@ -92,7 +93,8 @@ class GATrace(NamedTuple):
     history_mean: jax.Array  # [G] mean ratio of each generation
 
 
-@persistent_jit(static_argnames=("ga_cfg", "samples", "profile", "evaluator", "max_steps", "max_doublings"))
+@persistent_jit(static_argnames=("ga_cfg", "samples", "profile", "evaluator", "max_steps", "max_doublings"),
+                compiler_options=ELEMENTAL)
 def _ga_bisection(robot, operand, key, tf_init, generations, tf_lo, tol_tf, tol_r, tf_max_cap, *,
                   ga_cfg: ga.GAConfig, samples: int, profile: str, evaluator: str, max_steps: int,
                   max_doublings: int) -> CompiledBisection:

@@ -226,24 +226,20 @@ def _energy_model(cfg) -> str:
 
 def _polish(cfg, robot, jpath, path, ga: Point):
     """[polish] steps > 0 and a feasible GA answer: (Polished, the polished Point or None)."""
-    from trajax.evaluators.path_tables import path_summary, tf_min
     from trajax.exact import TF_MARGIN
-    from trajax.objectives import energy_value
-    from trajax.optimisers.polish import polish
+    from trajax.optimisers.polish import polish_energy, polish_time
 
     steps = cfg.polish.steps
     if steps == 0 or not ga.feasible:
         return None, None
     samples, profile = cfg.trajectory.samples, cfg.trajectory.profile
-    if cfg.kind == "energy":
-        tf = jnp.asarray(cfg.trajectory.tf)
-        model = _energy_model(cfg)
-        objective = lambda m: energy_value(path_summary(path.tables, robot, m[None], tf[None], samples=samples,
-                                                        profile=profile), model)[0]
-    else:
-        objective = lambda m: tf_min(path.tables, robot, m, samples=samples, profile=profile)
     t0 = time.perf_counter()
-    pol = polish(objective, ga.shape, steps=steps)
+    x0 = jnp.asarray(ga.shape, jnp.float64)
+    if cfg.kind == "energy":
+        pol = polish_energy(path.tables, robot, x0, jnp.asarray(cfg.trajectory.tf, jnp.float64), samples=samples,
+                            profile=profile, energy=_energy_model(cfg), steps=steps)
+    else:
+        pol = polish_time(path.tables, robot, x0, samples=samples, profile=profile, steps=steps)
     x = float(pol.x)
     new_tf = cfg.trajectory.tf if cfg.kind == "energy" else float(pol.value) * (1.0 + TF_MARGIN)
     point = Point.of(x, new_tf, evaluate_answer(cfg, robot, jpath, x, new_tf).summary)

@@ -1,0 +1,103 @@
+"""XLA compiler options of the library's compiled programs (``jax.jit(..., compiler_options=...)``).
+
+XLA's CPU backend has two code generators for fused loops: its newer MLIR fusion emitters (XLA's default)
+and its elemental emitters. Measured on this project's 2-core CPU with jaxlib 0.10.2 (one host device,
+float64, route 1, N = 1001), the elemental emitters make the path evaluator's gather kernel 2.2x faster (a
+population of 100: 8,300 -> 18,000 trajectories/s), ``tf_min``'s window kernel 1.4x, the direct evaluator
+1.2x, and programs compile in about half the time (the direct evaluator's ``evaluate`` 5.8 -> 2.7 s, the table
+build 9.2 -> 5.3 s); the window kernel on the dense sorted grids of exhaustive searches and sweeps runs 1.5x
+slower with them (38,000 -> 26,000 trajectories/s).
+
+- ``ELEMENTAL``: the table build, the direct evaluator, the numerical IK, the GA searches, the polish and the
+  exact minimum time.
+- ``FUSION``: ``path_summary`` and the population evaluators built on it (every kernel: they agree bit for
+  bit with each other), the exhaustive search and the exact minimum energy.
+- ``use_elemental_by_default()`` (called by ``import trajax``) makes the elemental emitters the process's
+  default for every other program (``XLA_FLAGS``), when JAX's backend has not started yet, XLA_FLAGS does not
+  choose already and ``TRAJAX_XLA_DEFAULTS`` is not set.
+
+Values: the two emitters contract multiply-adds differently, so a program's last bits (about 1e-16
+relative) depend on its emitter, never on the device count. The option is a field of XLA's debug options
+that other jaxlib versions may lack (an unknown option is a compile error, an unknown XLA_FLAGS entry a fatal
+one), so it is used only on the jaxlib versions where it was measured; elsewhere every program compiles with
+XLA's defaults.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+
+import jax
+import jaxlib
+
+_MEASURED = ((0, 10),)  # jaxlib (major, minor) versions where ELEMENTAL was measured
+
+
+def _version() -> tuple[int, int]:
+    try:
+        major, minor = jaxlib.__version__.split(".")[:2]
+        return int(major), int(minor)
+    except (AttributeError, ValueError):
+        return (-1, -1)
+
+
+_OPTION = "xla_cpu_use_fusion_emitters"
+_KNOWN = _version() in _MEASURED
+ELEMENTAL: dict = {_OPTION: False} if _KNOWN else {}
+FUSION: dict = {_OPTION: True} if _KNOWN else {}
+ENV_KEEP = "TRAJAX_XLA_DEFAULTS"  # set (to anything but "" or "0"): leave XLA_FLAGS as it is
+
+
+def use_elemental_by_default() -> bool:
+    """Make the elemental emitters the default of this process's XLA (``XLA_FLAGS``); True when set. Only
+    before JAX's backend starts (XLA reads the flags then), only on the measured jaxlib versions, not when
+    XLA_FLAGS names the option already or ``TRAJAX_XLA_DEFAULTS`` is set."""
+    if not _KNOWN or os.environ.get(ENV_KEEP, "") not in ("", "0"):
+        return False
+    flags = os.environ.get("XLA_FLAGS", "")
+    if _OPTION in flags:
+        return False
+    try:
+        from jax._src import xla_bridge
+
+        if xla_bridge.backends_are_initialized():
+            return False
+    except Exception:  # a JAX without this (private) query: do not guess
+        return False
+    os.environ["XLA_FLAGS"] = f"{flags} --{_OPTION}=false".strip()
+    return True
+
+
+def merged(*options: dict) -> dict | None:
+    """The union of option dicts, or None when empty (``jax.jit``'s default)."""
+    out: dict = {}
+    for o in options:
+        out.update(o)
+    return out or None
+
+
+def jit(fun=None, *, compiler_options: dict | None = None, **jit_kwargs):
+    """``jax.jit(fun, compiler_options=..., **jit_kwargs)`` that may also be called inside another jit: JAX
+    takes compiler options at the top level only, so a traced call runs the plain ``jax.jit`` of fun
+    (inlined into the caller's program, compiled with the caller's options). ``lower`` and the other
+    attributes are the top-level jit's."""
+    if fun is None:
+        return functools.partial(jit, compiler_options=compiler_options, **jit_kwargs)
+    return _TopLevel(fun, compiler_options, jit_kwargs)
+
+
+class _TopLevel:
+    def __init__(self, fun, compiler_options, jit_kwargs):
+        self._top = jax.jit(fun, compiler_options=compiler_options or None, **jit_kwargs)
+        self._nested = jax.jit(fun, **jit_kwargs) if compiler_options else self._top
+        functools.update_wrapper(self, fun)
+
+    def __call__(self, *args, **kwargs):
+        if self._nested is not self._top and any(
+                isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs))):
+            return self._nested(*args, **kwargs)
+        return self._top(*args, **kwargs)
+
+    def __getattr__(self, name):
+        return getattr(self._top, name)
