@@ -109,6 +109,25 @@ def test_other_profiles_and_scalar_batch(robot, tables, path_evaluator):
     assert one.energy.shape == () and np.isfinite(grad)
 
 
+def test_tables_robot_keys_robots_of_one_joint_count_alike_with_the_same_values(robot, tables):
+    """The searches hand ``tables_robot(robot)`` to the programs that read tables: the thesis arm (closed-form
+    IK family, +z axes) and the UR5 (no IK family) then have one pytree structure (one compiled program), and
+    the values are the robot's own bit for bit."""
+    from pathlib import Path
+
+    from trajax.evaluators.path_tables import tables_robot
+    from trajax.robot import load_robot
+
+    ur5 = load_robot(Path(__file__).resolve().parent / "data" / "ur5.urdf")
+    assert (robot.ik_family, robot.z_axes) != (ur5.ik_family, ur5.z_axes)
+    assert jax.tree_util.tree_structure(tables_robot(robot)) == jax.tree_util.tree_structure(tables_robot(ur5))
+    m, tf = _pairs(7, BATCH)
+    _summaries_equal(path_summary(tables[1], tables_robot(robot), m, tf, samples=N_FAST),
+                     path_summary(tables[1], robot, m, tf, samples=N_FAST))
+    np.testing.assert_array_equal(tf_min(tables[1], tables_robot(robot), m, samples=N_FAST),
+                                  tf_min(tables[1], robot, m, samples=N_FAST))
+
+
 def _summaries_equal(a, b):
     for field in a._fields:
         x, y = getattr(a, field), getattr(b, field)

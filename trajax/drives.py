@@ -28,8 +28,8 @@ from typing import NamedTuple
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
 from trajax.robot import Robot
+from trajax.xla_options import ELEMENTAL
 
 
 # A joint speed |qd| <= STANDSTILL qd_max counts as zero in the Coulomb term (sign(0) = 0): the round-off of a

@@ -32,12 +32,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL, FUSION
 from trajax.batching import map_chunks
 from trajax.evaluators.sharding import shard_batched
-from trajax.evaluators.path_tables import PathEvaluator, path_summary, tf_min
+from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot, tf_min
 from trajax.objectives import ENERGY_MODELS, energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+from trajax.xla_options import ELEMENTAL, FUSION
 
 GENOME_BITS = 20
 # Trajectories per device and compiled call of the enumerations below: a device's working set per sample (the
@@ -228,7 +228,7 @@ def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: flo
                    on_progress: Optional[Callable[[int, int], None]] = None) -> ExactResult:
     """The minimum travel time over index_m: tf_min on all 2^bits genomes, then refined between the best
     genome's neighbours. ``value`` is tf_min at the optimum; ``tf`` = value (1 + TF_MARGIN) is feasible."""
-    tables, robot = evaluator.tables, evaluator.robot
+    tables, robot = evaluator.tables, tables_robot(evaluator.robot)
     objective = functools.partial(_time_objective, tables, robot, samples=evaluator.samples,
                                   profile=evaluator.profile)
     grid = genome_grid(bits, lo, hi)
@@ -247,7 +247,7 @@ def exact_min_energy(evaluator: PathEvaluator, tf: float, *, bits: int = GENOME_
     """The minimum energy at travel time ``tf`` over feasible index_m: all 2^bits genomes, then refined between
     the best genome's neighbours (infeasible points count as +inf). ``energy``: "thesis" (eq. 5.2) or
     "electrical" (E_elec, ``trajax.drives``); ``value`` is that energy."""
-    tables, robot = evaluator.tables, evaluator.robot
+    tables, robot = evaluator.tables, tables_robot(evaluator.robot)
     if energy not in ENERGY_MODELS:
         raise ValueError(f"exact_min_energy: energy must be one of {ENERGY_MODELS}, got {energy!r}")
     objective = functools.partial(_energy_objective, tables, robot, tf=jnp.asarray(tf, jnp.float64),

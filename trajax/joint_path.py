@@ -30,11 +30,11 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
 from trajax.robot import Robot
 from trajax.route import Branch, Route, orientation, point
+from trajax.xla_options import ELEMENTAL
 
 
 class PathPoints(NamedTuple):

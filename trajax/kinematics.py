@@ -34,9 +34,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
 from trajax.errors import NoClosedFormIK, UnreachableError
 from trajax.robot import Robot
+from trajax.xla_options import ELEMENTAL
 
 # Below this |s5| the wrist is treated as exactly singular: theta_4 is then undetermined by the pose and is
 # taken from the reference (the thesis's rule theta_4(i) = theta_4(i-1)). It only guards atan2(0, 0) and its

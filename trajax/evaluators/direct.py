@@ -22,12 +22,12 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
-from trajax.xla_options import jit as xla_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
 from trajax.robot import Robot
+from trajax.xla_options import ELEMENTAL
+from trajax.xla_options import jit as xla_jit
 
 
 class EvalResult(NamedTuple):

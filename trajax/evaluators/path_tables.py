@@ -42,14 +42,14 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL, FUSION
-from trajax.xla_options import jit as xla_jit
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
+from trajax.xla_options import ELEMENTAL, FUSION
+from trajax.xla_options import jit as xla_jit
 
 # Nodes per route: the accuracy study (3 thesis routes x 50 random (index_m, tf), tf in [0.3, 1.5] s, N = 1001)
 # gives, against the direct evaluator, energy within 1.2e-13 relative and ratios within 7e-14 at G = 4097,
@@ -140,6 +140,14 @@ def _finish_tables(robot: Robot, s, pts, nodes, length) -> PathTables:
         nodes = _drive_nodes(robot, nodes, pts.dddq)
     coeffs = hermite_coefficients(nodes, length / (s.shape[0] - 1))
     return PathTables(s, pts.q, nodes, coeffs, length, pts.valid)
+
+
+def tables_robot(robot: Robot) -> Robot:
+    """The robot as the programs that evaluate tables read it: its limits, drive arrays, joint count and drive
+    switch. Its IK family and axis flag (static metadata) and its DH parameters (absent from a URDF robot),
+    which only the kinematics and the RNEA use, are set to fixed values, so that robots of one joint count and
+    drive switch (the thesis arm and a UR5) share those compiled programs; the values are the same."""
+    return dataclasses.replace(robot, ik_family="none", z_axes=False, alpha=None, a=None, d=None)
 
 
 def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:

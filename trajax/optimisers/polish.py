@@ -24,12 +24,12 @@ import jax.numpy as jnp
 import optax
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
-from trajax.xla_options import jit as xla_jit
 from trajax.evaluators.path_tables import PathTables, path_summary, tf_min
 from trajax.objectives import energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.robot import Robot
+from trajax.xla_options import ELEMENTAL
+from trajax.xla_options import jit as xla_jit
 
 __all__ = ["PolishHistory", "PolishResult", "polish", "polish_energy", "polish_time", "secant_newton"]
 

@@ -24,13 +24,13 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit
-from trajax.xla_options import ELEMENTAL
-from trajax.evaluators.path_tables import build_tables, tile_for
+from trajax.evaluators.path_tables import build_tables, tables_robot, tile_for
 from trajax.evaluators.population import make_population_evaluator
 from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
 from trajax.optimisers import ga
 from trajax.optimisers.bisection import (CompiledBisection, RatioGA, bisection_loop, check_bisection_args,
                                          max_doublings)
+from trajax.xla_options import ELEMENTAL
 
 # "energy": eq. 5.2 (drive torques where the robot has drives); "energy_electrical": E_elec (trajax.drives)
 OBJECTIVES = {"energy": energy_objective, "energy_electrical": electrical_energy_objective,
@@ -43,6 +43,12 @@ _LAST_TABLES: list = []  # [(robot, path, tables)] of the last concrete pair (fr
 def _operand(robot, path, evaluator: str):
     """What the compiled search evaluates on: the path's tables (evaluator "path"), else the path itself."""
     return route_tables(robot, path) if evaluator == "path" else path
+
+
+def _searched(robot, evaluator: str):
+    """The robot the compiled search gets: ``tables_robot(robot)`` for the path evaluator (robots of one joint
+    count share its programs), the robot itself for the direct one (its kinematics)."""
+    return tables_robot(robot) if evaluator == "path" else robot
 
 
 def route_tables(robot, path):
@@ -64,7 +70,8 @@ def _population_eval(robot, operand, samples: int, profile: str, evaluator: str,
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
-@persistent_jit(static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"), compiler_options=ELEMENTAL)
+@persistent_jit(static_argnames=("objective", "ga_cfg", "samples", "profile", "evaluator"),
+                compiler_options=ELEMENTAL)
 def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
                profile: str, evaluator: str) -> ga.GAResult:
     fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
@@ -81,8 +88,8 @@ def ga_search(robot, path, key, tf, max_generations, *, objective: str, ga_cfg: 
     for its threading); max_generations: traced int cap (at most ``ga_cfg.max_generations``); ga_cfg,
     samples (N per trajectory), profile, evaluator ("path" or "direct"): static. Returns a ``GAResult``.
     """
-    return _ga_search(robot, _operand(robot, path, evaluator), key, tf, max_generations, objective=objective,
-                      ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator)
+    return _ga_search(_searched(robot, evaluator), _operand(robot, path, evaluator), key, tf, max_generations,
+                      objective=objective, ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator)
 
 
 class GATrace(NamedTuple):
@@ -124,7 +131,7 @@ def _bisection_call(robot, path, key, tf_init, *, tf_lo, tol_tf, tol_r, max_step
         raise ValueError(f"objective.generations: must be an integer >= 1, got {generations!r}")
     d = 8 * math.ceil(max(max_doublings(tf_init, tf_max_cap), 1) / 8)
     dt = jnp.result_type(float)
-    args = (robot, _operand(robot, path, evaluator), key, jnp.asarray(tf_init, dt),
+    args = (_searched(robot, evaluator), _operand(robot, path, evaluator), key, jnp.asarray(tf_init, dt),
             jnp.asarray(generations, jnp.int32), jnp.asarray(tf_lo, dt), jnp.asarray(tol_tf, dt),
             jnp.asarray(tol_r, dt), jnp.asarray(tf_max_cap, dt))
     static = dict(ga_cfg=ga_cfg, samples=samples, profile=profile, evaluator=evaluator, max_steps=max_steps,

@@ -226,6 +226,7 @@ def _energy_model(cfg) -> str:
 
 def _polish(cfg, robot, jpath, path, ga: Point):
     """[polish] steps > 0 and a feasible GA answer: (Polished, the polished Point or None)."""
+    from trajax.evaluators.path_tables import tables_robot
     from trajax.exact import TF_MARGIN
     from trajax.optimisers.polish import polish_energy, polish_time
 
@@ -235,11 +236,12 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     samples, profile = cfg.trajectory.samples, cfg.trajectory.profile
     t0 = time.perf_counter()
     x0 = jnp.asarray(ga.shape, jnp.float64)
+    limits = tables_robot(robot)  # robots of one joint count share the polish programs
     if cfg.kind == "energy":
-        pol = polish_energy(path.tables, robot, x0, jnp.asarray(cfg.trajectory.tf, jnp.float64), samples=samples,
+        pol = polish_energy(path.tables, limits, x0, jnp.asarray(cfg.trajectory.tf, jnp.float64), samples=samples,
                             profile=profile, energy=_energy_model(cfg), steps=steps)
     else:
-        pol = polish_time(path.tables, robot, x0, samples=samples, profile=profile, steps=steps)
+        pol = polish_time(path.tables, limits, x0, samples=samples, profile=profile, steps=steps)
     x = float(pol.x)
     new_tf = cfg.trajectory.tf if cfg.kind == "energy" else float(pol.value) * (1.0 + TF_MARGIN)
     point = Point.of(x, new_tf, evaluate_answer(cfg, robot, jpath, x, new_tf).summary)
