@@ -18,8 +18,9 @@ Anything it cannot key exactly runs the plain ``jax.jit`` path instead: a tracer
 inside another jit), a static argument or pytree node of a type outside builtins, numpy, jax and the
 ``trajax`` library (a callable, an application object), a run over several processes (``jax.distributed``).
 Two processes missing one entry at once compile it once: the first claims it (a lock file), the others wait
-for its entry and load it. An executable is loaded onto the devices it was compiled for. A miss compiles the program (without JAX's
-persistent cache: an executable read back from that cache does not serialise whole) and stores it; a failure
+for its entry and load it. An executable is loaded onto the devices it was compiled for. A miss compiles the
+program (without JAX's persistent cache: an executable read back from that cache does not serialise whole)
+and stores it; a failure
 to store, to read or to load an entry, or to call what was loaded, falls back to ``jax.jit`` silently. A
 cache is an optimisation, never a reason to fail.
 
@@ -54,6 +55,8 @@ from typing import Any
 
 import jax
 import numpy as np
+
+from trajax.xla_options import jit as xla_jit
 
 FORMAT = 2  # of the entries on disk: a new value orphans the old ones
 KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
@@ -101,10 +104,8 @@ class PersistentJit:
             # a wrapper (functools.wraps, jax.jacfwd, a partial) would share its name, even its code, with
             # other functions: decorate a def that calls it
             raise TypeError(f"persistent_jit: {fun!r} is not a plain function")
-        self._jit = jax.jit(fun, static_argnames=static_argnames, compiler_options=compiler_options)
-        # called inside another jit, where JAX takes no compiler options, the plain jit of fun (inlined into
-        # the caller's program and compiled with the caller's options)
-        self._nested = jax.jit(fun, static_argnames=static_argnames) if compiler_options else self._jit
+        # (called inside another jit, where JAX takes no compiler options, the plain jit of fun)
+        self._jit = xla_jit(fun, static_argnames=static_argnames, compiler_options=compiler_options)
         self._options = tuple(sorted((compiler_options or {}).items()))
         self._static = frozenset(static_argnames)
         positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
@@ -126,32 +127,25 @@ class PersistentJit:
         """Forget this function's programs in this process (the jitted function's and the loaded ones)."""
         self._memory.clear()
         self._jit.clear_cache()
-        self._nested.clear_cache()
-
-    def _plain(self, args, kwargs):
-        """The plain jit path (the nested jit inside another jit's trace)."""
-        if self._nested is not self._jit and _traced((args, kwargs)):
-            return self._nested(*args, **kwargs)
-        return self._jit(*args, **kwargs)
 
     def __call__(self, *args, **kwargs):
         folder = _STATE["folder"]
         if folder is None or len(args) > self._max_args:
-            return self._plain(args, kwargs)
+            return self._jit(*args, **kwargs)
         static = {k: v for k, v in kwargs.items() if k in self._static}
         dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
         try:
             key = self._key(args, dynamic, static)
         except Exception:  # _Uncacheable, or an argument the key cannot describe (plain jit judges it)
             stats["uncacheable"] += 1
-            return self._plain(args, kwargs)
+            return self._jit(*args, **kwargs)
         entry = self._memory.get(key, _MISSING)
         if entry is _MISSING:
             entry = self._memory[key] = self._obtain(folder, key, args, kwargs)
         else:
             stats["memory"] += 1
         if entry is None:
-            return self._plain(args, kwargs)
+            return self._jit(*args, **kwargs)
         compiled, path = entry
         try:
             return compiled(*args, **dynamic)
@@ -160,7 +154,7 @@ class PersistentJit:
             self._memory[key] = None
             with contextlib.suppress(OSError):
                 path.unlink()  # a program that cannot run here is not offered to the next process either
-            return self._plain(args, kwargs)
+            return self._jit(*args, **kwargs)
 
     def precompile(self, *args, **kwargs):
         """(run() -> the result of ``self(*args, **kwargs)``, seconds): the program loaded from the cache, or
@@ -233,10 +227,6 @@ class PersistentJit:
 
 
 _MISSING = object()
-
-
-def _traced(tree) -> bool:
-    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 # jax.config values that do not shape a program: the CPU device count (the devices themselves are in the
 # fingerprint), so that a process that set it (the command line) and one that did not (a test session on
 # the default device) share programs

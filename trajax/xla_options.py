@@ -69,19 +69,11 @@ def use_elemental_by_default() -> bool:
     return True
 
 
-def merged(*options: dict) -> dict | None:
-    """The union of option dicts, or None when empty (``jax.jit``'s default)."""
-    out: dict = {}
-    for o in options:
-        out.update(o)
-    return out or None
-
-
 def jit(fun=None, *, compiler_options: dict | None = None, **jit_kwargs):
     """``jax.jit(fun, compiler_options=..., **jit_kwargs)`` that may also be called inside another jit: JAX
     takes compiler options at the top level only, so a traced call runs the plain ``jax.jit`` of fun
     (inlined into the caller's program, compiled with the caller's options). ``lower`` and the other
-    attributes are the top-level jit's."""
+    attributes (but ``clear_cache``, which clears both) are the top-level jit's."""
     if fun is None:
         return functools.partial(jit, compiler_options=compiler_options, **jit_kwargs)
     return _TopLevel(fun, compiler_options, jit_kwargs)
@@ -98,6 +90,11 @@ class _TopLevel:
                 isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves((args, kwargs))):
             return self._nested(*args, **kwargs)
         return self._top(*args, **kwargs)
+
+    def clear_cache(self) -> None:
+        self._top.clear_cache()
+        if self._nested is not self._top:
+            self._nested.clear_cache()
 
     def __getattr__(self, name):
         return getattr(self._top, name)

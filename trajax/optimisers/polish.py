@@ -160,6 +160,12 @@ def polish(objective: Callable, x0, *, args: tuple = (), steps: int = 50, lo: fl
                    jnp.asarray(hi, jnp.float64), tuple(args), steps=steps, optimiser=optimiser)
 
 
+def _iterate_on_index_m(objective, x0, steps: int) -> PolishResult:
+    """``_iterate`` over [35/24, 35/16] with ``polish``'s default optimiser."""
+    return _iterate(objective, x0, jnp.asarray(INDEX_M_MIN, jnp.float64), jnp.asarray(INDEX_M_MAX, jnp.float64),
+                    steps, _default_optimiser(float(INDEX_M_MAX - INDEX_M_MIN)))
+
+
 def _energy_at(m, tables, robot, tf, samples, profile, energy):
     summary = path_summary(tables, robot, m[None], tf[None], samples=samples, profile=profile)
     return energy_value(summary, energy)[0]
@@ -171,9 +177,7 @@ def polish_energy(tables: PathTables, robot: Robot, x0, tf, *, samples: int, pro
     """``polish`` of the path evaluator's energy (``energy_value``: "thesis", eq. 5.2, or "electrical") at
     travel time tf (s) over index_m in [35/24, 35/16], from x0, with the default optimiser."""
     tf = jnp.asarray(tf, jnp.float64)
-    fn = lambda m: _energy_at(m, tables, robot, tf, samples, profile, energy)
-    return _iterate(fn, x0, jnp.asarray(INDEX_M_MIN, jnp.float64), jnp.asarray(INDEX_M_MAX, jnp.float64), steps,
-                    _default_optimiser(float(INDEX_M_MAX - INDEX_M_MIN)))
+    return _iterate_on_index_m(lambda m: _energy_at(m, tables, robot, tf, samples, profile, energy), x0, steps)
 
 
 @persistent_jit(static_argnames=("samples", "profile", "steps"), compiler_options=ELEMENTAL)
@@ -181,9 +185,7 @@ def polish_time(tables: PathTables, robot: Robot, x0, *, samples: int, profile: 
                 steps: int = 50) -> PolishResult:
     """``polish`` of the minimum travel time ``tf_min`` (s, eq. 5.7's limits) over index_m in [35/24, 35/16],
     from x0, with the default optimiser."""
-    fn = lambda m: tf_min(tables, robot, m, samples=samples, profile=profile)
-    return _iterate(fn, x0, jnp.asarray(INDEX_M_MIN, jnp.float64), jnp.asarray(INDEX_M_MAX, jnp.float64), steps,
-                    _default_optimiser(float(INDEX_M_MAX - INDEX_M_MIN)))
+    return _iterate_on_index_m(lambda m: tf_min(tables, robot, m, samples=samples, profile=profile), x0, steps)
 
 
 @functools.lru_cache(maxsize=None)
