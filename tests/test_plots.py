@@ -110,6 +110,34 @@ def test_torques_speeds_legend_is_outside_every_axes():
     assert fig.bbox.contains(leg.x0, leg.y0) and fig.bbox.contains(leg.x1, leg.y1)
 
 
+@pytest.mark.parametrize("torque_scale, speed_scale", [(1.0, 1.0), (60.0, 0.013)])
+def test_torques_speeds_text_stays_in_the_figure_and_off_the_other_panels(torque_scale, speed_scale):
+    """The fixed layout leaves room for wide tick labels (-2000 N m, -0.0125 rad/s), the two-line joint labels,
+    the panels' peak lines and the title: no text leaves the figure or reaches into another panel."""
+    t, tau, qd, tau_max, qd_max = _torques_case()
+    fig = plots.build_torques_speeds(t, tau * torque_scale, qd * speed_scale, tau_max * torque_scale,
+                                     qd_max * speed_scale, title="a long title for route 1")
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    frame = fig.bbox
+    panels = [ax.get_window_extent(renderer) for ax in fig.axes]
+    for k, ax in enumerate(fig.axes):
+        drawn = [label for axis in (ax.xaxis, ax.yaxis) for label, at in zip(axis.get_ticklabels(), axis.get_ticklocs())
+                 if min(axis.get_view_interval()) <= at <= max(axis.get_view_interval())]
+        texts = [ax.yaxis.label, ax.xaxis.label, *drawn, *(c for c in ax.get_children() if isinstance(c, Text))]
+        for txt in texts:
+            if not txt.get_visible() or not txt.get_text():
+                continue
+            box = txt.get_window_extent(renderer)
+            assert frame.x0 <= box.x0 and box.x1 <= frame.x1 and frame.y0 <= box.y0 and box.y1 <= frame.y1, \
+                f"{txt.get_text()!r} leaves the figure"
+            for j, other in enumerate(panels):
+                assert j == k or not box.overlaps(other), f"{txt.get_text()!r} reaches into panel {j}"
+    title = [t for t in fig.texts if t.get_gid() == "title"][0].get_window_extent(renderer)
+    assert not any(title.overlaps(p) for p in panels)
+    assert title.y1 <= frame.y1
+
+
 def test_torques_speeds_names_the_drive_torque():
     """With drives the limits apply to tau_d, and the torque column says so."""
     t, tau, qd, tau_max, qd_max = _torques_case()

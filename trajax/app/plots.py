@@ -284,8 +284,18 @@ def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "", torque_la
     if tau.shape != (t.size, n) or qd.shape != (t.size, n):
         raise ValueError(f"tau {tau.shape} and qd {qd.shape} must both be (len(t)={t.size}, n)")
 
-    fig = _new_figure((10, 1.75 * n + 1.2), layout="constrained")
-    axes = fig.subplots(n, 2, sharex=True, squeeze=False)
+    # A fixed layout in inches (matplotlib's constrained layout measured every text twice: 1.5 of the 2.5 s
+    # this figure took to save). Room on the left of each column for 6-character tick labels and the
+    # two-line joint label; above each panel for its peak line; below the grid for the time axis and legend.
+    width, height = 10.0, 1.75 * n + 1.2
+    left, right, column_gap, row_gap = 0.85, 0.12, 0.95, 0.28
+    top, bottom = (0.55 if title else 0.3), 0.7
+    panel_w = (width - left - right - column_gap) / 2
+    panel_h = (height - top - bottom - (n - 1) * row_gap) / n
+    fig = _new_figure((width, height))
+    grid = fig.add_gridspec(n, 2, left=left / width, right=1 - right / width, bottom=bottom / height,
+                            top=1 - top / height, wspace=column_gap / panel_w, hspace=row_gap / panel_h)
+    axes = grid.subplots(sharex=True, squeeze=False)
     cols = [(tau, tau_max, "torque (N m)", "C0", "torque"), (qd, qd_max, "speed (rad/s)", "C2", "speed")]
     for i in range(n):
         for c, (val, lim, unit, colour, name) in enumerate(cols):
@@ -314,9 +324,9 @@ def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "", torque_la
     handles = [Line2D([], [], color="C0", lw=1.4, label="torque"),
                Line2D([], [], color="C2", lw=1.4, label="speed"),
                Line2D([], [], color="r", ls="--", lw=1.1, label="±limit")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=3, fontsize=8, frameon=False)
+    fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=8, frameon=False)
     if title:
-        fig.suptitle(title, gid="title")
+        fig.suptitle(title, y=1 - 0.06 / height, va="top", gid="title")
     return fig
 
 
