@@ -66,6 +66,26 @@ def test_numerical_ik_equals_the_closed_form(route1_paths, number):
         np.testing.assert_allclose(got, want, rtol=0, atol=tol * max(1.0, float(np.max(np.abs(want)))))
 
 
+def test_solve_path_in_chunks_is_the_one_continuation(route1_paths):
+    """solve_path runs the continuation in chunks of CONTINUATION_CHUNK samples (here three, the last one
+    padded) and gives the q of one scan over every sample; a program that samples the path from such a
+    solution gives the path's own points (what the table build and the answer's joint states do)."""
+    from trajax.joint_path import CONTINUATION_CHUNK, solve_path
+
+    numerical = route1_paths[1]
+    s = jnp.linspace(0.0, 1.0, 2 * CONTINUATION_CHUNK + 7) * numerical.length
+    solution = solve_path(numerical, s)
+    np.testing.assert_array_equal(solution.s, s)
+    whole = jax.jit(lambda path, x: path.continuation(path.q_start, x))(numerical, s)
+    np.testing.assert_allclose(solution.q, whole, rtol=0, atol=1e-15)
+    s = along(numerical.route)
+    given = jax.jit(lambda path, sol: path.sample(sol.s, 3, solution=sol))(numerical, solve_path(numerical, s))
+    own = sample3(numerical, s)
+    assert bool(given.valid) and bool(own.valid)
+    for got, want in zip(given[1:5], own[1:5]):  # q and its first three s-derivatives
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, float(np.max(np.abs(want)))))
+
+
 def test_numerical_ik_reports_the_wrist_singularity_of_route_2():
     route = thesis_route(2)
     start = start_of(closed_form_path(ROBOT, route), route)

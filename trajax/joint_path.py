@@ -24,19 +24,17 @@ Units: radians; the path parameter's unit is the source's (m for Cartesian lines
 from __future__ import annotations
 
 import dataclasses
-import functools
-import inspect
 from typing import NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
 
-from trajax.aot import PersistentJit, persistent_jit
+from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
 from trajax.robot import Robot
 from trajax.route import Branch, Route, orientation, point
-from trajax.xla_options import ELEMENTAL, ONE_SHOT
+from trajax.xla_options import ELEMENTAL, ONE_SHOT, tracing
 
 
 class PathPoints(NamedTuple):
@@ -74,36 +72,11 @@ def _continuous(q):
     return q - (q[0] - wrap_angle(q[0]))
 
 
-class _PathProgram:
-    """See ``path_program``."""
-
-    def __init__(self, fun, static_argnames: tuple[str, ...]):
-        self._one_shot = PersistentJit(fun, static_argnames, ONE_SHOT)
-        self._solving = PersistentJit(fun, static_argnames, ELEMENTAL)
-        self._signature = inspect.signature(fun)
-        functools.update_wrapper(self, fun)
-
-    def __call__(self, *args, **kwargs):
-        path = self._signature.bind_partial(*args, **kwargs).arguments["path"]
-        program = self._solving if getattr(path, "solves_ik", False) else self._one_shot
-        return program(*args, **kwargs)
-
-
-def path_program(fun=None, *, static_argnames: tuple[str, ...] = ()):
-    """``persistent_jit`` of a function with a ``path`` argument that runs once per route or per answer: at
-    ``ONE_SHOT`` (LLVM's level 0: half the compile, run times of milliseconds) for a path whose sampling is
-    a closed form, with LLVM's full optimisation (``ELEMENTAL``) for one whose sampling iterates
-    (``solves_ik``: the numerical IK, where the program's run time counts)."""
-    if fun is None:
-        return functools.partial(path_program, static_argnames=static_argnames)
-    return _PathProgram(fun, tuple(static_argnames))
-
-
 class _SourceBase:
     """What every joint-path source shares: its joint count and a cast of every leaf (float32 option)."""
 
-    # Sampling iterates (Newton's method per sample): the run time of a program that samples the path counts,
-    # so such programs compile with LLVM's full optimisation instead of ``ONE_SHOT``'s (``path_program``).
+    # Sampling iterates (Newton's method per sample, ``NumericalIKPath``): a one-shot program takes the
+    # path's ``solve_path`` solution, compiled apart with LLVM's full optimisation, as an argument.
     solves_ik = False
 
     @property
@@ -375,6 +348,13 @@ class PathDiagnostics(NamedTuple):
     step: jax.Array  # [N] max |q_i - q_{i-1}| (rad), 0 at the first sample
 
 
+class IKSolution(NamedTuple):
+    """A numerical IK path solved at sorted path parameters s [N] (``solve_path``)."""
+
+    s: jax.Array  # [N] path parameter (m)
+    q: jax.Array  # [N, 6] rad
+
+
 @dataclasses.dataclass(frozen=True)
 class NumericalIKPath(_CartesianLine):
     """A Cartesian line through a numerical IK, continued along the sorted samples from ``q_start``.
@@ -393,24 +373,40 @@ class NumericalIKPath(_CartesianLine):
     route: Route
     q_start: jax.Array
 
-    def solve(self, s):
-        """Joint angles at sorted arc lengths s [N] by continuation: (q [N, 6], PathDiagnostics)."""
+    def continuation(self, q_prev, s):
+        """Joint angles q [N, 6] at sorted arc lengths s [N]: Newton's method at each sample from the solution
+        at the one before (q_prev [6] before the first)."""
         robot, route = self.robot, self.route
 
-        def body(q_prev, si):
-            target = (point(route, si), orientation(route, si))
-            q = _newton(robot, q_prev, *target, _NEWTON_STEPS)
-            f = pose_residual(robot, q, *target)
-            jac = jax.jacfwd(pose_residual, argnums=1)(robot, q, *target)
-            sigma = jnp.linalg.svd(jac, compute_uv=False)[-1]
-            return q, (q, jnp.linalg.norm(f), sigma, jnp.max(jnp.abs(q - q_prev)))
+        def body(q_before, si):
+            q = _newton(robot, q_before, point(route, si), orientation(route, si), _NEWTON_STEPS)
+            return q, q
 
-        _, (q, res, sig, step) = jax.lax.scan(body, self.q_start, s)
-        return q, PathDiagnostics(res, sig, step)
+        return jax.lax.scan(body, q_prev, s)[1]
 
-    def sample(self, s, order: int = 2) -> PathPoints:
-        q, diag = self.solve(s)
+    def diagnostics(self, s, q) -> PathDiagnostics:
+        """The health of the solution q [N, 6] at s [N], every sample at once (inside the sequential loop,
+        one LAPACK call per sample for the singular values cost more than the Newton steps)."""
+        robot, route = self.robot, self.route
+        target = lambda si: (point(route, si), orientation(route, si))
+        res = jax.vmap(lambda qi, si: jnp.linalg.norm(pose_residual(robot, qi, *target(si))))(q, s)
+        jac = jax.vmap(lambda qi, si: jax.jacfwd(pose_residual, argnums=1)(robot, qi, *target(si)))(q, s)
+        sig = jnp.linalg.svd(jac, compute_uv=False)[:, -1]
+        step = jnp.max(jnp.abs(jnp.diff(q, axis=0, prepend=self.q_start[None])), axis=1)
+        return PathDiagnostics(res, sig, step)
+
+    def solve(self, s):
+        """Joint angles at sorted arc lengths s [N] by continuation from q_start: (q [N, 6], PathDiagnostics)."""
+        q = self.continuation(self.q_start, s)
+        return q, self.diagnostics(s, q)
+
+    def sample(self, s, order: int = 2, solution: IKSolution | None = None) -> PathPoints:
+        """The path at sorted s [N] to ``order``; ``solution``: this path's ``solve_path`` at the same s (the
+        continuation is then not run again: a program compiled at ``ONE_SHOT`` takes its q from
+        ``solve_path``, whose sequential Newton steps need LLVM's full optimisation)."""
+        q = self.continuation(self.q_start, s) if solution is None else solution.q
         q = jax.lax.stop_gradient(q)
+        diag = self.diagnostics(s, q)
         robot, route = self.robot, self.route
         ders = jax.vmap(lambda qi, si: _implicit_derivatives(robot, route, qi, si, order))(q, s)
         dq, ddq = ders[0], ders[1]
@@ -445,9 +441,47 @@ def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples:
     return path
 
 
+# Samples per call of the continuation program: one program for every sample count (the last chunk padded
+# by repeating the last sample, where Newton's method stays on its solution).
+CONTINUATION_CHUNK = 256
+
+
 @persistent_jit(compiler_options=ELEMENTAL)
-def _diagnose(path, s):
-    return path.solve(s)[1]
+def _continue(path: NumericalIKPath, q_prev, s):
+    q = path.continuation(q_prev, s)
+    return q, q[-1]
+
+
+def solve_path(path: NumericalIKPath, s) -> IKSolution:
+    """The continuation of a numerical IK path at sorted s [N] (concrete), compiled on its own with LLVM's
+    full optimisation (its Newton steps run sample after sample: at level 0 they took twice as long) and run
+    in chunks of CONTINUATION_CHUNK samples (one program for every N, each chunk from the end of the one
+    before), so that the programs that take the derivatives, dynamics and diagnostics at these samples
+    compile at ``ONE_SHOT``. The same q as ``path.continuation(path.q_start, s)``, which it is inside a
+    caller's trace (s or the path traced)."""
+    import numpy as np
+
+    if tracing((path, s)):
+        return IKSolution(s, path.continuation(path.q_start, s))  # inside a caller's trace: part of its program
+    s_host = np.asarray(s)
+    count = s_host.shape[0]
+    padded = np.concatenate([s_host, np.repeat(s_host[-1:], -count % CONTINUATION_CHUNK)])
+    q_prev, parts = path.q_start, []
+    for chunk in padded.reshape(-1, CONTINUATION_CHUNK):
+        q, q_prev = _continue(path, q_prev, jnp.asarray(chunk, s_host.dtype))
+        parts.append(np.asarray(q))
+    return IKSolution(jnp.asarray(s_host), jnp.asarray(np.concatenate(parts)[:count]))
+
+
+@persistent_jit(compiler_options=ONE_SHOT)
+def _diagnose(path: NumericalIKPath, solution: IKSolution) -> PathDiagnostics:
+    return path.diagnostics(solution.s, solution.q)
+
+
+def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
+    """``path.sample`` at s [N] to ``order``; from ``solution`` (``solve_path`` of a numerical IK path at the
+    same samples, its own s, as that program computed them) where one is given."""
+    return path.sample(s, order) if solution is None else path.sample(solution.s, order, solution=solution)
 
 
 def check_path(path: NumericalIKPath, samples: int = 513) -> None:
@@ -456,7 +490,7 @@ def check_path(path: NumericalIKPath, samples: int = 513) -> None:
 
     length = float(path.length)
     s = jnp.linspace(0.0, 1.0, samples) * length
-    res, sig, step = (np.asarray(x) for x in _diagnose(path, s))
+    res, sig, step = (np.asarray(x) for x in _diagnose(path, solve_path(path, s)))
     bad = ~((res < IK_TOLERANCE) & (sig > IK_SINGULAR_SIGMA) & (step < IK_MAX_STEP) & np.isfinite(res))
     if bad.any():
         i = int(np.argmax(bad))
@@ -488,10 +522,15 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
-@path_program
-def path_q(path, s):
-    """q(s) [N, n] rad of a joint path at sorted path parameters s [N], compiled."""
+@persistent_jit(compiler_options=ONE_SHOT)
+def _path_q(path, s):
     return path.sample(s, order=2).q
+
+
+def path_q(path, s):
+    """q(s) [N, n] rad of a joint path at sorted path parameters s [N], compiled (a numerical IK path's
+    ``solve_path``)."""
+    return solve_path(path, s).q if path.solves_ik else _path_q(path, s)
 
 
 def position_limit_violation(robot: Robot, path, samples: int = 1025) -> Optional[LimitViolation]:

@@ -15,8 +15,9 @@ slower with them (38,000 -> 26,000 trajectories/s).
 - ``ONE_SHOT``: ``ELEMENTAL`` at LLVM's optimisation level 0, for the programs that run once per route or
   per answer: the table build, ``joint_states`` and the one-trajectory dynamics of ``evaluate_jit``, the
   energy breakdown, the joint-path and reach checks. Half the compile time, run times of tens of ms. A path
-  whose samples iterate (the numerical IK: ``solves_ik``) runs its table build, states and path checks with
-  ``ELEMENTAL`` instead (``trajax.joint_path.path_program``): at level 0 its UR5 table build ran 1.1 -> 2.0 s.
+  whose samples iterate (the numerical IK: ``solves_ik``) is first solved at the samples by a program of
+  its own with ``ELEMENTAL`` (``trajax.joint_path.solve_path``: at level 0 its sequential Newton steps ran
+  twice as long), which the one-shot program then takes as an argument.
 - ``use_elemental_by_default()`` (called by ``import trajax``) makes the elemental emitters the process's
   default for every other program (``XLA_FLAGS``), when JAX's backend has not started yet, XLA_FLAGS does not
   choose already and ``TRAJAX_XLA_DEFAULTS`` is not set.

@@ -27,7 +27,7 @@ from trajax.aot import persistent_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
-from trajax.joint_path import path_program
+from trajax.joint_path import IKSolution, sample_path, solve_path
 from trajax.robot import Robot
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
 from trajax.xla_options import jit as xla_jit
@@ -63,21 +63,34 @@ class JointStates(NamedTuple):
     valid: jnp.ndarray  # () bool, every sample reachable (the path's own flag)
 
 
-def _states(path, shape, tf, samples: int, profile: str) -> JointStates:
-    """qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 at the trajectory's samples (eq. 2.28)."""
+def _states(path, shape, tf, samples: int, profile: str, solution: IKSolution | None = None) -> JointStates:
+    """qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 at the trajectory's samples (eq. 2.28); ``solution``: the
+    path solved at those samples (``trajax.joint_path.sample_path``)."""
     t, s, sd, sdd = time_samples(path.length, shape, tf, samples, profile)
-    pts = path.sample(s, order=2)
+    pts = sample_path(path, s, 2, solution)
     qd = pts.dq * sd[:, None]
     qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
-    return JointStates(t, s, pts.q, qd, qdd, jax.vmap(path.tool_position)(s), pts.valid)
+    return JointStates(t, pts.s, pts.q, qd, qdd, jax.vmap(path.tool_position)(pts.s), pts.valid)
 
 
-@path_program(static_argnames=("samples", "profile"))
+@persistent_jit(static_argnames=("samples", "profile"), compiler_options=ONE_SHOT)
+def _path_samples(length, shape, tf, *, samples: int, profile: str):
+    return time_samples(length, shape, tf, samples, profile)[1]
+
+
+@persistent_jit(static_argnames=("samples", "profile"), compiler_options=ONE_SHOT)
+def _joint_states(path, shape, tf, solution, *, samples: int, profile: str) -> JointStates:
+    return _states(path, shape, tf, samples, profile, solution)
+
+
 def joint_states(path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> JointStates:
     """``JointStates`` of one trajectory (shape, tf: () arrays), compiled: the kinematic half of
     ``evaluate``, for an answer whose torques come from the path-dynamics tables (one program per path type,
-    sample count and profile: ``trajax.joint_path.path_program``)."""
-    return _states(path, shape, tf, samples, profile)
+    sample count and profile, at ``ONE_SHOT``; a path that solves its IK per sample is solved at the samples
+    first, by a program with LLVM's full optimisation: ``trajax.joint_path.solve_path``)."""
+    solution = (solve_path(path, _path_samples(path.length, shape, tf, samples=samples, profile=profile))
+                if path.solves_ik else None)
+    return _joint_states(path, shape, tf, solution, samples=samples, profile=profile)
 
 
 def _finish(robot: Robot, st, tau, tf) -> EvalResult:

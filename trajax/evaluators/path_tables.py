@@ -45,7 +45,7 @@ from trajax.aot import persistent_jit
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
-from trajax.joint_path import path_program
+from trajax.joint_path import sample_path, solve_path
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
@@ -119,15 +119,19 @@ def hermite_coefficients(nodes, h):
     return jnp.concatenate([f0, d0, c2, c3], axis=1)
 
 
-@path_program(static_argnames=("grid",))
-def _rigid_nodes(robot: Robot, path, *, grid: int):
+def node_positions(length, grid: int):
+    """s_j = j L / (G - 1) [G], the nodes of the tables."""
+    return jnp.linspace(0.0, 1.0, grid, dtype=jnp.result_type(length)) * length
+
+
+@persistent_jit(static_argnames=("grid",), compiler_options=ONE_SHOT)
+def _rigid_nodes(robot: Robot, path, solution, *, grid: int):
     """s [G], the joint path's points to third order and the rigid-body rows [G, 8 n] (the expensive part:
-    compiled once per path type and rigid-body robot structure, with or without drives)."""
-    length = path.length
-    s = jnp.linspace(0.0, 1.0, grid, dtype=jnp.result_type(length)) * length
-    pts = path.sample(s, order=3)
+    compiled once per path type and rigid-body robot structure, with or without drives). ``solution``: the
+    numerical IK's ``solve_path`` at the nodes (None for another path)."""
+    pts = sample_path(path, node_positions(path.length, grid), 3, solution)
     nodes = jax.vmap(lambda q, q1, q2, q3: _node_row(robot, q, q1, q2, q3))(pts.q, pts.dq, pts.ddq, pts.dddq)
-    return s, pts, nodes
+    return pts.s, pts, nodes
 
 
 @persistent_jit(compiler_options=ONE_SHOT)
@@ -151,9 +155,11 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     order) and of the RNEA. The path is sampled at the node parameters, so the joint path is the one the
     direct evaluator samples at its own points. Two compiled calls: the rigid-body rows (the robot's drive
     switch cleared, so a robot with drives shares that program with its rigid body) and the drive columns
-    and Hermite coefficients."""
+    and Hermite coefficients; before them, for a path that solves its IK per sample, its continuation at
+    the nodes (``trajax.joint_path.solve_path``)."""
     rigid = dataclasses.replace(robot, has_drives=False) if robot.has_drives else robot
-    s, pts, nodes = _rigid_nodes(rigid, path, grid=grid)
+    solution = solve_path(path, node_positions(path.length, grid)) if path.solves_ik else None
+    s, pts, nodes = _rigid_nodes(rigid, path, solution, grid=grid)
     return _finish_tables(robot, s, pts, nodes, path.length)
 
 
