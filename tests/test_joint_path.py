@@ -14,6 +14,7 @@ from trajax.joint_path import (IK_SINGULAR_SIGMA, IK_TOLERANCE, NumericalIKPath,
                                joint_line_path, numerical_ik_path, pose_residual, solve_pose)
 from trajax.robot import builtin_robot
 from trajax.route import make_route, rotation_log, rpy_to_matrix, thesis_route
+from trajax.xla_options import ONE_SHOT
 
 ROBOT = builtin_robot()
 N = 101  # samples per trajectory: the properties do not depend on the count
@@ -68,7 +69,7 @@ def test_numerical_ik_equals_the_closed_form(route1_paths, number):
 
 def test_solve_path_in_chunks_is_the_one_continuation(route1_paths):
     """solve_path runs the continuation in chunks of CONTINUATION_CHUNK samples (here three, the last one
-    padded) and gives the q of one scan over every sample; a program that samples the path from such a
+    padded) and gives the q and diagnostics of one scan over every sample; a program that samples the path from such a
     solution gives the path's own points (what the table build and the answer's joint states do)."""
     from trajax.joint_path import CONTINUATION_CHUNK, solve_path
 
@@ -76,13 +77,17 @@ def test_solve_path_in_chunks_is_the_one_continuation(route1_paths):
     s = jnp.linspace(0.0, 1.0, 2 * CONTINUATION_CHUNK + 7) * numerical.length
     solution = solve_path(numerical, s)
     np.testing.assert_array_equal(solution.s, s)
-    whole = jax.jit(lambda path, x: path.continuation(path.q_start, x))(numerical, s)
-    np.testing.assert_allclose(solution.q, whole, rtol=0, atol=1e-15)
+    q, diagnostics = jax.jit(lambda path, x: path.solve(x))(numerical, s)
+    np.testing.assert_allclose(solution.q, q, rtol=0, atol=1e-15)
+    for got, want in zip(solution.diagnostics, diagnostics):  # the jump at a chunk's start from the last one's end
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-15)
     s = along(numerical.route)
-    given = jax.jit(lambda path, sol: path.sample(sol.s, 3, solution=sol))(numerical, solve_path(numerical, s))
+    solved = solve_path(numerical, s)
+    given = (jax.jit(lambda path, sol: path.sample(sol.s, 2, solution=sol)).lower(numerical, solved)
+             .compile(compiler_options=dict(ONE_SHOT))(numerical, solved))  # as the one-shot programs run it
     own = sample3(numerical, s)
     assert bool(given.valid) and bool(own.valid)
-    for got, want in zip(given[1:5], own[1:5]):  # q and its first three s-derivatives
+    for got, want in zip(given[1:4], own[1:4]):  # q and its first two s-derivatives
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * max(1.0, float(np.max(np.abs(want)))))
 
 

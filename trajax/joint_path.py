@@ -29,6 +29,7 @@ from typing import NamedTuple, Optional
 import jax
 import jax.numpy as jnp
 
+from trajax import small_linalg
 from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
@@ -249,7 +250,7 @@ def _newton(robot: Robot, q, position, rotation, steps: int):
     def body(_, qq):
         f = pose_residual(robot, qq, position, rotation)
         jac = jax.jacfwd(pose_residual, argnums=1)(robot, qq, position, rotation)
-        return qq - jnp.linalg.solve(jac, f)
+        return qq - small_linalg.solve(jac, f)
 
     return jax.lax.fori_loop(0, steps, body, q)
 
@@ -279,7 +280,7 @@ def _solve_pose(robot: Robot, position, rotation, q_seed, tol, *, max_iter: int)
     def iteration(st):
         it, q, f, norm, lam = st
         jac = jax.jacfwd(residual)(q)
-        step = -jnp.linalg.solve(jac.T @ jac + lam * jnp.eye(6, dtype=q.dtype), jac.T @ f)
+        step = -small_linalg.solve(jac.T @ jac + lam * jnp.eye(6, dtype=q.dtype), jac.T @ f)
         trials = q[None, :] + fractions[:, None] * step[None, :]
         f_trials = jax.vmap(residual)(trials)
         n_trials = jnp.linalg.norm(f_trials, axis=1)
@@ -335,7 +336,7 @@ def _implicit_derivatives(robot: Robot, route: Route, q, s, order: int):
             return residual(qq, s + t)
 
         rest = _derivative(curve, k)(jnp.zeros_like(s))
-        coeffs.append(-jnp.linalg.solve(jac, rest))
+        coeffs.append(-small_linalg.solve(jac, rest))
         factorial *= k
     return coeffs
 
@@ -353,6 +354,7 @@ class IKSolution(NamedTuple):
 
     s: jax.Array  # [N] path parameter (m)
     q: jax.Array  # [N, 6] rad
+    diagnostics: PathDiagnostics
 
 
 @dataclasses.dataclass(frozen=True)
@@ -373,40 +375,28 @@ class NumericalIKPath(_CartesianLine):
     route: Route
     q_start: jax.Array
 
-    def continuation(self, q_prev, s):
-        """Joint angles q [N, 6] at sorted arc lengths s [N]: Newton's method at each sample from the solution
-        at the one before (q_prev [6] before the first)."""
+    def solve(self, s, q_prev=None):
+        """Joint angles at sorted arc lengths s [N] by continuation from q_prev [6] (default q_start), the
+        solution just before s[0]: (q [N, 6], PathDiagnostics)."""
         robot, route = self.robot, self.route
 
         def body(q_before, si):
-            q = _newton(robot, q_before, point(route, si), orientation(route, si), _NEWTON_STEPS)
-            return q, q
+            target = (point(route, si), orientation(route, si))
+            q = _newton(robot, q_before, *target, _NEWTON_STEPS)
+            f = pose_residual(robot, q, *target)
+            jac = jax.jacfwd(pose_residual, argnums=1)(robot, q, *target)
+            sigma = small_linalg.smallest_singular_value(jac)
+            return q, (q, jnp.linalg.norm(f), sigma, jnp.max(jnp.abs(q - q_before)))
 
-        return jax.lax.scan(body, q_prev, s)[1]
-
-    def diagnostics(self, s, q) -> PathDiagnostics:
-        """The health of the solution q [N, 6] at s [N], every sample at once (inside the sequential loop,
-        one LAPACK call per sample for the singular values cost more than the Newton steps)."""
-        robot, route = self.robot, self.route
-        target = lambda si: (point(route, si), orientation(route, si))
-        res = jax.vmap(lambda qi, si: jnp.linalg.norm(pose_residual(robot, qi, *target(si))))(q, s)
-        jac = jax.vmap(lambda qi, si: jax.jacfwd(pose_residual, argnums=1)(robot, qi, *target(si)))(q, s)
-        sig = jnp.linalg.svd(jac, compute_uv=False)[:, -1]
-        step = jnp.max(jnp.abs(jnp.diff(q, axis=0, prepend=self.q_start[None])), axis=1)
-        return PathDiagnostics(res, sig, step)
-
-    def solve(self, s):
-        """Joint angles at sorted arc lengths s [N] by continuation from q_start: (q [N, 6], PathDiagnostics)."""
-        q = self.continuation(self.q_start, s)
-        return q, self.diagnostics(s, q)
+        _, (q, res, sig, step) = jax.lax.scan(body, self.q_start if q_prev is None else q_prev, s)
+        return q, PathDiagnostics(res, sig, step)
 
     def sample(self, s, order: int = 2, solution: IKSolution | None = None) -> PathPoints:
         """The path at sorted s [N] to ``order``; ``solution``: this path's ``solve_path`` at the same s (the
         continuation is then not run again: a program compiled at ``ONE_SHOT`` takes its q from
         ``solve_path``, whose sequential Newton steps need LLVM's full optimisation)."""
-        q = self.continuation(self.q_start, s) if solution is None else solution.q
+        q, diag = self.solve(s) if solution is None else (solution.q, solution.diagnostics)
         q = jax.lax.stop_gradient(q)
-        diag = self.diagnostics(s, q)
         robot, route = self.robot, self.route
         ders = jax.vmap(lambda qi, si: _implicit_derivatives(robot, route, qi, si, order))(q, s)
         dq, ddq = ders[0], ders[1]
@@ -448,34 +438,29 @@ CONTINUATION_CHUNK = 256
 
 @persistent_jit(compiler_options=ELEMENTAL)
 def _continue(path: NumericalIKPath, q_prev, s):
-    q = path.continuation(q_prev, s)
-    return q, q[-1]
+    q, diagnostics = path.solve(s, q_prev)
+    return q, diagnostics, q[-1]
 
 
 def solve_path(path: NumericalIKPath, s) -> IKSolution:
-    """The continuation of a numerical IK path at sorted s [N] (concrete), compiled on its own with LLVM's
-    full optimisation (its Newton steps run sample after sample: at level 0 they took twice as long) and run
-    in chunks of CONTINUATION_CHUNK samples (one program for every N, each chunk from the end of the one
-    before), so that the programs that take the derivatives, dynamics and diagnostics at these samples
-    compile at ``ONE_SHOT``. The same q as ``path.continuation(path.q_start, s)``, which it is inside a
-    caller's trace (s or the path traced)."""
+    """``path.solve(s)`` at sorted s [N] (concrete), compiled on its own with LLVM's full optimisation (its
+    Newton steps run sample after sample: at level 0 they took twice as long) and run in chunks of
+    CONTINUATION_CHUNK samples (one program for every N, each chunk from the end of the one before), so that
+    the programs that take the derivatives and dynamics at these samples compile at ``ONE_SHOT``. The same
+    values as ``path.solve(s)``, which it is inside a caller's trace (s or the path traced)."""
     import numpy as np
 
     if tracing((path, s)):
-        return IKSolution(s, path.continuation(path.q_start, s))  # inside a caller's trace: part of its program
+        return IKSolution(s, *path.solve(s))  # inside a caller's trace: part of its program
     s_host = np.asarray(s)
     count = s_host.shape[0]
     padded = np.concatenate([s_host, np.repeat(s_host[-1:], -count % CONTINUATION_CHUNK)])
     q_prev, parts = path.q_start, []
     for chunk in padded.reshape(-1, CONTINUATION_CHUNK):
-        q, q_prev = _continue(path, q_prev, jnp.asarray(chunk, s_host.dtype))
-        parts.append(np.asarray(q))
-    return IKSolution(jnp.asarray(s_host), jnp.asarray(np.concatenate(parts)[:count]))
-
-
-@persistent_jit(compiler_options=ONE_SHOT)
-def _diagnose(path: NumericalIKPath, solution: IKSolution) -> PathDiagnostics:
-    return path.diagnostics(solution.s, solution.q)
+        q, diagnostics, q_prev = _continue(path, q_prev, jnp.asarray(chunk, s_host.dtype))
+        parts.append((q, *diagnostics))
+    q, *diagnostics = (jnp.asarray(np.concatenate([np.asarray(p[k]) for p in parts])[:count]) for k in range(4))
+    return IKSolution(jnp.asarray(s_host), q, PathDiagnostics(*diagnostics))
 
 
 def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
@@ -490,7 +475,7 @@ def check_path(path: NumericalIKPath, samples: int = 513) -> None:
 
     length = float(path.length)
     s = jnp.linspace(0.0, 1.0, samples) * length
-    res, sig, step = (np.asarray(x) for x in _diagnose(path, solve_path(path, s)))
+    res, sig, step = (np.asarray(x) for x in solve_path(path, s).diagnostics)
     bad = ~((res < IK_TOLERANCE) & (sig > IK_SINGULAR_SIGMA) & (step < IK_MAX_STEP) & np.isfinite(res))
     if bad.any():
         i = int(np.argmax(bad))
