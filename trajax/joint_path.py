@@ -439,7 +439,7 @@ CONTINUATION_CHUNK = 256
 @persistent_jit(compiler_options=ELEMENTAL)
 def _continue(path: NumericalIKPath, q_prev, s):
     q, diagnostics = path.solve(s, q_prev)
-    return q, diagnostics, q[-1]
+    return q, diagnostics, q[-1]  # the next chunk's start, without an eager slice between the calls
 
 
 def solve_path(path: NumericalIKPath, s) -> IKSolution:
@@ -458,9 +458,10 @@ def solve_path(path: NumericalIKPath, s) -> IKSolution:
     q_prev, parts = path.q_start, []
     for chunk in padded.reshape(-1, CONTINUATION_CHUNK):
         q, diagnostics, q_prev = _continue(path, q_prev, jnp.asarray(chunk, s_host.dtype))
-        parts.append((q, *diagnostics))
-    q, *diagnostics = (jnp.asarray(np.concatenate([np.asarray(p[k]) for p in parts])[:count]) for k in range(4))
-    return IKSolution(jnp.asarray(s_host), q, PathDiagnostics(*diagnostics))
+        parts.append((q, diagnostics))
+    joined = lambda *chunks: jnp.asarray(np.concatenate([np.asarray(c) for c in chunks])[:count])
+    q, diagnostics = jax.tree_util.tree_map(joined, *parts)
+    return IKSolution(jnp.asarray(s_host), q, diagnostics)
 
 
 def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
