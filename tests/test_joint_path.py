@@ -2,6 +2,9 @@
 path-dynamics tables against the direct evaluator on the closed form (tests/test_path_dynamics.py), the
 numerical IK (the UR5's line with a turn, tests/test_cli_urdf.py) and a joint-space move (here), and the
 work-energy identity along a joint-space move."""
+import dataclasses
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -11,8 +14,9 @@ from trajax.dynamics import potential_energy
 from trajax.errors import RouteError
 from trajax.evaluators import batch_summary, evaluate_jit, make_path_evaluator
 from trajax.joint_path import (IK_SINGULAR_SIGMA, IK_TOLERANCE, NumericalIKPath, closed_form_path,
-                               joint_line_path, numerical_ik_path, pose_residual, solve_pose)
-from trajax.robot import builtin_robot
+                               joint_line_path, numerical_ik_path, pose_residual,
+                               pose_residual_and_jacobian, solve_pose)
+from trajax.robot import builtin_robot, load_robot
 from trajax.route import make_route, rotation_log, rpy_to_matrix, thesis_route
 from trajax.xla_options import ONE_SHOT
 
@@ -115,6 +119,33 @@ def test_solve_pose_reaches_the_closed_form_and_counts_its_iterations(route1_pat
     q2, norm2, it2 = solve_pose(ROBOT, route.start, route.rotation, want + 0.1, tol=0.0)
     assert it2 == 200 and norm2 <= norm
     np.testing.assert_allclose(q2, want, rtol=0, atol=1e-10)
+
+
+def _tilted_ur5():
+    """The UR5 (axes along y and z in its joint frames) on a tilted base with a turned, offset tool."""
+    ur5 = load_robot(str(Path(__file__).parent / "data" / "ur5.urdf"))
+    return dataclasses.replace(ur5, base_rot=jnp.asarray(rpy_to_matrix([20.0, -35.0, 110.0])),
+                               base_xyz=jnp.asarray([0.3, -0.2, 0.1]),
+                               tool_rot=jnp.asarray(rpy_to_matrix([-60.0, 15.0, 45.0])),
+                               tool_xyz=jnp.asarray([0.02, -0.05, 0.12]))
+
+
+@pytest.mark.parametrize("robot", [ROBOT, _tilted_ur5()], ids=["thesis", "tilted_ur5"])
+def test_closed_form_pose_jacobian_is_the_autodiff_one(robot):
+    """The geometric Jacobian of the pose residual against jax.jacfwd of pose_residual, at random joint
+    angles and targets (both the z-axis fast path and general axes with a base and tool rotation)."""
+    assert robot.z_axes == (robot is ROBOT)
+    rng = np.random.default_rng(7)
+    both = jax.jit(lambda q, p, r: (pose_residual_and_jacobian(robot, q, p, r),
+                                    pose_residual(robot, q, p, r),
+                                    jax.jacfwd(pose_residual, argnums=1)(robot, q, p, r)))
+    for _ in range(8):
+        q = jnp.asarray(rng.uniform(-np.pi, np.pi, 6))
+        target = jnp.asarray(rpy_to_matrix(rng.uniform(-180.0, 180.0, 3)))
+        (f, jac), f_ref, jac_ref = both(q, jnp.asarray(rng.normal(size=3)), target)
+        assert jac.shape == (6, 6)
+        np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(jac, jac_ref, rtol=0, atol=2e-15)
 
 
 def test_unreachable_start_is_a_clear_error():

@@ -32,7 +32,8 @@ import jax.numpy as jnp
 from trajax import small_linalg
 from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
-from trajax.kinematics import arm_solution, fk, ik_algebraic, resolve_branch, wrap_angle, wrist_line_angle
+from trajax.kinematics import (arm_solution, fk, ik_algebraic, link_frames, resolve_branch, skew, wrap_angle,
+                               wrist_line_angle)
 from trajax.robot import Robot
 from trajax.route import Branch, Route, orientation, point
 from trajax.xla_options import ELEMENTAL, ONE_SHOT, tracing
@@ -245,11 +246,40 @@ def pose_residual(robot: Robot, q, position, rotation):
     return jnp.concatenate([pose.position - position, jnp.stack([skew[2, 1], skew[0, 2], skew[1, 0]])])
 
 
+class PoseResidual(NamedTuple):
+    """``pose_residual_and_jacobian``'s result."""
+
+    f: jax.Array  # [6] F(q) (m, rad)
+    jac: jax.Array  # [6, n] dF/dq (m/rad, 1)
+
+
+def pose_residual_and_jacobian(robot: Robot, q, position, rotation) -> PoseResidual:
+    """F(q) [6] of ``pose_residual`` and its Jacobian dF/dq [6, n] in closed form from one pass over the
+    chain (the geometric Jacobian; ``jax.jacfwd`` of F costs 7 passes).
+
+    Joint i turns frame {i} and everything after it about the world axis z_i = R0 R_i u_i through the
+    world origin o_i of {i} (base_rot R0; the joint's rotation follows its translation). So the tool point
+    moves by z_i x (p - o_i) per rad and the tool rotation R by dR = [z_i]x R: with E = R*^T R the rotation
+    part of F, vee(E - E^T) / 2, changes by vee(D - D^T) / 2 for D = R*^T [z_i]x R."""
+    rots, poss = link_frames(robot, q)
+    base = robot.base_rot
+    tool_rot = base @ rots[-1] @ robot.tool_rot
+    tool_pos = base @ (poss[-1] + rots[-1] @ robot.tool_xyz) + robot.base_xyz
+    axes = jnp.einsum("ij,njk,nk->ni", base, rots, robot.axis)  # [n, 3] world joint axes z_i
+    origins = poss @ base.T + robot.base_xyz  # [n, 3] world origins o_i
+    linear = jnp.cross(axes, tool_pos[None, :] - origins)  # [n, 3]
+    err = rotation.T @ tool_rot
+    skew_e = 0.5 * (err - err.T)
+    d = jnp.einsum("ji,njk,kl->nil", rotation, jax.vmap(skew)(axes), tool_rot)  # [n, 3, 3] R*^T [z_i]x R
+    angular = 0.5 * jnp.stack([d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]], axis=1)
+    f = jnp.concatenate([tool_pos - position, jnp.stack([skew_e[2, 1], skew_e[0, 2], skew_e[1, 0]])])
+    return PoseResidual(f, jnp.concatenate([linear, angular], axis=1).T)
+
+
 def _newton(robot: Robot, q, position, rotation, steps: int):
     """``steps`` Newton steps on the pose residual from q [6]."""
     def body(_, qq):
-        f = pose_residual(robot, qq, position, rotation)
-        jac = jax.jacfwd(pose_residual, argnums=1)(robot, qq, position, rotation)
+        f, jac = pose_residual_and_jacobian(robot, qq, position, rotation)
         return qq - small_linalg.solve(jac, f)
 
     return jax.lax.fori_loop(0, steps, body, q)
@@ -279,7 +309,7 @@ def _solve_pose(robot: Robot, position, rotation, q_seed, tol, *, max_iter: int)
 
     def iteration(st):
         it, q, f, norm, lam = st
-        jac = jax.jacfwd(residual)(q)
+        jac = pose_residual_and_jacobian(robot, q, position, rotation).jac
         step = -small_linalg.solve(jac.T @ jac + lam * jnp.eye(6, dtype=q.dtype), jac.T @ f)
         trials = q[None, :] + fractions[:, None] * step[None, :]
         f_trials = jax.vmap(residual)(trials)
@@ -324,7 +354,7 @@ def _implicit_derivatives(robot: Robot, route: Route, q, s, order: int):
     F(c_{k-1}(t), s + t) at t = 0 is everything in d^k F(q(s), s) / ds^k but F_q q^(k), hence
     q^(k) = -F_q^{-1} d^k/dt^k F(c_{k-1}(t), s + t) |_{t=0} (exact, no finite differences)."""
     residual = lambda qq, ss: pose_residual(robot, qq, point(route, ss), orientation(route, ss))
-    jac = jax.jacfwd(residual)(q, s)
+    jac = pose_residual_and_jacobian(robot, q, point(route, s), orientation(route, s)).jac  # F_q
     coeffs = []
     factorial = 1.0
     for k in range(1, order + 1):
@@ -362,11 +392,12 @@ class NumericalIKPath(_CartesianLine):
     """A Cartesian line through a numerical IK, continued along the sorted samples from ``q_start``.
 
     Leaves: robot, route, q_start [6] rad (the solved start configuration). At each sample the solution of
-    the previous one seeds Newton's method; the s-derivatives follow from the implicit-function theorem
-    applied to the pose residual F(q, s) = 0 (``_implicit_derivatives``: autodiff of the FK, no finite
-    differences). A sample counts as
-    solved when |F| < IK_TOLERANCE, the Jacobian's smallest singular value exceeds IK_SINGULAR_SIGMA and the
-    joint step from the previous sample is below IK_MAX_STEP; ``valid`` is all of them.
+    the previous one seeds Newton's method (the pose Jacobian in closed form, ``pose_residual_and_jacobian``);
+    the s-derivatives follow from the implicit-function theorem applied to the pose residual F(q, s) = 0
+    (``_implicit_derivatives``: F_q in closed form, the rest by autodiff of the FK, no finite differences).
+    A sample counts as solved when |F| < IK_TOLERANCE, the Jacobian's smallest singular value exceeds
+    IK_SINGULAR_SIGMA and the joint step from the previous sample is below IK_MAX_STEP; ``valid`` is all of
+    them.
     """
 
     solves_ik = True
@@ -377,18 +408,23 @@ class NumericalIKPath(_CartesianLine):
 
     def solve(self, s, q_prev=None):
         """Joint angles at sorted arc lengths s [N] by continuation from q_prev [6] (default q_start), the
-        solution just before s[0]: (q [N, 6], PathDiagnostics)."""
+        solution just before s[0]: (q [N, 6], PathDiagnostics). Only the Newton steps run sample after
+        sample; the residual and singular value at the solved points are taken for all samples at once."""
         robot, route = self.robot, self.route
 
         def body(q_before, si):
-            target = (point(route, si), orientation(route, si))
-            q = _newton(robot, q_before, *target, _NEWTON_STEPS)
-            f = pose_residual(robot, q, *target)
-            jac = jax.jacfwd(pose_residual, argnums=1)(robot, q, *target)
-            sigma = small_linalg.smallest_singular_value(jac)
-            return q, (q, jnp.linalg.norm(f), sigma, jnp.max(jnp.abs(q - q_before)))
+            q = _newton(robot, q_before, point(route, si), orientation(route, si), _NEWTON_STEPS)
+            return q, q
 
-        _, (q, res, sig, step) = jax.lax.scan(body, self.q_start if q_prev is None else q_prev, s)
+        def health(q, si):  # at the solved point, for all samples at once after the sequential loop
+            target = (point(route, si), orientation(route, si))
+            f, jac = pose_residual_and_jacobian(robot, q, *target)
+            return jnp.linalg.norm(f), small_linalg.smallest_singular_value(jac)
+
+        q_first = self.q_start if q_prev is None else q_prev
+        _, q = jax.lax.scan(body, q_first, s)
+        res, sig = jax.vmap(health)(q, s)
+        step = jnp.max(jnp.abs(q - jnp.concatenate([q_first[None, :], q[:-1]])), axis=1)
         return q, PathDiagnostics(res, sig, step)
 
     def sample(self, s, order: int = 2, solution: IKSolution | None = None) -> PathPoints:
