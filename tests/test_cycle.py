@@ -113,6 +113,28 @@ def test_moves_meet_and_a_jump_names_the_move(robot, there_and_back):
     assert exc.value.field == "moves[2]" and "gap" in str(exc.value)
 
 
+def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there_and_back):
+    """The compiled IK on all eight branches is the closed-form IK of each branch; a path's end
+    configurations are its continuation's first and last q, computed once per path object."""
+    from trajax.joint_path import closed_form_path, path_q
+    from trajax.kinematics import Pose, ik
+    from trajax.route import Branch
+
+    out, back, _, _ = there_and_back
+    starts = np.asarray(C._branch_starts(robot, back.route.start, back.route.rotation))
+    assert starts.shape == (8, 6)
+    for b, q in zip(C.ALL_BRANCHES, starts):
+        np.testing.assert_allclose(q, np.asarray(ik(robot, Pose(back.route.start, back.route.rotation), b)),
+                                   rtol=0, atol=1e-12)
+    other = closed_form_path(robot, back.route, Branch(1, 1, -1))  # a new object, not in the memo
+    ends = C.path_end_configurations(other)
+    assert C.path_end_configurations(other)[1] is ends[1] and not ends[1].flags.writeable
+    q = np.asarray(path_q(other, np.linspace(0.0, 1.0, C._PATH_NODES) * float(other.length)))
+    np.testing.assert_array_equal(ends[0], q[0])
+    np.testing.assert_array_equal(ends[1], q[-1])
+    assert np.max(np.abs(C.wrapped(ends[0] - C.path_end_configurations(back)[0]))) > 0.1  # another path's
+
+
 def test_stacked_evaluator_is_the_single_move_evaluator(there_and_back):
     _, _, cycle, _ = there_and_back
     rng = np.random.default_rng(0)

@@ -47,12 +47,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trajax.aot import persistent_jit
 from trajax.errors import RouteError
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
 from trajax.evaluators.path_tables import (DEFAULT_GRID, PathEvaluator, PathTables, build_tables, path_summary,
                                           tf_min)
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, Route
+from trajax.xla_options import ONE_SHOT
 
 MEET_POSE_TOL = 1e-9  # m (position) and rad (orientation): consecutive moves meet in the same pose
 MEET_Q_TOL = 1e-6  # rad: ... and in the same joint configuration (modulo 2 pi)
@@ -68,21 +70,46 @@ def wrapped(dq) -> np.ndarray:
     return (np.asarray(dq) + np.pi) % (2.0 * np.pi) - np.pi
 
 
+# id(path) -> (path, its end configurations): a cycle's set-up asks for each move's ends several times (its
+# own start, the next move's seed, the meetings, the dwells), and a numerical IK path's come from a
+# continuation over the whole move. The entry holds the path, so its id is not reused while it is kept.
+_ENDS: dict = {}
+_ENDS_KEPT = 64
+
+
 def path_end_configurations(path) -> tuple[np.ndarray, np.ndarray]:
-    """(q at s = 0, q at s = L) [n] rad of a joint path, read from its continuation on 1025 nodes."""
+    """(q at s = 0, q at s = L) [n] rad of a joint path, read from its continuation on 1025 nodes (computed
+    once per path object in a process; the arrays are read-only)."""
     from trajax.joint_path import path_q
 
+    hit = _ENDS.get(id(path))
+    if hit is not None and hit[0] is path:
+        return hit[1]
     s = jnp.linspace(0.0, 1.0, _PATH_NODES) * path.length
     q = np.asarray(path_q(path, s))
-    return q[0], q[-1]
+    ends = (q[0].copy(), q[-1].copy())
+    for end in ends:
+        end.setflags(write=False)
+    if len(_ENDS) >= _ENDS_KEPT:
+        _ENDS.clear()
+    _ENDS[id(path)] = (path, ends)
+    return ends
+
+
+@persistent_jit(compiler_options=ONE_SHOT)
+def _tool_pose(robot, q):
+    """fk(robot, q) as one compiled program (the cycle's set-up asks for a few poses; op by op each cost
+    ~0.1 s of dispatch)."""
+    from trajax.kinematics import fk
+
+    return fk(robot, q)
 
 
 def pose_gap(robot, q_a, q_b) -> tuple[float, float]:
     """(position gap m, orientation gap rad) between the tool poses of q_a and q_b [n]."""
-    from trajax.kinematics import fk
     from trajax.route import rotation_log
 
-    pa, pb = fk(robot, jnp.asarray(q_a)), fk(robot, jnp.asarray(q_b))
+    pa, pb = _tool_pose(robot, jnp.asarray(q_a)), _tool_pose(robot, jnp.asarray(q_b))
     dp = float(np.linalg.norm(np.asarray(pa.position) - np.asarray(pb.position)))
     dr = float(np.linalg.norm(rotation_log(np.asarray(pa.rotation).T @ np.asarray(pb.rotation))))
     return dp, dr
@@ -123,9 +150,7 @@ def check_meeting(robot, paths: Sequence, labels: Sequence[str], *, pose_tol: fl
 
 def pose_of(robot, q) -> tuple[np.ndarray, np.ndarray]:
     """(position [3] m, rotation [3, 3]) of the tool at q [n] (forward kinematics)."""
-    from trajax.kinematics import fk
-
-    p = fk(robot, jnp.asarray(q, jnp.float64))
+    p = _tool_pose(robot, jnp.asarray(q, jnp.float64))
     return np.asarray(p.position), np.asarray(p.rotation)
 
 
@@ -148,6 +173,14 @@ def line_from(start, rotation, end, rotation_end=None) -> Route:
 ALL_BRANCHES = tuple(Branch(*b) for b in itertools.product((1, -1), repeat=3))
 
 
+@persistent_jit(compiler_options=ONE_SHOT)
+def _branch_starts(robot, position, rotation):
+    """The closed-form IK of one pose on every branch of ALL_BRANCHES: [8, n] rad, in that order."""
+    from trajax.kinematics import Pose, ik
+
+    return jnp.stack([ik(robot, Pose(position, rotation), b) for b in ALL_BRANCHES])
+
+
 def continue_line(robot, route: Route, q_prev, branch: Optional[Branch] = None, *, q_tol: float = MEET_Q_TOL):
     """The joint path of a Cartesian line move that starts in the configuration q_prev [n] rad where the
     previous move ended (branch and seed continuity).
@@ -157,14 +190,14 @@ def continue_line(robot, route: Route, q_prev, branch: Optional[Branch] = None, 
     RouteError when no such path starts within ``q_tol`` rad of q_prev (a jump between the moves).
     """
     from trajax.joint_path import closed_form_path, numerical_ik_path
-    from trajax.kinematics import Pose, check_route_reachable, ik
+    from trajax.kinematics import check_route_reachable
 
     q_prev = np.asarray(q_prev, float)
     if robot.ik_family == "puma":
         check_route_reachable(robot, route)
-        pose = Pose(route.start, route.rotation)
+        starts = np.asarray(_branch_starts(robot, route.start, route.rotation))
         cands = [branch] if branch is not None else list(ALL_BRANCHES)
-        gaps = [float(np.max(np.abs(wrapped(np.asarray(ik(robot, pose, b)) - q_prev)))) for b in cands]
+        gaps = [float(np.max(np.abs(wrapped(starts[ALL_BRANCHES.index(Branch(*b))] - q_prev)))) for b in cands]
         i = int(np.argmin(gaps))
         if gaps[i] > 1e-3:  # the closed form at a single pose: far from q_prev on every branch
             which = f"branch {tuple(cands[0])}" if branch is not None else "any IK branch"
@@ -200,13 +233,19 @@ def holding(robot, q) -> Holding:
     loss sum_i R_i i_i^2 (no motion: no mechanical power, nothing to regenerate). Without drives (the
     thesis's rigid-body model) the power is tau . qd = 0. A dwell of d s costs power * d J of electrical energy
     (``dwell_energy``); under the thesis's objective, eq. 5.2 (|tau| |qd| integrated), it costs nothing."""
+    tau, current, power = _holding_terms(robot, jnp.asarray(q, jnp.float64))
+    return Holding(np.asarray(tau), np.asarray(current), float(power))
+
+
+@persistent_jit(compiler_options=ONE_SHOT)
+def _holding_terms(robot, q):
+    """``holding``'s (torque [n], current [n], power ()) as one compiled program."""
     from trajax.drives import bus_power, drive_torque, motor_current
     from trajax.dynamics import gravity_torque
 
-    q = jnp.asarray(q, jnp.float64)
     zero = jnp.zeros_like(q)
     tau = drive_torque(robot, gravity_torque(robot, q), zero, zero)
-    return Holding(np.asarray(tau), np.asarray(motor_current(robot, tau)), float(bus_power(robot, tau, zero)))
+    return tau, motor_current(robot, tau), bus_power(robot, tau, zero)
 
 
 def dwell_energy(robot, q, dwell_s: float) -> dict:

@@ -31,7 +31,7 @@ from trajax import cycle as C
 from trajax.app import plots
 from trajax.app.errors import ConfigError, config_key
 from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, position_limit_note, print_table,
-                                     torque_label, write_animation)
+                                     search_clock, torque_label, write_animation)
 from trajax.app.outputs import device_description, trajectory_columns, write_csv
 from trajax.errors import TrajaxError
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
@@ -218,7 +218,6 @@ def _head(cfg, meetings) -> dict:
 def run(cfg, files, opts):
     if dtype_of(cfg) != jnp.float64:
         raise ConfigError("trajectory.precision: a cycle runs in float64")
-    t_start = time.perf_counter()
     paths, meetings = build_paths(cfg)
     robot = cfg.robot
     traj = cfg.trajectory
@@ -228,6 +227,7 @@ def run(cfg, files, opts):
     hold = holdings(robot, paths)
     head = _head(cfg, meetings)
     fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
+    t_start = search_clock()  # the moves' paths and tables are set-up; the searches (and their compiles) follow
     doc = fn(cfg, files, opts, robot, paths, cycle, dwells, hold)
     doc["search_s"] = time.perf_counter() - t_start
     return CycleRun({**head, **doc})
