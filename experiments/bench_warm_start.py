@@ -52,7 +52,7 @@ sys.path.insert(0, str(HERE))
 from _machine import cpu_model  # noqa: E402
 ROOT = HERE.parent
 DEFAULT_CONFIGS = [HERE / "route1_energy.toml", HERE / "route1_time.toml"]
-TIMING_KEYS = ("wall_s", "search_s", "compile_s")
+TIMING_KEYS = ("wall_s", "search_s", "compile_s", "trajectories_per_s")  # result.json keys that are timings
 EVENTS = {"/jax/core/compile/jaxpr_trace_duration": "trace",
           "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
           "/jax/core/compile/backend_compile_duration": "xla"}
