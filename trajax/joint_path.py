@@ -235,7 +235,8 @@ IK_TOLERANCE = 1e-10
 IK_SINGULAR_SIGMA = 1e-3
 # Largest joint step between consecutive samples that still counts as continuous (rad).
 IK_MAX_STEP = 0.5
-_NEWTON_STEPS = 6  # per sample, from the previous sample's solution (quadratic convergence)
+_NEWTON_STEPS = 6  # at most, per sample, from the previous sample's solution (quadratic convergence)
+NEWTON_STEP_TOL = 1e-9  # rad: a Newton step below this is the last one (the next moves q by ~1e-18)
 
 
 def pose_residual(robot: Robot, q, position, rotation):
@@ -277,12 +278,21 @@ def pose_residual_and_jacobian(robot: Robot, q, position, rotation) -> PoseResid
 
 
 def _newton(robot: Robot, q, position, rotation, steps: int):
-    """``steps`` Newton steps on the pose residual from q [6]."""
-    def body(_, qq):
-        f, jac = pose_residual_and_jacobian(robot, qq, position, rotation)
-        return qq - small_linalg.solve(jac, f)
+    """At most ``steps`` Newton steps on the pose residual from q [6]: it stops after a step that moves no
+    joint by NEWTON_STEP_TOL or more (convergence is quadratic: the next step would move q by rounding) or
+    that is not finite (a singular Jacobian: q is then not finite either, which the diagnostics report)."""
+    def more(st):
+        k, _, moved = st
+        return (k < steps) & (moved >= NEWTON_STEP_TOL)
 
-    return jax.lax.fori_loop(0, steps, body, q)
+    def body(st):
+        k, qq, _ = st
+        f, jac = pose_residual_and_jacobian(robot, qq, position, rotation)
+        dq = small_linalg.solve(jac, f)
+        return k + 1, qq - dq, jnp.max(jnp.abs(dq))
+
+    _, q, _ = jax.lax.while_loop(more, body, (jnp.asarray(0, jnp.int32), q, jnp.asarray(jnp.inf, q.dtype)))
+    return q
 
 
 _LINE_SEARCH = (1.0, 0.5, 0.25, 0.125, 0.0625)  # step fractions tried by ``solve_pose``, in order
