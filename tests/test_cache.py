@@ -435,3 +435,44 @@ def test_two_devices_load_one_and_two_device_programs(tmp_path):
     for r in runs:
         assert r["one"] == r["plain"] and r["two"] == r["plain_two"]
     assert second["one"] == first["one"] and second["two"] == first["two"]
+
+
+def test_compiles_in_two_threads_share_one_period_without_jax_cache():
+    """``_without_jax_cache`` from two threads whose periods overlap (A enters, B enters, A leaves, B leaves):
+    JAX's cache stays off until the last one leaves, and then the setting from before is restored (each
+    thread restoring what it found would turn it on while B compiles, and then leave it off)."""
+    import threading
+
+    import jax
+
+    from trajax import aot
+
+    key = "jax_enable_compilation_cache"
+    before = jax.config.values[key]
+    seen = {}
+    a_in, b_in, a_out = threading.Event(), threading.Event(), threading.Event()
+
+    def thread_a():
+        with aot._without_jax_cache():
+            a_in.set()
+            b_in.wait(10)
+        a_out.set()
+
+    def thread_b():
+        a_in.wait(10)
+        with aot._without_jax_cache():
+            b_in.set()
+            a_out.wait(10)
+            seen["after_a_left"] = jax.config.values[key]
+
+    jax.config.update(key, True)
+    try:
+        threads = [threading.Thread(target=thread_a), threading.Thread(target=thread_b)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(20)
+        assert a_out.is_set() and "after_a_left" in seen
+        assert seen["after_a_left"] is False and jax.config.values[key] is True
+    finally:
+        jax.config.update(key, before)

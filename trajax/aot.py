@@ -50,6 +50,7 @@ import platform
 import shutil
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -513,17 +514,33 @@ def _prune(current: Path) -> None:
         pass
 
 
+# ``_without_jax_cache``'s state: how many compiles are inside it, and the setting to restore after the last.
+_JAX_CACHE_OFF: dict = {"depth": 0, "was": None}
+_JAX_CACHE_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def _without_jax_cache():
     """Compile without JAX's persistent cache: an executable it read back from disk serialises without part
-    of its code (jaxlib 0.10 on CPU: "Function ... not found" when the re-serialised copy runs)."""
+    of its code (jaxlib 0.10 on CPU: "Function ... not found" when the re-serialised copy runs).
+
+    The setting is process-wide: compiles in several threads at once share one "off" period, from the first
+    to enter to the last to leave, which then restores the setting found by the first (each restoring its
+    own would let a compile read the cache while another is still inside, and leave it off for good). A
+    plain ``jax.jit`` compile in another thread during that period neither reads nor writes JAX's cache."""
     from jax.experimental.compilation_cache import compilation_cache as cc
 
-    was = jax.config.values["jax_enable_compilation_cache"]
-    jax.config.update("jax_enable_compilation_cache", False)
-    cc.reset_cache()
+    with _JAX_CACHE_LOCK:
+        if _JAX_CACHE_OFF["depth"] == 0:
+            _JAX_CACHE_OFF["was"] = jax.config.values["jax_enable_compilation_cache"]
+            jax.config.update("jax_enable_compilation_cache", False)
+            cc.reset_cache()
+        _JAX_CACHE_OFF["depth"] += 1
     try:
         yield
     finally:
-        jax.config.update("jax_enable_compilation_cache", was)
-        cc.reset_cache()
+        with _JAX_CACHE_LOCK:
+            _JAX_CACHE_OFF["depth"] -= 1
+            if _JAX_CACHE_OFF["depth"] == 0:
+                jax.config.update("jax_enable_compilation_cache", _JAX_CACHE_OFF["was"])
+                cc.reset_cache()
