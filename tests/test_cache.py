@@ -476,3 +476,36 @@ def test_compiles_in_two_threads_share_one_period_without_jax_cache():
         assert seen["after_a_left"] is False and jax.config.values[key] is True
     finally:
         jax.config.update(key, before)
+
+
+def test_path_tables_are_read_back_bit_for_bit_and_keyed_by_value(aot_folder):
+    """``build_tables`` under ``persistent_value``: a second call reads the stored tables (the same bits,
+    dtypes and placement as computed); another mass, another IK branch or a traced call computes anew."""
+    import dataclasses
+
+    import jax
+
+    from trajax import aot
+    from trajax.evaluators.path_tables import build_tables
+    from trajax.joint_path import closed_form_path
+    from trajax.robot import builtin_robot
+    from trajax.route import Branch, thesis_route
+
+    robot = builtin_robot()
+    path = closed_form_path(robot, thesis_route(1))
+    first = build_tables(robot, path, grid=65)
+    assert aot.stats["values_loaded"] == 0 and len(list(aot_folder.rglob("*.jaxval"))) == 1
+    again = build_tables(robot, path, grid=65)
+    assert aot.stats["values_loaded"] == 1
+    assert jax.tree_util.tree_structure(again) == jax.tree_util.tree_structure(first)
+    for a, b in zip(jax.tree_util.tree_leaves(first), jax.tree_util.tree_leaves(again)):
+        assert (a.dtype, a.shape, a.weak_type, a.committed, a.sharding) == (b.dtype, b.shape, b.weak_type,
+                                                                          b.committed, b.sharding)
+        assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
+    heavier = dataclasses.replace(robot, mass=robot.mass.at[2].multiply(1.0 + 1e-15))
+    build_tables(heavier, closed_form_path(heavier, thesis_route(1)), grid=65)
+    build_tables(robot, closed_form_path(robot, thesis_route(1), Branch(1, 1, -1)), grid=65)
+    jax.jit(lambda r: build_tables(r, path, grid=65).coeffs)(robot)
+    assert aot.stats["values_loaded"] == 1 and len(list(aot_folder.rglob("*.jaxval"))) == 3
+    assert not np.array_equal(np.asarray(first.nodes), np.asarray(build_tables(heavier, closed_form_path(
+        heavier, thesis_route(1)), grid=65).nodes)) and aot.stats["values_loaded"] == 2

@@ -28,6 +28,11 @@ fail.
 The executable is the one ``jax.jit`` compiles for the same arguments (the same lowered program and
 compile options), so results are bit-identical with the cache on, off or cold.
 
+``persistent_value`` stores a function's *result* instead, keyed like a program plus the exact bytes of every
+argument leaf (for pure functions of concrete arrays whose result is costly to compute but cheap to read: the
+path tables). The result is the one the function computed in the process that stored it, under the same
+library source, platform and configuration, so it is the same bits a call would give.
+
 Off by default: ``set_cache_dir(folder)`` turns it on for the process (the command line does, in
 ``trajax.app.cache``; ``None`` turns it off). Entries are trusted code, like JAX's cache: the folder must
 not be writable by other users. Each library version gets its own subfolder; the oldest beyond
@@ -64,6 +69,7 @@ from trajax.xla_options import tracing
 FORMAT = 3  # of the entries on disk: a new value orphans the old ones
 KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
 SUFFIX = ".jaxexe"
+VALUE_SUFFIX = ".jaxval"  # a stored result (``persistent_value``)
 
 _STATE: dict = {"folder": None, "fingerprint": None, "source": None}
 
@@ -232,6 +238,114 @@ class PersistentJit:
         return compiled, path
 
 
+def persistent_value(fun=None, *, static_argnames: tuple[str, ...] = ()):
+    """``fun`` whose results are stored in and read from ``cache_dir()`` (when set), keyed by the function,
+    the library source, the platform and configuration (as ``persistent_jit``'s programs) and the exact
+    values of its arguments: every leaf's shape, dtype, weak type, sharding, whether it is committed, and a
+    hash of its bytes; static arguments (by keyword) by value. For pure functions of concrete arrays whose
+    result (a pytree of arrays on the default device) costs far more to compute than to read. A traced
+    argument, one it cannot key, or a result it cannot store exactly (an array committed to a device or
+    sharded) computes as usual; so does anything that goes wrong reading or writing an entry."""
+    if fun is None:
+        return functools.partial(persistent_value, static_argnames=static_argnames)
+    return PersistentValue(fun, tuple(static_argnames))
+
+
+class PersistentValue:
+    """See ``persistent_value``."""
+
+    def __init__(self, fun, static_argnames: tuple[str, ...]):
+        if not inspect.isfunction(fun) or hasattr(fun, "__wrapped__"):
+            raise TypeError(f"persistent_value: {fun!r} is not a plain function")
+        self._fun = fun
+        self._static = frozenset(static_argnames)
+        self._name = f"{fun.__module__}.{fun.__qualname__}"
+        self._code = hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
+        functools.update_wrapper(self, fun)
+
+    def __call__(self, *args, **kwargs):
+        folder = _STATE["folder"]
+        if folder is None or tracing((args, kwargs)) or jax.process_count() > 1:
+            return self._fun(*args, **kwargs)
+        try:
+            path = _entry_path(folder, self._name, self._key(args, kwargs), VALUE_SUFFIX)
+        except Exception:  # _Uncacheable, or an argument without bytes to hash
+            stats["uncacheable"] += 1
+            return self._fun(*args, **kwargs)
+        out = _load_value(path)
+        if out is not None:
+            stats["values_loaded"] += 1
+            return out
+        out = self._fun(*args, **kwargs)
+        _store_value(path, out)
+        return out
+
+    def _key(self, args, kwargs) -> tuple:
+        static = {k: v for k, v in kwargs.items() if k in self._static}
+        dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
+        leaves, tree = jax.tree_util.tree_flatten((args, dynamic))
+        return ("value", self._name, self._code, _tree_key(tree),
+                tuple(_leaf_key(x) + (_value_digest(x),) for x in leaves),
+                tuple(sorted((k, _canon(v)) for k, v in static.items())), _config_key())
+
+
+def _value_digest(x) -> str:
+    a = np.asarray(x)
+    return hashlib.sha256(a.dtype.str.encode() + repr(a.shape).encode() + a.tobytes()).hexdigest()
+
+
+def _storable(x) -> bool:
+    """A result leaf that reads back as the same array: uncommitted, on the default device alone."""
+    return (isinstance(x, jax.Array) and not x.committed and isinstance(x.sharding, jax.sharding.SingleDeviceSharding)
+            and x.sharding.device_set == {jax.devices()[0]})
+
+
+def _store_value(path: Path, out) -> None:
+    try:
+        leaves, _ = jax.tree_util.tree_flatten(out)
+        if not all(_storable(x) for x in leaves):
+            stats["fallback"] += 1
+            return
+        host = jax.tree_util.tree_map(np.asarray, out)
+        data = pickle.dumps((FORMAT, host, [(x.dtype.str, x.shape, x.weak_type) for x in leaves]),
+                            protocol=pickle.HIGHEST_PROTOCOL)
+        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=VALUE_SUFFIX)
+        try:
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.replace(tmp, path)  # atomic: a concurrent reader sees the whole entry or none
+        except BaseException:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+            raise
+    except Exception:
+        stats["fallback"] += 1
+
+
+def _load_value(path: Path):
+    """The result stored at ``path`` as arrays on the default device, or None (absent, unreadable, or not
+    the arrays it recorded)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    try:
+        fmt, host, described = pickle.loads(data)
+        if fmt != FORMAT:
+            return None
+        out = jax.tree_util.tree_map(jax.device_put, host)  # a transfer (jnp.asarray compiles a copy per shape)
+        leaves = jax.tree_util.tree_leaves(out)
+        if [(x.dtype.str, x.shape, x.weak_type) for x in leaves] != described:
+            return None
+    except Exception:
+        stats["fallback"] += 1
+        return None
+    with contextlib.suppress(OSError):
+        os.utime(path.parent)
+    return out
+
+
 _MISSING = object()
 # jax.config values that do not shape a program: the CPU device count (the devices themselves are in the
 # fingerprint), so that a process that set it (the command line) and one that did not (a test session on
@@ -351,10 +465,10 @@ def _fingerprint() -> str:
     return _STATE["fingerprint"]
 
 
-def _entry_path(folder: Path, name: str, key: tuple) -> Path:
+def _entry_path(folder: Path, name: str, key: tuple, suffix: str = SUFFIX) -> Path:
     fp = _fingerprint()
     digest = hashlib.sha256(repr((fp, key)).encode()).hexdigest()
-    return folder / f"v{FORMAT}-{fp[:16]}" / f"{name.rsplit('.', 1)[-1].lstrip('_')}-{digest[:40]}{SUFFIX}"
+    return folder / f"v{FORMAT}-{fp[:16]}" / f"{name.rsplit('.', 1)[-1].lstrip('_')}-{digest[:40]}{suffix}"
 
 
 # ----------------------------------------------------------------------------------------------------------

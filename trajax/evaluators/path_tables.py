@@ -41,7 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from trajax.aot import persistent_jit
+from trajax.aot import persistent_jit, persistent_value
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
@@ -156,7 +156,14 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     direct evaluator samples at its own points. Two compiled calls: the rigid-body rows (the robot's drive
     switch cleared, so a robot with drives shares that program with its rigid body) and the drive columns
     and Hermite coefficients; before them, for a path that solves its IK per sample, its continuation at
-    the nodes (``trajax.joint_path.solve_path``)."""
+    the nodes (``trajax.joint_path.solve_path``). With ``trajax.aot``'s cache on, the tables of a robot and
+    path already built under the same library and platform are read back instead (``persistent_value``:
+    the same bits; a warm start then loads none of these programs)."""
+    return _build_tables(robot, path, grid=grid)
+
+
+@persistent_value(static_argnames=("grid",))
+def _build_tables(robot: Robot, path, *, grid: int) -> PathTables:
     rigid = dataclasses.replace(robot, has_drives=False) if robot.has_drives else robot
     solution = solve_path(path, node_positions(path.length, grid)) if path.solves_ik else None
     s, pts, nodes = _rigid_nodes(rigid, path, solution, grid=grid)
