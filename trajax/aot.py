@@ -307,18 +307,8 @@ def _store_value(path: Path, out) -> None:
             stats["fallback"] += 1
             return
         host = jax.tree_util.tree_map(np.asarray, out)
-        data = pickle.dumps((FORMAT, host, [(x.dtype.str, x.shape, x.weak_type) for x in leaves]),
-                            protocol=pickle.HIGHEST_PROTOCOL)
-        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=VALUE_SUFFIX)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.replace(tmp, path)  # atomic: a concurrent reader sees the whole entry or none
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
+        _write_entry(path, pickle.dumps((FORMAT, host, [(x.dtype.str, x.shape, x.weak_type) for x in leaves]),
+                                        protocol=pickle.HIGHEST_PROTOCOL))
     except Exception:
         stats["fallback"] += 1
 
@@ -598,23 +588,28 @@ def _store(path: Path, compiled) -> None:
 
         blob, in_tree, out_tree = serialize(compiled)
         device_ids = [d.id for d in compiled.runtime_executable().local_devices()]
-        data = pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids, _calls_lapack(compiled)),
-                            protocol=pickle.HIGHEST_PROTOCOL)
-        new_version = not path.parent.exists()
-        path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=SUFFIX)
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(data)
-            os.replace(tmp, path)  # atomic: a concurrent reader sees the whole entry or none
-        except BaseException:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
-            raise
-        if new_version:
-            _prune(path.parent)
+        _write_entry(path, pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids, _calls_lapack(compiled)),
+                                        protocol=pickle.HIGHEST_PROTOCOL))
     except Exception:
         stats["fallback"] += 1
+
+
+def _write_entry(path: Path, data: bytes) -> None:
+    """Write an entry atomically (a concurrent reader sees the whole entry or none); the first entry of a new
+    library version prunes the old versions."""
+    new_version = not path.parent.exists()
+    path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    if new_version:
+        _prune(path.parent)
 
 
 def _prune(current: Path) -> None:
