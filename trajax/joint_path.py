@@ -32,8 +32,8 @@ import jax.numpy as jnp
 from trajax import small_linalg
 from trajax.aot import persistent_jit
 from trajax.errors import ModelError, RouteError
-from trajax.kinematics import (arm_solution, fk, ik_algebraic, link_frames, resolve_branch, skew, wrap_angle,
-                               wrist_line_angle)
+from trajax.kinematics import (arm_solution, fk, ik_algebraic, link_frames, resolve_branch, skew, tool_pose,
+                               wrap_angle, wrist_line_angle)
 from trajax.robot import Robot
 from trajax.route import Branch, Route, orientation, point
 from trajax.xla_options import ELEMENTAL, ONE_SHOT, tracing
@@ -241,10 +241,18 @@ NEWTON_STEP_TOL = 1e-9  # rad: a Newton step below this is the last one (the nex
 
 def pose_residual(robot: Robot, q, position, rotation):
     """F(q) [6] = [p(q) - p*, vee(R*^T R(q) - R(q)^T R*) / 2]: zero exactly at the target pose (m, rad)."""
-    pose = fk(robot, q)
-    err = rotation.T @ pose.rotation
-    skew = 0.5 * (err - err.T)
-    return jnp.concatenate([pose.position - position, jnp.stack([skew[2, 1], skew[0, 2], skew[1, 0]])])
+    return _pose_error(fk(robot, q), position, rotation)
+
+
+def _vee_half_difference(m):
+    """vee((M - M^T) / 2) [..., 3] of M [..., 3, 3]."""
+    return 0.5 * jnp.stack([m[..., 2, 1] - m[..., 1, 2], m[..., 0, 2] - m[..., 2, 0], m[..., 1, 0] - m[..., 0, 1]],
+                           axis=-1)
+
+
+def _pose_error(pose, position, rotation):
+    """``pose_residual`` of the tool pose ``pose`` against the target (position [3], rotation [3, 3])."""
+    return jnp.concatenate([pose.position - position, _vee_half_difference(rotation.T @ pose.rotation)])
 
 
 class PoseResidual(NamedTuple):
@@ -263,18 +271,14 @@ def pose_residual_and_jacobian(robot: Robot, q, position, rotation) -> PoseResid
     moves by z_i x (p - o_i) per rad and the tool rotation R by dR = [z_i]x R: with E = R*^T R the rotation
     part of F, vee(E - E^T) / 2, changes by vee(D - D^T) / 2 for D = R*^T [z_i]x R."""
     rots, poss = link_frames(robot, q)
+    pose = tool_pose(robot, rots, poss)
     base = robot.base_rot
-    tool_rot = base @ rots[-1] @ robot.tool_rot
-    tool_pos = base @ (poss[-1] + rots[-1] @ robot.tool_xyz) + robot.base_xyz
     axes = jnp.einsum("ij,njk,nk->ni", base, rots, robot.axis)  # [n, 3] world joint axes z_i
     origins = poss @ base.T + robot.base_xyz  # [n, 3] world origins o_i
-    linear = jnp.cross(axes, tool_pos[None, :] - origins)  # [n, 3]
-    err = rotation.T @ tool_rot
-    skew_e = 0.5 * (err - err.T)
-    d = jnp.einsum("ji,njk,kl->nil", rotation, jax.vmap(skew)(axes), tool_rot)  # [n, 3, 3] R*^T [z_i]x R
-    angular = 0.5 * jnp.stack([d[:, 2, 1] - d[:, 1, 2], d[:, 0, 2] - d[:, 2, 0], d[:, 1, 0] - d[:, 0, 1]], axis=1)
-    f = jnp.concatenate([tool_pos - position, jnp.stack([skew_e[2, 1], skew_e[0, 2], skew_e[1, 0]])])
-    return PoseResidual(f, jnp.concatenate([linear, angular], axis=1).T)
+    linear = jnp.cross(axes, pose.position[None, :] - origins)  # [n, 3]
+    d = jnp.einsum("ji,njk,kl->nil", rotation, jax.vmap(skew)(axes), pose.rotation)  # [n, 3, 3] R*^T [z_i]x R
+    jac = jnp.concatenate([linear, _vee_half_difference(d)], axis=1).T
+    return PoseResidual(_pose_error(pose, position, rotation), jac)
 
 
 def _newton(robot: Robot, q, position, rotation, steps: int):

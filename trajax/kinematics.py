@@ -110,7 +110,11 @@ def link_frames(robot: Robot, q):
 def fk(robot: Robot, q) -> Pose:
     """Tool pose in the world frame for joint angles q [n] (eq. 2.9/2.10 for the thesis robot):
     position = base_xyz + base_rot (p_n + R_n tool_xyz), rotation = base_rot R_n tool_rot."""
-    rots, poss = link_frames(robot, q)
+    return tool_pose(robot, *link_frames(robot, q))
+
+
+def tool_pose(robot: Robot, rots, poss) -> Pose:
+    """``fk`` from the frames {1}..{n} of ``link_frames`` (R [n, 3, 3], p [n, 3], base frame)."""
     position = robot.base_rot @ (poss[-1] + rots[-1] @ robot.tool_xyz) + robot.base_xyz
     return Pose(position, robot.base_rot @ rots[-1] @ robot.tool_rot)
 
