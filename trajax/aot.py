@@ -109,10 +109,7 @@ class PersistentJit:
     """See ``persistent_jit``."""
 
     def __init__(self, fun, static_argnames: tuple[str, ...], compiler_options: dict | None = None):
-        if not inspect.isfunction(fun) or hasattr(fun, "__wrapped__"):
-            # a wrapper (functools.wraps, jax.jacfwd, a partial) would share its name, even its code, with
-            # other functions: decorate a def that calls it
-            raise TypeError(f"persistent_jit: {fun!r} is not a plain function")
+        self._name, self._code = _function_key(fun, "persistent_jit")
         # (called inside another jit, where JAX takes no compiler options, the plain jit of fun)
         self._jit = xla_jit(fun, static_argnames=static_argnames, compiler_options=compiler_options)
         self._options = tuple(sorted((compiler_options or {}).items()))
@@ -122,10 +119,6 @@ class PersistentJit:
         # more positional arguments than this passes a static one by position: plain jit
         self._max_args = min((i for i, p in enumerate(params) if p.name in self._static and p.kind in positional),
                              default=sys.maxsize)
-        self._name = f"{fun.__module__}.{fun.__qualname__}"
-        # its own code (with its line numbers, constants and nested functions): two lambdas or redefinitions
-        # of one name are two programs, and a function outside the library is keyed by its code too
-        self._code = hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
         self._memory: dict = {}  # in-process key -> (Compiled, its entry), or None (the plain jit path)
         functools.update_wrapper(self, fun)
 
@@ -144,8 +137,7 @@ class PersistentJit:
         if tracing():  # inside a caller's trace (its arguments tracers or not): part of the caller's program
             stats["uncacheable"] += 1
             return self._jit(*args, **kwargs)
-        static = {k: v for k, v in kwargs.items() if k in self._static}
-        dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
+        static, dynamic = _split_static(kwargs, self._static)
         try:
             key = self._key(args, dynamic, static)
         except Exception:  # _Uncacheable, or an argument the key cannot describe (plain jit judges it)
@@ -174,8 +166,7 @@ class PersistentJit:
         compilation. Without the cache (or for arguments it cannot key) it is ``jax.jit``'s AOT compile."""
         t0 = time.perf_counter()
         folder = _STATE["folder"]
-        static = {k: v for k, v in kwargs.items() if k in self._static}
-        dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
+        static, dynamic = _split_static(kwargs, self._static)
         entry = None
         if folder is not None and len(args) <= self._max_args:
             try:
@@ -255,12 +246,9 @@ class PersistentValue:
     """See ``persistent_value``."""
 
     def __init__(self, fun, static_argnames: tuple[str, ...]):
-        if not inspect.isfunction(fun) or hasattr(fun, "__wrapped__"):
-            raise TypeError(f"persistent_value: {fun!r} is not a plain function")
+        self._name, self._code = _function_key(fun, "persistent_value")
         self._fun = fun
         self._static = frozenset(static_argnames)
-        self._name = f"{fun.__module__}.{fun.__qualname__}"
-        self._code = hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
         functools.update_wrapper(self, fun)
 
     def __call__(self, *args, **kwargs):
@@ -281,8 +269,7 @@ class PersistentValue:
         return out
 
     def _key(self, args, kwargs) -> tuple:
-        static = {k: v for k, v in kwargs.items() if k in self._static}
-        dynamic = {k: v for k, v in kwargs.items() if k not in self._static}
+        static, dynamic = _split_static(kwargs, self._static)
         leaves, tree = jax.tree_util.tree_flatten((args, dynamic))
         return ("value", self._name, self._code, _tree_key(tree),
                 tuple(_leaf_key(x) + (_value_digest(x),) for x in leaves),
@@ -334,6 +321,23 @@ def _load_value(path: Path):
     with contextlib.suppress(OSError):
         os.utime(path.parent)
     return out
+
+
+def _function_key(fun, decorator: str) -> tuple[str, str]:
+    """(module.qualname, hash of its own code) of a plain function: its code includes its line numbers,
+    constants and nested functions, so two lambdas or redefinitions of one name are told apart, and a
+    function outside the library is keyed by its code too."""
+    if not inspect.isfunction(fun) or hasattr(fun, "__wrapped__"):
+        # a wrapper (functools.wraps, jax.jacfwd, a partial) would share its name, even its code, with
+        # other functions: decorate a def that calls it
+        raise TypeError(f"{decorator}: {fun!r} is not a plain function")
+    return f"{fun.__module__}.{fun.__qualname__}", hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
+
+
+def _split_static(kwargs: dict, static_names: frozenset) -> tuple[dict, dict]:
+    """(static, dynamic) keyword arguments."""
+    return ({k: v for k, v in kwargs.items() if k in static_names},
+            {k: v for k, v in kwargs.items() if k not in static_names})
 
 
 _MISSING = object()
