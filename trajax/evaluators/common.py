@@ -29,15 +29,16 @@ DEFAULT_SAMPLES = 1001
 class Summary(NamedTuple):
     """Scalar results of one trajectory (a leading batch shape [...] when batched)."""
 
-    energy: jnp.ndarray  # () J, eq. 5.2
-    work: jnp.ndarray  # () J, signed int tau . qd dt
+    energy: jnp.ndarray | None  # () J, eq. 5.2 (None in a summary of the peaks alone, ``peak_summary``)
+    work: jnp.ndarray | None  # () J, signed int tau . qd dt (None with the energy)
     max_torque_ratio: jnp.ndarray  # () max |tau_i| / tau_max_i
     max_torque_joint: jnp.ndarray  # () int, 1-based joint of that maximum
     max_speed_ratio: jnp.ndarray  # () max |qd_i| / qd_max_i
     max_speed_joint: jnp.ndarray  # () int, 1-based
     feasible: jnp.ndarray  # () bool: both ratios <= 1 and ok
     ok: jnp.ndarray  # () bool: every sample solved and all values finite
-    # () J, E_elec of trajax.drives (bus energy, regeneration credited); None only in Summaries built by hand
+    # () J, E_elec of trajax.drives (bus energy, regeneration credited); None in Summaries built by hand and
+    # in peaks-only ones
     energy_electrical: jnp.ndarray | None = None
 
 
@@ -45,18 +46,27 @@ def make_summary(robot, energy, work, tau_peak, qd_peak, valid, energy_electrica
     """The Summary from accumulated quantities: energy [...] J, work [...] J, tau_peak [..., n] = max_t |tau|
     (N m), qd_peak [..., n] = max_t |qd| (rad/s), valid [...] bool (the joint path solved everywhere),
     energy_electrical [...] J (``trajax.drives``). Torques are the drive torques tau_d where the robot has
-    drives (the limits apply to them), else the rigid-body torques."""
+    drives (the limits apply to them), else the rigid-body torques. energy = work = None: a summary of the
+    peaks alone (``peak_summary``), ok from valid and the peaks."""
     torque = tau_peak / robot.tau_max
     speed = qd_peak / robot.qd_max
-    ok = (valid & jnp.isfinite(energy) & jnp.isfinite(work) & jnp.all(jnp.isfinite(tau_peak), axis=-1)
-          & jnp.all(jnp.isfinite(qd_peak), axis=-1))
-    if energy_electrical is not None:
-        ok = ok & jnp.isfinite(energy_electrical)
+    ok = valid & jnp.all(jnp.isfinite(tau_peak), axis=-1) & jnp.all(jnp.isfinite(qd_peak), axis=-1)
+    for total in (energy, work, energy_electrical):
+        if total is not None:
+            ok = ok & jnp.isfinite(total)
     max_torque = jnp.max(torque, axis=-1)
     max_speed = jnp.max(speed, axis=-1)
     feasible = ok & (max_torque <= 1.0) & (max_speed <= 1.0)
     return Summary(energy, work, max_torque, jnp.argmax(torque, axis=-1) + 1, max_speed,
                    jnp.argmax(speed, axis=-1) + 1, feasible, ok, energy_electrical)
+
+
+def peak_summary(summary: Summary, valid) -> Summary:
+    """``summary`` reduced to its peaks, as ``make_summary`` builds it without the energy and work: those are
+    None, and ok = valid and finite peak ratios (a NaN or Inf peak makes its joint maximum non-finite)."""
+    ok = valid & jnp.isfinite(summary.max_torque_ratio) & jnp.isfinite(summary.max_speed_ratio)
+    feasible = ok & (summary.max_torque_ratio <= 1.0) & (summary.max_speed_ratio <= 1.0)
+    return summary._replace(energy=None, work=None, energy_electrical=None, ok=ok, feasible=feasible)
 
 
 def unit_samples(samples: int, dtype):

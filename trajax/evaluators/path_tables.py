@@ -44,7 +44,7 @@ import jax.numpy as jnp
 from trajax.aot import persistent_jit, persistent_value
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
-from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, unit_samples
+from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, peak_summary, unit_samples
 from trajax.joint_path import sample_path, solve_path
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
@@ -255,9 +255,10 @@ def tile_for(population: int) -> int:
     return 16 if population <= 256 else 1
 
 
-@xla_jit(static_argnames=("samples", "profile", "kernel", "tile"), compiler_options=FUSION)
+@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "peaks_only"), compiler_options=FUSION)
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                 profile: str = "octic", kernel: str = "gather", tile: int = 1) -> Summary:
+                 profile: str = "octic", kernel: str = "gather", tile: int = 1, peaks_only: bool = False
+                 ) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -275,14 +276,19 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
     (``tile_for`` picks it for a GA population).
+
+    peaks_only: only the peaks of |tau| and |qd| (what the ratio r of eq. 5.7 reads, as in the minimum-time
+    bisection's GA): ``energy``, ``work`` and ``energy_electrical`` are None and ``ok`` asks for a reachable
+    path and finite peaks (a NaN or Inf at any sample reaches the peaks). The gather kernel then skips the
+    energy sums (about a fifth of a GA population's evaluation); the ratios are the same bits.
     """
     index_m, tf = _as_population(tables, index_m, tf)
     if kernel == "auto":
         kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
-    if kernel == "window":
-        return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile)
-    if kernel == "sorted":
-        return _sorted_summary(tables, robot, index_m, tf, samples=samples, profile=profile)
+    if kernel in ("window", "sorted"):
+        run = _window_summary if kernel == "window" else _sorted_summary
+        out = run(tables, robot, index_m, tf, samples=samples, profile=profile)
+        return peak_summary(out, tables.reachable) if peaks_only else out
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -325,6 +331,11 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
+        if peaks_only:  # the energy carries stay zero (and unused)
+            tau_abs, qd_abs = jnp.abs(tau), jnp.abs(qd)
+            if tile > 1:
+                tau_abs, qd_abs = jnp.max(tau_abs, axis=0), jnp.max(qd_abs, axis=0)
+            return (jnp.maximum(tmax, tau_abs), jnp.maximum(smax, qd_abs), energy, work, elec), None
         power, rate, drawn = _sample_powers(robot, tau, qd, joint_axis=-1)
         if tile == 1:
             return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
@@ -338,6 +349,8 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     zeros_n = jnp.zeros(index_m.shape + (n,), dtype)
     (tmax, smax, energy, work, elec), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros, zeros),
                                                        (u, weight, terms))
+    if peaks_only:
+        return make_summary(robot, None, None, tmax, smax, tables.reachable)
     dt = tf / (samples - 1)
     energy = energy * dt
     work = work * dt

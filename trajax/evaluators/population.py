@@ -23,7 +23,8 @@ EVALUATORS = ("direct", "path")
 
 def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
                               evaluator: str = "direct", tables: PathTables | None = None,
-                              kernel: str = "auto", tile: int = 1) -> PopulationEvaluator:
+                              kernel: str = "auto", tile: int = 1, peaks_only: bool = False
+                              ) -> PopulationEvaluator:
     """A function ``(shape [B], tf [B]) -> Summary [B]``, jitted, reusable for any B without side effects.
 
     path: a joint path (``trajax.joint_path``). evaluator: "direct" (``batch_summary``) or "path" (tables
@@ -32,14 +33,16 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a device's batch of at least
     SORTED_MIN trajectories, else "gather"), "gather", "sorted", or "window" for sorted populations (sweeps
     and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
-    the gather kernel's samples per step (``tile_for`` of the whole population, the same values).
+    the gather kernel's samples per step (``tile_for`` of the whole population, the same values);
+    peaks_only (path evaluator): summaries of the peaks alone, without the energy and work (``path_summary``),
+    for objectives that read only the ratios; the direct evaluator computes every field whatever it says.
     """
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
     elif evaluator == "path":
         tables = build_tables(robot, path) if tables is None else tables
         fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile, kernel=kernel,
-                               tile=tile)
+                               tile=tile, peaks_only=peaks_only)
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
     # the options of the single-device program (batch_summary's, path_summary's) for the sharded one too

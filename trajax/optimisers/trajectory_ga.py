@@ -63,10 +63,13 @@ def route_tables(robot, path):
     return tables
 
 
-def _population_eval(robot, operand, samples: int, profile: str, evaluator: str, population: int):
-    if evaluator == "path":  # the tile is chosen for the whole population (one program on any device count)
+def _population_eval(robot, operand, samples: int, profile: str, evaluator: str, population: int,
+                     objective: str):
+    if evaluator == "path":  # the tile is chosen for the whole population (one program on any device count);
+        # the ratio reads the peaks alone: the energy sums are skipped (the same ratios, bit for bit)
         return make_population_evaluator(robot, None, samples=samples, profile=profile, evaluator="path",
-                                         tables=operand, tile=tile_for(population))
+                                         tables=operand, tile=tile_for(population),
+                                         peaks_only=objective == "ratio")
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
@@ -74,7 +77,8 @@ def _population_eval(robot, operand, samples: int, profile: str, evaluator: str,
                 compiler_options=ELEMENTAL)
 def _ga_search(robot, operand, key, tf, max_generations, *, objective: str, ga_cfg: ga.GAConfig, samples: int,
                profile: str, evaluator: str) -> ga.GAResult:
-    fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
+    fn = OBJECTIVES[objective](_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population,
+                                                objective))
     return ga.run(key, fn, ga_cfg, max_generations, (tf,))
 
 
@@ -109,7 +113,8 @@ class GATrace(NamedTuple):
 def _ga_bisection(robot, operand, key, tf_init, generations, tf_lo, tol_tf, tol_r, tf_max_cap, *,
                   ga_cfg: ga.GAConfig, samples: int, profile: str, evaluator: str, max_steps: int,
                   max_doublings: int) -> CompiledBisection:
-    fn = ratio_objective(_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population))
+    fn = ratio_objective(_population_eval(robot, operand, samples, profile, evaluator, ga_cfg.population,
+                                          "ratio"))
 
     def ratio_ga(k, tf):
         # the bracket arithmetic stays float64 (Python floats in bisect_min_time); the GA gets tf in the
