@@ -186,21 +186,29 @@ def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tabl
     assert " sort[" in traced("auto", count) and " sort[" not in traced("auto", 1000)
 
 
-def test_peaks_only_summaries_are_the_full_ones_without_the_energy(robot, tables):
-    """peaks_only (the minimum-time GA's ratio reads nothing else) gives the full summary's ratios, joints,
-    feasibility and ok bit for bit, with energy, work and E_elec None, for the gather kernel one sample and
-    tile samples per step and for the window kernel; a NaN in the tables still makes every trajectory that
-    reads it not ok."""
+def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, tables):
+    """totals (an objective asks for the integrals it reads: the minimum-time GA's ratio none, the energy GA
+    the energy) gives the full summary's ratios, joints, feasibility, ok and kept totals bit for bit (the
+    window kernel's, whose sums are written apart), the others None, for the gather kernel at one sample and tile samples per step and for the window kernel; a
+    NaN in the tables still makes every trajectory that reads it not ok; names outside TOTALS are an error."""
+    from trajax.evaluators.common import TOTALS
+
     m, tf = _pairs(13, BATCH)
     grid = jnp.sort(m)
     nan_row = tables[2]._replace(coeffs=tables[2].coeffs.at[tables[2].coeffs.shape[0] // 2].set(jnp.nan))
-    for t, mm, kw in ((tables[2], m, dict(tile=1)), (tables[2], m, dict(tile=16)),
-                      (tables[2], grid, dict(kernel="window")), (nan_row, m, dict(tile=16))):
-        peaks = path_summary(t, robot, mm, tf, samples=N_FAST, peaks_only=True, **kw)
-        full = path_summary(t, robot, mm, tf, samples=N_FAST, **kw)
-        assert (peaks.energy, peaks.work, peaks.energy_electrical) == (None, None, None)
-        for field in ("max_torque_ratio", "max_torque_joint", "max_speed_ratio", "max_speed_joint", "feasible",
-                      "ok"):
-            np.testing.assert_array_equal(np.asarray(getattr(peaks, field)), np.asarray(getattr(full, field)),
-                                          err_msg=f"{kw} {field}")
-        assert bool(peaks.ok.all()) == (t is tables[2]) and bool(peaks.ok.any()) == (t is tables[2])
+    cases = ((tables[2], m, (), dict(tile=1)), (tables[2], m, (), dict(tile=16)),
+             (tables[2], grid, (), dict(kernel="window")), (nan_row, m, (), dict(tile=16)),
+             (tables[2], m, ("energy",), dict(tile=16)), (nan_row, m, ("energy",), dict(tile=16)),
+             (tables[2], grid, ("energy_electrical",), dict(kernel="window")))
+    for t, mm, totals, kw in cases:
+        some = path_summary(t, robot, mm, tf, samples=N_FAST, totals=totals, **kw)
+        full = path_summary(t, robot, mm, tf, samples=N_FAST, kernel="window")  # its own sums (the same bits)
+        for field in some._fields:
+            if field in TOTALS and field not in totals:
+                assert getattr(some, field) is None, (totals, kw, field)
+            else:
+                np.testing.assert_array_equal(np.asarray(getattr(some, field)), np.asarray(getattr(full, field)),
+                                              err_msg=f"{totals} {kw} {field}")
+        assert bool(some.ok.all()) == (t is tables[2]) and bool(some.ok.any()) == (t is tables[2])
+    with pytest.raises(ValueError, match="totals"):
+        path_summary(tables[2], robot, m, tf, samples=N_FAST, totals=("power",))

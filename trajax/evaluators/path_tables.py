@@ -44,7 +44,8 @@ import jax.numpy as jnp
 from trajax.aot import persistent_jit, persistent_value
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
-from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, peak_summary, unit_samples
+from trajax.evaluators.common import (DEFAULT_SAMPLES, TOTALS, Summary, check_totals, keep_totals, make_summary,
+                                      unit_samples)
 from trajax.joint_path import sample_path, solve_path
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
@@ -255,10 +256,10 @@ def tile_for(population: int) -> int:
     return 16 if population <= 256 else 1
 
 
-@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "peaks_only"), compiler_options=FUSION)
+@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals"), compiler_options=FUSION)
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                 profile: str = "octic", kernel: str = "gather", tile: int = 1, peaks_only: bool = False
-                 ) -> Summary:
+                 profile: str = "octic", kernel: str = "gather", tile: int = 1,
+                 totals: tuple[str, ...] = TOTALS) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -277,18 +278,21 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
     (``tile_for`` picks it for a GA population).
 
-    peaks_only: only the peaks of |tau| and |qd| (what the ratio r of eq. 5.7 reads, as in the minimum-time
-    bisection's GA): ``energy``, ``work`` and ``energy_electrical`` are None and ``ok`` asks for a reachable
-    path and finite peaks (a NaN or Inf at any sample reaches the peaks). The gather kernel then skips the
-    energy sums (about a fifth of a GA population's evaluation); the ratios are the same bits.
+    totals: the integrals to compute, of ``TOTALS`` ("energy", "work", "energy_electrical"); the others are
+    None in the Summary and not part of ``ok`` (``keep_totals``: a reachable path, finite peaks, finite kept
+    totals; a NaN or Inf at any sample reaches the peaks). An objective asks for what it reads: the GA's
+    energy ("energy",), the minimum-time GA's ratio r of eq. 5.7 nothing, (). The gather kernel skips the
+    sums not asked for (each about a tenth of a GA population's evaluation); what it computes is the same
+    bits.
     """
+    totals = check_totals(totals)
     index_m, tf = _as_population(tables, index_m, tf)
     if kernel == "auto":
         kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
     if kernel in ("window", "sorted"):
         run = _window_summary if kernel == "window" else _sorted_summary
         out = run(tables, robot, index_m, tf, samples=samples, profile=profile)
-        return peak_summary(out, tables.reachable) if peaks_only else out
+        return out if totals == TOTALS else keep_totals(out, tables.reachable, totals)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -315,7 +319,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
         index_m_t, sd_scale_t, sdd_scale_t = index_m, sd_scale, sdd_scale
 
     def body(carry, xs):
-        tmax, smax, energy, work, elec = carry
+        tmax, smax, acc = carry
         u_i, w_i, term_i = xs
         if tile > 1:  # [tile] per step -> [tile, 1] against the population
             u_i, term_i = u_i[:, None], jax.tree_util.tree_map(lambda a: a[:, None], term_i)
@@ -331,30 +335,24 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
-        if peaks_only:  # the energy carries stay zero (and unused)
-            tau_abs, qd_abs = jnp.abs(tau), jnp.abs(qd)
-            if tile > 1:
-                tau_abs, qd_abs = jnp.max(tau_abs, axis=0), jnp.max(qd_abs, axis=0)
-            return (jnp.maximum(tmax, tau_abs), jnp.maximum(smax, qd_abs), energy, work, elec), None
-        power, rate, drawn = _sample_powers(robot, tau, qd, joint_axis=-1)
-        if tile == 1:
-            return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
-                    energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
-        for i in range(tile):  # the sums sample by sample, in order
-            energy, work, elec = energy + w_i[i] * power[i], work + w_i[i] * rate[i], elec + w_i[i] * drawn[i]
-        return (jnp.maximum(tmax, jnp.max(jnp.abs(tau), axis=0)), jnp.maximum(smax, jnp.max(jnp.abs(qd), axis=0)),
-                energy, work, elec), None
+        tau_abs, qd_abs = jnp.abs(tau), jnp.abs(qd)
+        if acc:  # the integrands not asked for are dead code
+            integrand = dict(zip(TOTALS, _sample_powers(robot, tau, qd, joint_axis=-1)))
+            if tile == 1:
+                acc = {k: acc[k] + w_i * integrand[k] for k in acc}
+            for i in range(tile if tile > 1 else 0):  # the sums sample by sample, in order
+                acc = {k: acc[k] + w_i[i] * integrand[k][i] for k in acc}
+        if tile > 1:
+            tau_abs, qd_abs = jnp.max(tau_abs, axis=0), jnp.max(qd_abs, axis=0)
+        return (jnp.maximum(tmax, tau_abs), jnp.maximum(smax, qd_abs), acc), None
 
-    zeros = jnp.zeros(index_m.shape, dtype)
     zeros_n = jnp.zeros(index_m.shape + (n,), dtype)
-    (tmax, smax, energy, work, elec), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros, zeros),
-                                                       (u, weight, terms))
-    if peaks_only:
-        return make_summary(robot, None, None, tmax, smax, tables.reachable)
+    acc = {k: jnp.zeros(index_m.shape, dtype) for k in totals}
+    (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
     dt = tf / (samples - 1)
-    energy = energy * dt
-    work = work * dt
-    return make_summary(robot, energy, work, tmax, smax, tables.reachable, elec * dt)
+    acc = {k: v * dt for k, v in acc.items()}
+    return make_summary(robot, acc.get("energy"), acc.get("work"), tmax, smax, tables.reachable,
+                        acc.get("energy_electrical"))
 
 
 # Sorted populations (``kernel="window"``): trajectories per block and table rows per block and sample.

@@ -11,7 +11,7 @@ import functools
 from typing import Callable
 
 from trajax.errors import TrajaxError
-from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
+from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.direct import batch_summary
 from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
 from trajax.evaluators.sharding import shard_batched
@@ -23,7 +23,7 @@ EVALUATORS = ("direct", "path")
 
 def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
                               evaluator: str = "direct", tables: PathTables | None = None,
-                              kernel: str = "auto", tile: int = 1, peaks_only: bool = False
+                              kernel: str = "auto", tile: int = 1, totals: tuple[str, ...] = TOTALS
                               ) -> PopulationEvaluator:
     """A function ``(shape [B], tf [B]) -> Summary [B]``, jitted, reusable for any B without side effects.
 
@@ -34,15 +34,15 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     SORTED_MIN trajectories, else "gather"), "gather", "sorted", or "window" for sorted populations (sweeps
     and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
     the gather kernel's samples per step (``tile_for`` of the whole population, the same values);
-    peaks_only (path evaluator): summaries of the peaks alone, without the energy and work (``path_summary``),
-    for objectives that read only the ratios; the direct evaluator computes every field whatever it says.
+    totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
+    not computed); the direct evaluator computes every field whatever it says.
     """
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
     elif evaluator == "path":
         tables = build_tables(robot, path) if tables is None else tables
         fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile, kernel=kernel,
-                               tile=tile, peaks_only=peaks_only)
+                               tile=tile, totals=totals)
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
     # the options of the single-device program (batch_summary's, path_summary's) for the sharded one too

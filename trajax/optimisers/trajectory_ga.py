@@ -35,6 +35,8 @@ from trajax.xla_options import ELEMENTAL
 # "energy": eq. 5.2 (drive torques where the robot has drives); "energy_electrical": E_elec (trajax.drives)
 OBJECTIVES = {"energy": energy_objective, "energy_electrical": electrical_energy_objective,
               "ratio": ratio_objective}
+# The integrals each objective reads (besides the peaks): the path evaluator computes only those
+OBJECTIVE_TOTALS = {"energy": ("energy",), "energy_electrical": ("energy_electrical",), "ratio": ()}
 
 
 _LAST_TABLES: list = []  # [(robot, path, tables)] of the last concrete pair (frozen pytrees: reuse is safe)
@@ -66,10 +68,10 @@ def route_tables(robot, path):
 def _population_eval(robot, operand, samples: int, profile: str, evaluator: str, population: int,
                      objective: str):
     if evaluator == "path":  # the tile is chosen for the whole population (one program on any device count);
-        # the ratio reads the peaks alone: the energy sums are skipped (the same ratios, bit for bit)
+        # the sums the objective does not read are skipped (what it reads is the same bits)
         return make_population_evaluator(robot, None, samples=samples, profile=profile, evaluator="path",
                                          tables=operand, tile=tile_for(population),
-                                         peaks_only=objective == "ratio")
+                                         totals=OBJECTIVE_TOTALS[objective])
     return make_population_evaluator(robot, operand, samples=samples, profile=profile, evaluator=evaluator)
 
 
