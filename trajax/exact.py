@@ -177,7 +177,8 @@ def _time_values(tables, robot, index_m, *, samples, profile):
 
 def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):
     s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile,
-                     kernel="window")  # the genome grid and the zoom's points are sorted
+                     kernel="window",  # the genome grid and the zoom's points are sorted
+                     totals=("energy_electrical",) if energy == "electrical" else ("energy",))
     return jnp.where(s.feasible, energy_value(s, energy), jnp.inf)
 
 

@@ -29,7 +29,7 @@ DEFAULT_SAMPLES = 1001
 class Summary(NamedTuple):
     """Scalar results of one trajectory (a leading batch shape [...] when batched)."""
 
-    energy: jnp.ndarray | None  # () J, eq. 5.2 (None where not asked for: ``keep_totals``)
+    energy: jnp.ndarray | None  # () J, eq. 5.2 (None where not asked for: ``path_summary``'s totals)
     work: jnp.ndarray | None  # () J, signed int tau . qd dt (None where not asked for)
     max_torque_ratio: jnp.ndarray  # () max |tau_i| / tau_max_i
     max_torque_joint: jnp.ndarray  # () int, 1-based joint of that maximum
@@ -46,8 +46,8 @@ def make_summary(robot, energy, work, tau_peak, qd_peak, valid, energy_electrica
     """The Summary from accumulated quantities: energy [...] J, work [...] J, tau_peak [..., n] = max_t |tau|
     (N m), qd_peak [..., n] = max_t |qd| (rad/s), valid [...] bool (the joint path solved everywhere),
     energy_electrical [...] J (``trajax.drives``). Torques are the drive torques tau_d where the robot has
-    drives (the limits apply to them), else the rigid-body torques. A total given as None is not part of ok
-    (``keep_totals``): ok = valid, finite peaks and finite totals."""
+    drives (the limits apply to them), else the rigid-body torques. A total given as None (not asked for) is not
+    part of ok: ok = valid, finite peaks and finite totals."""
     torque = tau_peak / robot.tau_max
     speed = qd_peak / robot.qd_max
     ok = valid & jnp.all(jnp.isfinite(tau_peak), axis=-1) & jnp.all(jnp.isfinite(qd_peak), axis=-1)
@@ -62,18 +62,6 @@ def make_summary(robot, energy, work, tau_peak, qd_peak, valid, energy_electrica
 
 
 TOTALS = ("energy", "work", "energy_electrical")  # the Summary's integrals over the trajectory
-
-
-def keep_totals(summary: Summary, valid, totals: tuple[str, ...]) -> Summary:
-    """``summary`` with only the integrals named in ``totals`` (of TOTALS), the others None, and ok and
-    feasible as ``make_summary`` builds them from those: valid, finite peak ratios (a NaN or Inf peak makes
-    its joint maximum non-finite) and finite kept totals."""
-    ok = valid & jnp.isfinite(summary.max_torque_ratio) & jnp.isfinite(summary.max_speed_ratio)
-    for name in totals:
-        ok = ok & jnp.isfinite(getattr(summary, name))
-    feasible = ok & (summary.max_torque_ratio <= 1.0) & (summary.max_speed_ratio <= 1.0)
-    dropped = {name: None for name in TOTALS if name not in totals}
-    return summary._replace(**dropped, ok=ok, feasible=feasible)
 
 
 def check_totals(totals) -> tuple[str, ...]:

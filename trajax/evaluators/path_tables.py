@@ -44,8 +44,7 @@ import jax.numpy as jnp
 from trajax.aot import persistent_jit, persistent_value
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
-from trajax.evaluators.common import (DEFAULT_SAMPLES, TOTALS, Summary, check_totals, keep_totals, make_summary,
-                                      unit_samples)
+from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary, check_totals, make_summary, unit_samples
 from trajax.joint_path import sample_path, solve_path
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
@@ -279,11 +278,11 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     (``tile_for`` picks it for a GA population).
 
     totals: the integrals to compute, of ``TOTALS`` ("energy", "work", "energy_electrical"); the others are
-    None in the Summary and not part of ``ok`` (``keep_totals``: a reachable path, finite peaks, finite kept
+    None in the Summary and not part of ``ok`` (``make_summary``: a reachable path, finite peaks, finite kept
     totals; a NaN or Inf at any sample reaches the peaks). An objective asks for what it reads: the GA's
-    energy ("energy",), the minimum-time GA's ratio r of eq. 5.7 nothing, (). The gather kernel skips the
-    sums not asked for (each about a tenth of a GA population's evaluation); what it computes is the same
-    bits.
+    energy and an exhaustive search's ("energy",), the minimum-time GA's ratio r of eq. 5.7 nothing, ().
+    Every kernel skips the sums not asked for (each about a tenth of a GA population's evaluation); what it
+    computes is the same bits.
     """
     totals = check_totals(totals)
     index_m, tf = _as_population(tables, index_m, tf)
@@ -291,8 +290,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
         kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
     if kernel in ("window", "sorted"):
         run = _window_summary if kernel == "window" else _sorted_summary
-        out = run(tables, robot, index_m, tf, samples=samples, profile=profile)
-        return out if totals == TOTALS else keep_totals(out, tables.reachable, totals)
+        return run(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -430,7 +428,8 @@ def _by_passes(run, inputs: tuple, block: int):
     return jax.tree_util.tree_map(lambda a: a.reshape((passes * size,) + a.shape[2:])[:count], out)
 
 
-def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str) -> Summary:
+def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+                    totals: tuple[str, ...] = TOTALS) -> Summary:
     """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
     blocks of ``sorted_block(B)``, and every output put back in the caller's order. Each trajectory's values are the
     gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
@@ -438,23 +437,24 @@ def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
     order = jnp.argsort(m_flat, stable=True)
     out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
-                          block=sorted_block(m_flat.shape[0]))
+                          block=sorted_block(m_flat.shape[0]), totals=totals)
     inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
     back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])
     return Summary(*(back(a) for a in out))
 
 
 def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
-                    block: int = WINDOW_BLOCK) -> Summary:
+                    block: int = WINDOW_BLOCK, totals: tuple[str, ...] = TOTALS) -> Summary:
     """``_window_pass`` over a sorted batch of any length (``_by_passes``)."""
     shape = index_m.shape
-    run = lambda m, t: _window_pass(tables, robot, m, t, samples=samples, profile=profile, block=block)
+    run = lambda m, t: _window_pass(tables, robot, m, t, samples=samples, profile=profile, block=block,
+                                    totals=totals)
     out = _by_passes(run, (index_m.reshape(-1), tf.reshape(-1)), block)
     return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
 
 
 def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
-                 block: int) -> Summary:
+                 block: int, totals: tuple[str, ...] = TOTALS) -> Summary:
     """``path_summary`` for a population whose index_m [B] are sorted (a sweep's or an exhaustive search's
     grid): same samples, trapezoid rule and per-sample formulas, another memory layout.
 
@@ -465,7 +465,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     gathering one 16 n-number row per trajectory, which is what bounds the gather kernel on a CPU. Otherwise
     (an unsorted or sparse population) that step gathers a row per trajectory: the answer never depends on the
     order, only the speed does. Joint-major arrays [n, nb, b] keep the block axis contiguous; one optimisation
-    barrier materialises tau and qd per step as in the gather kernel.
+    barrier materialises tau and qd per step as in the gather kernel. totals: as ``path_summary``'s.
     """
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
@@ -496,7 +496,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
         return jnp.stack(tau + qd)
 
     def body(carry, xs):
-        tmax, smax, energy, work, elec = carry
+        tmax, smax, acc = carry
         u_i, w_i, term_i = xs
         sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_b)
         fits, functions = _window_sample(tables, sig)
@@ -519,19 +519,20 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
 
         both = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
         tau, qd = both[:n], both[n:]
-        power, rate, drawn = _sample_powers(robot, tau, qd, joint_axis=0)
-        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)),
-                energy + w_i * power, work + w_i * rate, elec + w_i * drawn), None
+        if acc:  # the integrands not asked for are dead code
+            integrand = dict(zip(TOTALS, _sample_powers(robot, tau, qd, joint_axis=0)))
+            acc = {k: acc[k] + w_i * integrand[k] for k in acc}
+        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)), acc), None
 
-    zeros = jnp.zeros(m_b.shape, dtype)
     zeros_n = jnp.zeros((n,) + m_b.shape, dtype)
-    (tmax, smax, energy, work, elec), _ = jax.lax.scan(body, (zeros_n, zeros_n, zeros, zeros, zeros),
-                                                       (u, weight, terms))
+    acc = {k: jnp.zeros(m_b.shape, dtype) for k in totals}
+    (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
     flat = lambda a: a.reshape(-1)[:count].reshape(shape)
     per_joint = lambda a: jnp.moveaxis(a.reshape(n, -1)[:, :count], 0, -1).reshape(shape + (n,))
     dt = tf / (samples - 1)
-    return make_summary(robot, flat(energy) * dt, flat(work) * dt, per_joint(tmax), per_joint(smax),
-                        tables.reachable, flat(elec) * dt)
+    acc = {k: flat(v) * dt for k, v in acc.items()}
+    return make_summary(robot, acc.get("energy"), acc.get("work"), per_joint(tmax), per_joint(smax),
+                        tables.reachable, acc.get("energy_electrical"))
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))

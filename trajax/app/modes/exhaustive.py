@@ -57,7 +57,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = search_clock()
     population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
-                                                evaluator=evaluator, kernel="window")  # the grid is sorted
+                                                evaluator=evaluator, kernel="window",  # the grid is sorted
+                                                totals=("energy",) if spec.target == "energy" else ())
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
     res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar)
