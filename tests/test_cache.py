@@ -480,16 +480,19 @@ def test_compiles_in_two_threads_share_one_period_without_jax_cache():
 
 def test_path_tables_are_read_back_bit_for_bit_and_keyed_by_value(aot_folder):
     """``build_tables`` under ``persistent_value``: a second call reads the stored tables (the same bits,
-    dtypes and placement as computed); another mass, another IK branch or a traced call computes anew."""
+    dtypes and placement as computed); another mass, another route or a traced call computes anew; so does
+    another tree structure with the same leaves (a small function: the IK branch, static in a path, is part
+    of that structure, and a new branch would compile new table programs)."""
     import dataclasses
 
     import jax
+    import jax.numpy as jnp
 
     from trajax import aot
     from trajax.evaluators.path_tables import build_tables
     from trajax.joint_path import closed_form_path
     from trajax.robot import builtin_robot
-    from trajax.route import Branch, thesis_route
+    from trajax.route import thesis_route
 
     robot = builtin_robot()
     path = closed_form_path(robot, thesis_route(1))
@@ -504,8 +507,17 @@ def test_path_tables_are_read_back_bit_for_bit_and_keyed_by_value(aot_folder):
         assert np.asarray(a).tobytes() == np.asarray(b).tobytes()
     heavier = dataclasses.replace(robot, mass=robot.mass.at[2].multiply(1.0 + 1e-15))
     build_tables(heavier, closed_form_path(heavier, thesis_route(1)), grid=65)
-    build_tables(robot, closed_form_path(robot, thesis_route(1), Branch(1, 1, -1)), grid=65)
-    jax.jit(lambda r: build_tables(r, path, grid=65).coeffs)(robot)
+    build_tables(robot, closed_form_path(robot, thesis_route(2)), grid=65)
+    jax.make_jaxpr(lambda r: build_tables(r, path, grid=65).coeffs)(robot)
     assert aot.stats["values_loaded"] == 1 and len(list(aot_folder.rglob("*.jaxval"))) == 3
     assert not np.array_equal(np.asarray(first.nodes), np.asarray(build_tables(heavier, closed_form_path(
         heavier, thesis_route(1)), grid=65).nodes)) and aot.stats["values_loaded"] == 2
+
+    @aot.persistent_value
+    def doubled(tree):
+        return jax.tree_util.tree_map(lambda a: 2 * a, tree)
+
+    one = jnp.ones(3)
+    assert list(doubled({"a": one})) == ["a"] and list(doubled({"b": one})) == ["b"]
+    assert aot.stats["values_loaded"] == 2 and list(doubled({"b": one})) == ["b"]
+    assert aot.stats["values_loaded"] == 3
