@@ -8,7 +8,8 @@ Three ways to the same numbers, in one process:
 
   window   what ``kind = "sweep"`` runs: ``trajax.sweep.run_sweep`` over chunks of the grid (one chunk of the
            whole grid here, as the sweep mode's default chunk allows), the path evaluator's sorted-population
-           kernel (``path_summary(kernel="window")``), sharded over the host devices
+           kernel (``path_summary(kernel="window")``, the energy alone among the integrals: ``SWEEP_TOTALS``),
+           sharded over the host devices
   gather   the same loop with the gather kernel (``kernel="gather"``, what a GA population uses)
   single   the path evaluator one trajectory per call (``PathEvaluator`` on a () batch, jitted), in a Python
            loop over the first ``--single`` grid points, its rate extrapolated to the grid
@@ -56,7 +57,7 @@ def main(argv=None) -> int:
     from trajax.evaluators.path_tables import PathEvaluator, build_tables
     from trajax.evaluators.population import make_population_evaluator
     from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
-    from trajax.sweep import SweepGrid, run_sweep
+    from trajax.sweep import SWEEP_TOTALS, SweepGrid, run_sweep
 
     robot = trajax.builtin_robot()
     path = trajax.closed_form_path(robot, trajax.thesis_route(1))
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
 
     def sweep_with(kernel):
         fn = make_population_evaluator(robot, None, samples=args.samples, evaluator="path", tables=tables,
-                                       kernel=kernel)
+                                       kernel=kernel, totals=SWEEP_TOTALS)
         run_sweep(fn, grid, n, jnp.float64)  # compile
         best, res = float("inf"), None
         for _ in range(args.repeats):

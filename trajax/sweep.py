@@ -80,6 +80,11 @@ def empty_result(n: int) -> SweepResult:
     return SweepResult(*(np.zeros(n, _RESULT_DTYPES[f]) for f in RESULT_FIELDS))
 
 
+# The integrals the sweep's columns read (``summary_to_numpy``): its evaluator computes no others
+# (``path_summary``'s totals)
+SWEEP_TOTALS = ("energy",)
+
+
 def summary_to_numpy(summary, valid: int) -> dict:
     """The first ``valid`` entries of a Summary [chunk] as the sweep's result columns (numpy)."""
     s = {"energy_J": summary.energy, "torque_ratio": summary.max_torque_ratio,

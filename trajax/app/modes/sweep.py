@@ -38,7 +38,8 @@ from trajax.app.outputs import OutputDir, device_description, write_npz
 from trajax.app.progress import Progress
 from trajax.app.sweep_store import ChunkStore, effective_chunk, grid_hash
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
-from trajax.sweep import RESULT_FIELDS, SweepResult, best_feasible, empty_result, process_range, run_sweep
+from trajax.sweep import (RESULT_FIELDS, SWEEP_TOTALS, SweepResult, best_feasible, empty_result, process_range,
+                          run_sweep)
 
 PLOTS = ("energy_map.png", "energy_curves.png", "ratio_map.png", "energy_surface.png")
 
@@ -130,7 +131,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
         flat, computed, reused = SweepResult(**done), 0, "sweep.npz"
     else:
         fn = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
-                                       evaluator=evaluator, kernel="window")  # chunks are sorted by index_m
+                                       evaluator=evaluator, kernel="window",  # chunks are sorted by index_m
+                                       totals=SWEEP_TOTALS)
         store = ChunkStore(hidden, digest)
         discarded = store.start(range(lo // chunk, -(-hi // chunk)), resume=opts.resume,
                                 info={"n_points": n_points, "chunk": chunk, "grid": list(spec.grid.shape)})
