@@ -35,7 +35,7 @@ from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
 from trajax.evaluators.sharding import shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot, tf_min
-from trajax.objectives import ENERGY_MODELS, energy_value
+from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.xla_options import ELEMENTAL, FUSION
 
@@ -178,7 +178,7 @@ def _time_values(tables, robot, index_m, *, samples, profile):
 def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):
     s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile,
                      kernel="window",  # the genome grid and the zoom's points are sorted
-                     totals=("energy_electrical",) if energy == "electrical" else ("energy",))
+                     totals=(energy_total(energy),))
     return jnp.where(s.feasible, energy_value(s, energy), jnp.inf)
 
 

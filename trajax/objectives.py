@@ -19,16 +19,21 @@ def max_ratio(summary: Summary):
 
 
 ENERGY_MODELS = ("thesis", "electrical")
+# The Summary field each energy model reads (the integral a path evaluator is asked for: ``path_summary``'s totals)
+ENERGY_TOTAL = {"thesis": "energy", "electrical": "energy_electrical"}
+
+
+def energy_total(energy: str = "thesis") -> str:
+    """The Summary field of an energy model: "thesis" (eq. 5.2, ``energy``, with the drive torques where the
+    robot has drives) or "electrical" (E_elec at the drives' bus, ``energy_electrical``)."""
+    if energy not in ENERGY_TOTAL:
+        raise ValueError(f"energy must be one of {ENERGY_MODELS}, got {energy!r}")
+    return ENERGY_TOTAL[energy]
 
 
 def energy_value(summary: Summary, energy: str = "thesis"):
-    """The energy an optimiser minimises: "thesis" (eq. 5.2, ``summary.energy``, with the drive torques where
-    the robot has drives) or "electrical" (E_elec at the drives' bus, ``summary.energy_electrical``)."""
-    if energy == "thesis":
-        return summary.energy
-    if energy == "electrical":
-        return summary.energy_electrical
-    raise ValueError(f"energy must be one of {ENERGY_MODELS}, got {energy!r}")
+    """The energy an optimiser minimises: ``summary``'s field ``energy_total(energy)``."""
+    return getattr(summary, energy_total(energy))
 
 
 def energy_terms(summary: Summary, energy: str = "thesis"):

@@ -338,8 +338,9 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             integrand = dict(zip(TOTALS, _sample_powers(robot, tau, qd, joint_axis=-1)))
             if tile == 1:
                 acc = {k: acc[k] + w_i * integrand[k] for k in acc}
-            for i in range(tile if tile > 1 else 0):  # the sums sample by sample, in order
-                acc = {k: acc[k] + w_i[i] * integrand[k][i] for k in acc}
+            else:
+                for i in range(tile):  # the sums sample by sample, in order
+                    acc = {k: acc[k] + w_i[i] * integrand[k][i] for k in acc}
         if tile > 1:
             tau_abs, qd_abs = jnp.max(tau_abs, axis=0), jnp.max(qd_abs, axis=0)
         return (jnp.maximum(tmax, tau_abs), jnp.maximum(smax, qd_abs), acc), None

@@ -26,7 +26,7 @@ import jax.numpy as jnp
 from trajax.aot import persistent_jit
 from trajax.evaluators.path_tables import build_tables, tables_robot, tile_for
 from trajax.evaluators.population import make_population_evaluator
-from trajax.objectives import electrical_energy_objective, energy_objective, ratio_objective
+from trajax.objectives import electrical_energy_objective, energy_objective, energy_total, ratio_objective
 from trajax.optimisers import ga
 from trajax.optimisers.bisection import (CompiledBisection, RatioGA, bisection_loop, check_bisection_args,
                                          max_doublings)
@@ -36,7 +36,8 @@ from trajax.xla_options import ELEMENTAL
 OBJECTIVES = {"energy": energy_objective, "energy_electrical": electrical_energy_objective,
               "ratio": ratio_objective}
 # The integrals each objective reads (besides the peaks): the path evaluator computes only those
-OBJECTIVE_TOTALS = {"energy": ("energy",), "energy_electrical": ("energy_electrical",), "ratio": ()}
+OBJECTIVE_TOTALS = {"energy": (energy_total("thesis"),), "energy_electrical": (energy_total("electrical"),),
+                    "ratio": ()}
 
 
 _LAST_TABLES: list = []  # [(robot, path, tables)] of the last concrete pair (frozen pytrees: reuse is safe)
