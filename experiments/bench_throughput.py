@@ -25,7 +25,9 @@ Four more sections (each can be switched off):
 
   kernels   the path evaluator's "gather" kernel against its default "auto" (sorted: the population sorted by
             index_m, the window kernel, results put back in order) on random populations of
-            ``--kernel-populations`` (10,000 and 100,000), checked identical bit for bit (skipped by --quick)
+            ``--kernel-populations`` (10,000 and 100,000), checked identical bit for bit, and "auto" with the
+            energy alone among the integrals (``totals=("energy",)``, what a search of the energy asks for; the
+            same bits for what it computes) (skipped by --quick)
 
   roofline  this machine's measured float64 FMA peak and table-read (gather) bandwidth (experiments/_roofline.py),
             measured before and after the throughput runs (the best of the two: other processes only slow a
@@ -427,8 +429,18 @@ def kernels_section(args, log) -> dict:
         if not row["identical"]:
             raise SystemExit(f"bench_throughput: the path kernels differ at population {pop}")
         row["auto/gather"] = row["auto"]["traj_per_s"] / row["gather"]["traj_per_s"]
+        # what a search of the energy asks for: the energy alone among the integrals (path_summary's totals)
+        fn = make_population_evaluator(robot, None, samples=args.samples, evaluator="path", tables=tables,
+                                       kernel="auto", totals=("energy",))
+        some = jax.block_until_ready(fn(m, tf))
+        if not all(np.array_equal(np.asarray(getattr(some, f)), np.asarray(getattr(outs["auto"], f)))
+                   for f in some._fields if getattr(some, f) is not None):
+            raise SystemExit(f"bench_throughput: the energy-alone summaries differ at population {pop}")
+        first, steady, reps = timed(lambda: jax.block_until_ready(fn(m, tf)), args.min_time, args.max_reps)
+        row["auto_energy"] = entry(pop, pop, steady, first, reps, args.samples, extrapolated=False)
         log(f"  path kernels P={pop:>7}: gather {row['gather']['traj_per_s']:10.1f} traj/s, auto (sorted) "
-            f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, identical bits")
+            f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, identical bits; auto with "
+            f"the energy alone {row['auto_energy']['traj_per_s']:10.1f} traj/s (the same bits)")
         rows.append(row)
     return {"route": ROUTE, "devices": len(jax.local_devices()), "sorted_min_per_device": path_tables.SORTED_MIN,
             "rows": rows}
