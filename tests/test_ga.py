@@ -123,6 +123,18 @@ def test_mutate_flips_exactly_n():
     assert int(jnp.sum(MUTATE(key(0), bits, 2000) != bits)) == 2000
 
 
+def test_largest_indices_are_top_k():
+    """The mutation's choice of bits: lax.top_k's indices (largest first, ties to the lower index)."""
+    top = jax.jit(lambda x: jax.lax.top_k(x, 5)[1])
+    mine = jax.jit(lambda x: ga.largest_indices(x, 5))
+    for s in range(20):
+        x = jax.random.uniform(key(s), (2000,), dtype=jnp.float64)
+        np.testing.assert_array_equal(mine(x), top(x))
+    ties = jnp.asarray([0.5, 0.9, 0.9, 0.1, 0.9, 0.5, 0.2], jnp.float64)
+    np.testing.assert_array_equal(mine(ties), [1, 2, 4, 0, 5])
+    np.testing.assert_array_equal(mine(ties), top(ties))
+
+
 def test_roulette_frequencies():
     scores = ga.rank_scores(jnp.array([3.0, 1.0, 4.0, 2.0, 0.0]), jnp.zeros(5))
     n = 200_000

@@ -293,9 +293,21 @@ def mutate(key: jax.Array, bits: jax.Array, n_flip: int) -> jax.Array:
         return bits
     flat = bits.reshape(-1)
     # the n_flip largest of P*B iid uniforms: a uniformly random n_flip-subset
-    _, idx = lax.top_k(jax.random.uniform(key, flat.shape, dtype=_float_dtype()), n_flip)
+    idx = largest_indices(jax.random.uniform(key, flat.shape, dtype=_float_dtype()), n_flip)
     flat = flat.at[idx].set((flat[idx] == 0).astype(flat.dtype))  # uint8 or bool
     return flat.reshape(bits.shape)
+
+
+def largest_indices(x: jax.Array, k: int) -> jax.Array:
+    """Indices ``[k] int32`` of the k (static) largest entries of ``x [n]`` (finite), largest first, ties to
+    the lower index: ``lax.top_k(x, k)[1]``, by k passes of argmax. XLA's CPU top_k sorts the whole array:
+    0.32 ms for the 2,000 bits of a thesis population against 0.02 ms here, most of a GA generation's own
+    cost."""
+    def take(i, carry):
+        rest, idx = carry
+        j = jnp.argmax(rest).astype(jnp.int32)  # the first of the largest
+        return rest.at[j].set(-jnp.inf), idx.at[i].set(j)
+    return lax.fori_loop(0, k, take, (x, jnp.zeros((k,), jnp.int32)))[1]
 
 
 def apply_elitism(old_bits, old_objective, old_violation,
