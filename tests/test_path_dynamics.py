@@ -189,8 +189,9 @@ def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tabl
 def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, tables):
     """totals (an objective asks for the integrals it reads: the minimum-time GA's ratio none, the energy GA
     the energy) gives the full summary's ratios, joints, feasibility, ok and kept totals bit for bit (the
-    window kernel's, whose sums are written apart), the others None, for the gather kernel at one sample and tile samples per step and for the window kernel; a
-    NaN in the tables still makes every trajectory that reads it not ok; names outside TOTALS are an error."""
+    window kernel's full summary), the others None, for the gather kernel at one sample
+    and tile samples per step and for the window kernel; a NaN in the tables still makes every trajectory
+    that reads it not ok; names outside TOTALS are an error."""
     from trajax.evaluators.common import TOTALS
 
     m, tf = _pairs(13, BATCH)
@@ -202,7 +203,7 @@ def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, ta
              (tables[2], grid, ("energy_electrical",), dict(kernel="window")))
     for t, mm, totals, kw in cases:
         some = path_summary(t, robot, mm, tf, samples=N_FAST, totals=totals, **kw)
-        full = path_summary(t, robot, mm, tf, samples=N_FAST, kernel="window")  # its own sums (the same bits)
+        full = path_summary(t, robot, mm, tf, samples=N_FAST, kernel="window")  # every total (the same bits)
         for field in some._fields:
             if field in TOTALS and field not in totals:
                 assert getattr(some, field) is None, (totals, kw, field)

@@ -121,6 +121,11 @@ def default_exhaustive_grid(step: float = 1e-6, lo: float = INDEX_M_MIN, hi: flo
     return lo + step * np.arange(n, dtype=np.float64)
 
 
+# The integrals ``exhaustive_search`` reads per target (``path_summary``'s totals for its evaluator): the
+# energy, or none for the ratio (the peaks alone)
+EXHAUSTIVE_TOTALS = {"energy": ("energy",), "ratio": ()}
+
+
 def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int | None = None,
                       target: str = "energy", on_progress: Optional[Callable[[int, int], None]] = None
                       ) -> ExhaustiveResult:

@@ -226,11 +226,12 @@ def _as_population(tables: PathTables, index_m, tf=None):
     return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
 
 
-def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int):
-    """Per sample, from tau and qd with the joints along ``joint_axis`` (-1: [..., n]; 0: [n, ...]): the
-    integrands of the energy sum_k |tau_k| |qd_k| (eq. 5.2), of the work sum_k tau_k qd_k, and of the
-    electrical energy, the bus power (``trajax.drives``: + sum_k R_k i_k^2 with drives) with braking power
-    recovered at ``robot.regen_efficiency``. Both kernels use it, so they compute the same bits."""
+def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int) -> dict:
+    """Per sample, from tau and qd with the joints along ``joint_axis`` (-1: [..., n]; 0: [n, ...]), the
+    integrands of TOTALS by name: of the energy sum_k |tau_k| |qd_k| (eq. 5.2), of the work sum_k tau_k qd_k,
+    and of the electrical energy, the bus power (``trajax.drives``: + sum_k R_k i_k^2 with drives) with braking
+    power recovered at ``robot.regen_efficiency``. Both kernels use it, so they compute the same bits; those
+    a kernel does not accumulate are dead code."""
     n = tau.shape[joint_axis]
     if joint_axis == 0:
         pick, along = (lambda a, k: a[k]), (lambda v: v.reshape((n,) + (1,) * (tau.ndim - 1)))
@@ -245,7 +246,15 @@ def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int):
         copper = along(robot.resistance) * jnp.square(tau / along(robot.gear_ratio * robot.torque_constant))
         bus = rate + sum(pick(copper, k) for k in range(n))
     eta = robot.regen_efficiency
-    return power, rate, jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0)
+    return dict(zip(TOTALS, (power, rate, jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0))))
+
+
+def _totals_summary(robot: Robot, acc: dict, dt, tau_peak, qd_peak, valid) -> Summary:
+    """``make_summary`` from the kernels' accumulated sums ``acc`` (by name, of TOTALS) times dt (s) and the
+    peaks; the totals not in ``acc`` are None."""
+    acc = {k: v * dt for k, v in acc.items()}
+    return make_summary(robot, acc.get("energy"), acc.get("work"), tau_peak, qd_peak, valid,
+                        acc.get("energy_electrical"))
 
 
 def tile_for(population: int) -> int:
@@ -334,8 +343,8 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
         tau_abs, qd_abs = jnp.abs(tau), jnp.abs(qd)
-        if acc:  # the integrands not asked for are dead code
-            integrand = dict(zip(TOTALS, _sample_powers(robot, tau, qd, joint_axis=-1)))
+        if acc:
+            integrand = _sample_powers(robot, tau, qd, joint_axis=-1)
             if tile == 1:
                 acc = {k: acc[k] + w_i * integrand[k] for k in acc}
             else:
@@ -348,10 +357,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     zeros_n = jnp.zeros(index_m.shape + (n,), dtype)
     acc = {k: jnp.zeros(index_m.shape, dtype) for k in totals}
     (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
-    dt = tf / (samples - 1)
-    acc = {k: v * dt for k, v in acc.items()}
-    return make_summary(robot, acc.get("energy"), acc.get("work"), tmax, smax, tables.reachable,
-                        acc.get("energy_electrical"))
+    return _totals_summary(robot, acc, tf / (samples - 1), tmax, smax, tables.reachable)
 
 
 # Sorted populations (``kernel="window"``): trajectories per block and table rows per block and sample.
@@ -520,8 +526,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
 
         both = jax.lax.optimization_barrier(jax.lax.cond(fits, window, gather, None))
         tau, qd = both[:n], both[n:]
-        if acc:  # the integrands not asked for are dead code
-            integrand = dict(zip(TOTALS, _sample_powers(robot, tau, qd, joint_axis=0)))
+        if acc:
+            integrand = _sample_powers(robot, tau, qd, joint_axis=0)
             acc = {k: acc[k] + w_i * integrand[k] for k in acc}
         return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)), acc), None
 
@@ -530,10 +536,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
     flat = lambda a: a.reshape(-1)[:count].reshape(shape)
     per_joint = lambda a: jnp.moveaxis(a.reshape(n, -1)[:, :count], 0, -1).reshape(shape + (n,))
-    dt = tf / (samples - 1)
-    acc = {k: flat(v) * dt for k, v in acc.items()}
-    return make_summary(robot, acc.get("energy"), acc.get("work"), per_joint(tmax), per_joint(smax),
-                        tables.reachable, acc.get("energy_electrical"))
+    return _totals_summary(robot, {k: flat(v) for k, v in acc.items()}, tf / (samples - 1), per_joint(tmax),
+                           per_joint(smax), tables.reachable)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))

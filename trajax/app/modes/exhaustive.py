@@ -19,7 +19,7 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
 from trajax.app.outputs import OutputDir, write_npz
 from trajax.app.progress import Progress
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
-from trajax.exact import default_exhaustive_grid, exhaustive_search
+from trajax.exact import EXHAUSTIVE_TOTALS, default_exhaustive_grid, exhaustive_search
 
 UNITS = {"energy": "J", "ratio": ""}
 
@@ -58,7 +58,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     t0 = search_clock()
     population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
                                                 evaluator=evaluator, kernel="window",  # the grid is sorted
-                                                totals=("energy",) if spec.target == "energy" else ())
+                                                totals=EXHAUSTIVE_TOTALS[spec.target])
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
     res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar)
