@@ -12,8 +12,7 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from trajax import vec3
-from trajax.kinematics import joint_rotation, link_frames
+from trajax.kinematics import joint_transform, link_frames
 from trajax.robot import Robot
 
 
@@ -29,48 +28,47 @@ def rnea(robot: Robot, q, qd, qdd):
       F = m dv_c,  N = I_c dw + w x I_c w                                   (2.23, 2.24)
     Inward: f_i = R f_{i+1} + F_i, n_i = N_i + R n_{i+1} + P_c x F_i + P x (R f_{i+1}); tau_i = n_i . u
     (2.25–2.27). With every axis +z (static ``robot.z_axes``) u is the constant z and tau_i = n_i[2]: the
-    same operations as the modified-DH recursion. The vectors are tuples of scalars (``trajax.vec3``), so
-    that a vmapped batch runs as elementwise loops over one array per component.
+    same operations as the modified-DH recursion.
     """
     n = robot.n_joints
     theta = q + robot.theta_offset
     dtype = q.dtype
-    zero = jnp.zeros((), dtype)
-    w = dw = (zero, zero, zero)
-    dv = vec3.vec(-robot.gravity.astype(dtype))
-    rots, forces, moments = [], [], []
+    z = jnp.array([0.0, 0.0, 1.0], dtype)
+    axes = [z if robot.z_axes else robot.axis[i].astype(dtype) for i in range(n)]
+    w = jnp.zeros(3, dtype)
+    dw = jnp.zeros(3, dtype)
+    dv = -robot.gravity.astype(dtype)
+    rots, poss, forces, moments = [], [], [], []
     for i in range(n):
-        rot = joint_rotation(robot, i, jnp.cos(theta[i]), jnp.sin(theta[i]))
-        pos = vec3.vec(robot.joint_xyz[i])
-        dv = vec3.matTvec(rot, vec3.add(vec3.cross(dw, pos), vec3.cross(w, vec3.cross(w, pos)), dv))
-        w_in = vec3.matTvec(rot, w)
-        if robot.z_axes:  # u = z: the same operations without the products by u's zero components
-            w = (w_in[0], w_in[1], w_in[2] + qd[i])
-            dw_in = vec3.matTvec(rot, dw)
-            dw = (dw_in[0] + w_in[1] * qd[i], dw_in[1] - w_in[0] * qd[i], dw_in[2] + qdd[i])
-        else:
-            u = vec3.vec(robot.axis[i].astype(dtype))
-            w = vec3.add(w_in, vec3.scale(qd[i], u))
-            dw = vec3.add(vec3.matTvec(rot, dw), vec3.cross(w_in, vec3.scale(qd[i], u)), vec3.scale(qdd[i], u))
-        pc = vec3.vec(robot.com[i])
-        dvc = vec3.add(vec3.cross(dw, pc), vec3.cross(w, vec3.cross(w, pc)), dv)
-        inertia = vec3.mat(robot.inertia[i])
-        forces.append(vec3.scale(robot.mass[i], dvc))
-        moments.append(vec3.add(vec3.matvec(inertia, dw), vec3.cross(w, vec3.matvec(inertia, w))))
+        rot, pos = joint_transform(robot, i, theta[i])
+        rt = rot.T
+        u = axes[i]
+        dv = rt @ (jnp.cross(dw, pos) + jnp.cross(w, jnp.cross(w, pos)) + dv)
+        w_in = rt @ w
+        w = w_in + qd[i] * u
+        dw = rt @ dw + jnp.cross(w_in, qd[i] * u) + qdd[i] * u
+        pc = robot.com[i]
+        dvc = jnp.cross(dw, pc) + jnp.cross(w, jnp.cross(w, pc)) + dv
+        inertia = robot.inertia[i]
+        forces.append(robot.mass[i] * dvc)
+        moments.append(inertia @ dw + jnp.cross(w, inertia @ w))
         rots.append(rot)
-    f = m = (zero, zero, zero)
+        poss.append(pos)
+    f = jnp.zeros(3, dtype)
+    m = jnp.zeros(3, dtype)
     tau = [None] * n
     for i in reversed(range(n)):
         if i + 1 < n:
-            f_next = vec3.matvec(rots[i + 1], f)
-            m_next = vec3.add(vec3.matvec(rots[i + 1], m), vec3.cross(vec3.vec(robot.joint_xyz[i + 1]), f_next))
-            f = vec3.add(f_next, forces[i])
-            m = vec3.add(moments[i], m_next, vec3.cross(vec3.vec(robot.com[i]), forces[i]))
+            rot_next, pos_next = rots[i + 1], poss[i + 1]
+            f_next = rot_next @ f
+            m_next = rot_next @ m + jnp.cross(pos_next, f_next)
         else:
-            f = forces[i]
-            m = vec3.add(moments[i], vec3.cross(vec3.vec(robot.com[i]), forces[i]))
-        tau[i] = m[2] if robot.z_axes else vec3.dot(m, vec3.vec(robot.axis[i].astype(dtype)))
-    return jnp.stack(jnp.broadcast_arrays(*tau))
+            f_next = jnp.zeros(3, dtype)
+            m_next = jnp.zeros(3, dtype)
+        f = f_next + forces[i]
+        m = moments[i] + m_next + jnp.cross(robot.com[i], forces[i])
+        tau[i] = m[2] if robot.z_axes else m @ axes[i]
+    return jnp.stack(tau)
 
 
 def gravity_torque(robot: Robot, q):

@@ -33,7 +33,6 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from trajax import vec3
 from trajax.aot import persistent_jit
 from trajax.errors import NoClosedFormIK, UnreachableError
 from trajax.robot import Robot
@@ -75,28 +74,21 @@ def skew(u):
                       jnp.stack([-u[1], u[0], zero])])
 
 
-def joint_rotation(robot: Robot, i: int, c, s) -> tuple:
-    """The rotation of ``joint_transform`` as component rows (``trajax.vec3``), from c = cos(theta) and
-    s = sin(theta) of the joint angle theta."""
-    r0 = robot.joint_rot[i]
-    if robot.z_axes:  # R0 Rz(theta): columns c r0_x + s r0_y, c r0_y - s r0_x, r0_z
-        return tuple((c * r0[j, 0] + s * r0[j, 1], c * r0[j, 1] - s * r0[j, 0], r0[j, 2]) for j in range(3))
-    k = skew(robot.axis[i])
-    kk = k @ k
-    rodrigues = tuple(tuple(float(a == b) + s * k[a, b] + (1.0 - c) * kk[a, b] for b in range(3)) for a in range(3))
-    return vec3.matmul(vec3.mat(r0), rodrigues)
-
-
 def joint_transform(robot: Robot, i: int, theta):
     """^{i-1}T_i = (joint_rot_i, joint_xyz_i) Rot(axis_i, theta) as (R [3, 3], p [3]) for joint index i
     (0-based, static) and the joint angle theta = q_i + theta_offset_i (rad).
 
     The translation does not depend on theta (the rotation comes after it). With every axis +z (static
     ``robot.z_axes``) R = R0 Rz(theta) is formed column by column (R0's third column is unchanged); otherwise
-    by Rodrigues' formula Rot(u, theta) = I + sin(theta) [u]x + (1 - cos(theta)) [u]x^2 (``joint_rotation``).
+    by Rodrigues' formula Rot(u, theta) = I + sin(theta) [u]x + (1 - cos(theta)) [u]x^2.
     """
-    rows = joint_rotation(robot, i, jnp.cos(theta), jnp.sin(theta))
-    rot = jnp.stack([jnp.stack(jnp.broadcast_arrays(*row)) for row in rows])
+    r0 = robot.joint_rot[i]
+    c, s = jnp.cos(theta), jnp.sin(theta)
+    if robot.z_axes:
+        rot = jnp.stack([c * r0[:, 0] + s * r0[:, 1], c * r0[:, 1] - s * r0[:, 0], r0[:, 2]], axis=1)
+    else:
+        k = skew(robot.axis[i])
+        rot = r0 @ (jnp.eye(3, dtype=k.dtype) + s * k + (1.0 - c) * (k @ k))
     return rot, robot.joint_xyz[i]
 
 
@@ -152,11 +144,21 @@ class ArmSolution(NamedTuple):
     wrist_a: jnp.ndarray  # A = s4 s5
     wrist_b: jnp.ndarray  # B = c4 s5
     c5: jnp.ndarray
-    x3: tuple  # axis x_3 in {0}: 3 components (trajax.vec3)
-    z3: tuple  # axis z_3 in {0}: 3 components
+    x3: tuple  # axis x_3 in {0}: 3 scalars
+    z3: tuple  # axis z_3 in {0}: 3 scalars
     rad1: jnp.ndarray  # p_x^2 + p_y^2 - d_off^2 (>= 0 when reachable)
     rad3: jnp.ndarray  # a_3^2 + d_4^2 - K^2 (>= 0 when reachable)
     elbow_height: jnp.ndarray  # > 0 when the elbow is above the shoulder-wrist line
+
+
+def _components(v) -> tuple:
+    """The 3 entries of a vector v [3] as scalars."""
+    return (v[0], v[1], v[2])
+
+
+def _dot3(a, b):
+    """a . b of two 3-tuples of scalars."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def _safe_sqrt(x):
@@ -200,19 +202,19 @@ def arm_solution(robot: Robot, position, rotation, sigma, e) -> ArmSolution:
     theta2 = jnp.arctan2(-big_z, big_x) - jnp.arctan2(a3 * s3 + d4 * c3, a2 + a3 * c3 - d4 * s3)
     c2, s2 = jnp.cos(theta2), jnp.sin(theta2)
     c23, s23 = jnp.cos(theta2 + theta3), jnp.sin(theta2 + theta3)
-    # The frame-{3} axes as components (``trajax.vec3``): stacked into arrays [3], a batch of them becomes
+    # The frame-{3} axes as tuples of 3 scalars: stacked into arrays [3], a batch of them (vmap) becomes
     # arrays [..., 3] built by strided copies, a third of a batched joint path's run time.
     x3 = (c1 * c23, s1 * c23, -s23)
     y3 = (-c1 * s23, -s1 * s23, -c23)
     z3 = (-s1, c1, jnp.zeros_like(c1))
-    approach = vec3.vec(flange_pose(robot, position, rotation)[1][:, 2])
+    approach = _components(flange_pose(robot, position, rotation)[1][:, 2])
     # Elbow above the shoulder-wrist line, measured in the arm plane; the sign of X makes "above" mean
     # higher in the world whether the arm reaches forwards or backwards.
     elbow_x, elbow_z = a2 * c2, -a2 * s2
     cross = elbow_z * big_x - big_z * elbow_x
     height = cross * jnp.where(big_x >= 0, 1.0, -1.0)
-    return ArmSolution(theta1 - off[0], theta2 - off[1], theta3 - off[2], vec3.dot(z3, approach),
-                       -vec3.dot(x3, approach), vec3.dot(y3, approach), x3, z3, rad1, rad3, height)
+    return ArmSolution(theta1 - off[0], theta2 - off[1], theta3 - off[2], _dot3(z3, approach),
+                       -_dot3(x3, approach), _dot3(y3, approach), x3, z3, rad1, rad3, height)
 
 
 def wrist_angles(arm: ArmSolution, rotation, theta4_ref):
@@ -226,9 +228,9 @@ def wrist_angles(arm: ArmSolution, rotation, theta4_ref):
     s4, c4 = jnp.sin(theta4), jnp.cos(theta4)
     s5 = s4 * a_ + c4 * b_
     theta5 = jnp.arctan2(s5, arm.c5)
-    n, o = vec3.vec(rotation[:, 0]), vec3.vec(rotation[:, 1])
-    s6 = -s4 * vec3.dot(arm.x3, n) - c4 * vec3.dot(arm.z3, n)
-    c6 = -s4 * vec3.dot(arm.x3, o) - c4 * vec3.dot(arm.z3, o)
+    n, o = _components(rotation[:, 0]), _components(rotation[:, 1])
+    s6 = -s4 * _dot3(arm.x3, n) - c4 * _dot3(arm.z3, n)
+    c6 = -s4 * _dot3(arm.x3, o) - c4 * _dot3(arm.z3, o)
     theta6 = jnp.arctan2(s6, c6)
     return theta4, theta5, theta6
 

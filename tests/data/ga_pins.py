@@ -11,9 +11,7 @@ index_m, objective and generation count, and every other case, are unchanged bit
 second time when the table build moved to LLVM's optimisation level 0 (``trajax.xla_options.ONE_SHOT``): the
 tables' last bits moved, and with them in the two trajectory cases entries of ``objective``, ``history_best``
 and ``history_mean`` (and route 1's ``best_objective``) by at most 5.6e-16 relative; their best index_m and
-generation counts, and every family case, are unchanged bit for bit. Re-recorded a third time when RNEA and
-the closed-form IK's frame-{3} axes moved to 3-vectors as tuples of scalars (``trajax.vec3``): one entry of
-route 2's final ``objective`` moved by 1.4e-16 relative; everything else is unchanged bit for bit.
+generation counts, and every family case, are unchanged bit for bit.
 
 Cases: the synthetic objective family of ``tests/test_ga.py`` on the thesis settings, elitism, an odd
 population and NaN objectives; and two trajectory searches (``ga_search``, path evaluator, N = 101): minimum
