@@ -126,6 +126,8 @@ def child(config: str, out: str, jax_only: bool) -> None:
 
     rc = cli.main([config, "--no-animation", "--out", out])
     t_end = time.perf_counter()
+    if rc != 0:  # the command line has said why on stderr: pass its status on, no timings to write
+        sys.exit(rc)
     doc = json.loads((Path(out) / "result.json").read_text())
     config_end = marks["config"][0][1]
     started = common.search_started()
