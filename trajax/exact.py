@@ -77,7 +77,7 @@ class ExhaustiveResult(NamedTuple):
     best_index_m: float
     best_value: float
     feasible: np.ndarray  # [K] bool
-    seconds: float  # wall time of the search
+    seconds: float  # wall time of the evaluation (the program compiled or loaded before it)
     rate: float  # trajectories per second
 
 
@@ -157,8 +157,11 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
         value = s.energy if target == "energy" else ratio
         return jnp.where(s.ok, value, jnp.nan), s.feasible, s.ok
 
+    # Compiled (or, on a later run, loaded from the caches) before the clock starts: ``seconds`` and ``rate``
+    # are the evaluation's alone, on a first run as on a second.
+    compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), jnp.asarray(grid[:1]).dtype), tf_chunk).compile()
     start = time.perf_counter()
-    values, feasible, ok = map_chunks(lambda x: values_of(x, tf_chunk), (grid,), chunk, on_progress)
+    values, feasible, ok = map_chunks(lambda x: compiled(x, tf_chunk), (grid,), chunk, on_progress)
     seconds = time.perf_counter() - start
     pick = feasible if target == "energy" else ok
     if np.any(pick):
