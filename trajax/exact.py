@@ -159,7 +159,9 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
 
     # Compiled (or, on a later run, loaded from the caches) before the clock starts: ``seconds`` and ``rate``
     # are the evaluation's alone, on a first run as on a second.
-    compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), jnp.asarray(grid[:1]).dtype), tf_chunk).compile()
+    # (map_chunks passes jnp.asarray of the grid's rows: its dtype canonicalised, float32 without x64)
+    compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), jax.dtypes.canonicalize_dtype(grid.dtype)),
+                               tf_chunk).compile()
     start = time.perf_counter()
     values, feasible, ok = map_chunks(lambda x: compiled(x, tf_chunk), (grid,), chunk, on_progress)
     seconds = time.perf_counter() - start
