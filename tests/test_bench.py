@@ -60,6 +60,9 @@ def test_quick_benchmark_writes_json_and_plot(tmp_path, tables):
     tb = doc["table_build"]
     thesis = tb["thesis_route1_closed_form"]
     assert thesis["grid"] == tb["grid"] and thesis["reachable"] and thesis["finite"]
-    assert thesis["first_call_s"] >= thesis["run_s"] > 0 and thesis["compile_s"] >= 0
+    # two timings, not an order between them: with the suite's cache warm the first call is a cache load and a
+    # run, and the host's noise can make it quicker than a later run (CI stop 22: 0.018 s against 0.027 s)
+    assert thesis["first_call_s"] > 0 and thesis["run_s"] > 0
+    assert thesis["compile_s"] == max(0.0, thesis["first_call_s"] - thesis["run_s"])
     assert "--quick" in tb["ur5_numerical_ik"]["skipped"]
     assert doc["mjx"] == {"available": False, "skipped": "--no-mjx"}
