@@ -84,8 +84,10 @@ def test_exhaustive_search_equals_direct(robot, paths, direct_summary):
     path_fn = make_population_evaluator(robot, paths[3], samples=N_FAST, evaluator="path")
     seen = []
     fast = exhaustive_search(path_fn, grid, tf=0.8, chunk=BATCH, target="ratio",
-                             on_progress=lambda done, total: seen.append((done, total)))
+                             on_progress=lambda done, total: seen.append((done, total)),
+                             on_start=lambda: seen.append("start"))
     ratio = np.maximum(want.max_torque_ratio, want.max_speed_ratio)
     np.testing.assert_allclose(fast.values, ratio, rtol=0, atol=1e-9)
     assert fast.best_index == int(np.argmin(ratio))
-    assert seen == [(16, 37), (32, 37), (37, 37)]  # one report per chunk, the padded last one included
+    # the start once, before the evaluation; one report per chunk, the padded last one included
+    assert seen == ["start", (16, 37), (32, 37), (37, 37)]

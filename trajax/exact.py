@@ -127,8 +127,8 @@ EXHAUSTIVE_TOTALS = {"energy": ("energy",), "ratio": ()}
 
 
 def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int | None = None,
-                      target: str = "energy", on_progress: Optional[Callable[[int, int], None]] = None
-                      ) -> ExhaustiveResult:
+                      target: str = "energy", on_progress: Optional[Callable[[int, int], None]] = None,
+                      on_start: Optional[Callable[[], object]] = None) -> ExhaustiveResult:
     """Evaluate every index_m of ``index_m_grid`` [K] at travel time ``tf`` with a population evaluator
     ``(index_m [B], tf [B]) -> Summary`` (e.g. ``make_population_evaluator(..., evaluator="path")``).
 
@@ -137,6 +137,8 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     Default grid: ``default_exhaustive_grid()`` (35/24 to 35/16 step 1e-6, 729,167 trajectories).
     chunk: trajectories per call (None: ``default_chunk()``); the values do not depend on it.
     on_progress(done, total): called after each chunk (the application draws its progress bar with it).
+    on_start(): called once, when the evaluation starts (its program compiled or loaded): where ``seconds``
+    counts from (the application marks its search's start with it).
     """
     if target not in ("energy", "ratio"):
         raise ValueError(f"exhaustive_search: target must be 'energy' or 'ratio', got {target!r}")
@@ -162,6 +164,8 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     # (map_chunks passes jnp.asarray of the grid's rows: its dtype canonicalised, float32 without x64)
     compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), jax.dtypes.canonicalize_dtype(grid.dtype)),
                                tf_chunk).compile()
+    if on_start is not None:
+        on_start()
     start = time.perf_counter()
     values, feasible, ok = map_chunks(lambda x: compiled(x, tf_chunk), (grid,), chunk, on_progress)
     seconds = time.perf_counter() - start

@@ -55,13 +55,14 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     spec, traj = cfg.objective, cfg.trajectory
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
-    t0 = search_clock()
+    t0 = time.perf_counter()  # the search "with compile": the tables, the chunk program, the evaluation
     population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
                                                 evaluator=evaluator, kernel="window",  # the grid is sorted
                                                 totals=EXHAUSTIVE_TOTALS[spec.target])
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
-    res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar)
+    res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar,
+                            on_start=search_clock)  # search_s, res.seconds, counts from there
     bar.close()
     search_s = time.perf_counter() - t0
     ok = np.isfinite(res.values)
