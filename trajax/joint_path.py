@@ -558,15 +558,45 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
+# Points per call of ``path_points``'s program: the path tables' nodes (``trajax.evaluators.path_tables.
+# DEFAULT_GRID``). Fewer points are padded to it, so that the tables, an answer's joint states and the position
+# checks of one path type share one compiled program (measured on route 1, a first run: the tables' program
+# split from its RNEA rows compiles in 2.4 s against 3.3 s whole, and an answer's joint states no longer
+# compile a program of their own, 0.7 s more).
+PATH_POINTS = 4097
+
+
 @persistent_jit(compiler_options=ONE_SHOT)
-def _path_q(path, s):
-    return path.sample(s, order=2).q
+def _path_points(path, s, solution):
+    return sample_path(path, s, 3, solution)
+
+
+def path_points(path, s) -> PathPoints:
+    """The path to third order at sorted path parameters s [N] (``sample_path``; a numerical IK path is solved
+    there first, ``solve_path``), by one compiled program per path type: N < PATH_POINTS is padded to
+    PATH_POINTS by repeating the last point and cut back (as numpy arrays, but inside a caller's trace). A point's values do not depend on
+    the points after it (the wrist reference and the unwrapping run forward along s), so padding changes
+    none of them."""
+    import numpy as np
+
+    count = int(s.shape[0])
+    if count >= PATH_POINTS:
+        padded = s
+    else:
+        padded = jnp.concatenate([s, jnp.broadcast_to(s[-1:], (PATH_POINTS - count,))])
+    solution = solve_path(path, padded) if path.solves_ik else None
+    pts = _path_points(path, padded, solution)
+    if count >= PATH_POINTS:
+        return pts
+    traced = isinstance(pts.q, jax.core.Tracer)  # inside a caller's jit: slices of its trace
+    cut = (lambda a: a[:count]) if traced else (lambda a: np.asarray(a)[:count])
+    return pts._replace(s=cut(pts.s), q=cut(pts.q), dq=cut(pts.dq), ddq=cut(pts.ddq), dddq=cut(pts.dddq))
 
 
 def path_q(path, s):
     """q(s) [N, n] rad of a joint path at sorted path parameters s [N], compiled (a numerical IK path's
-    ``solve_path``)."""
-    return solve_path(path, s).q if path.solves_ik else _path_q(path, s)
+    ``solve_path``; another's ``path_points``)."""
+    return solve_path(path, s).q if path.solves_ik else path_points(path, s).q
 
 
 def position_limit_violation(robot: Robot, path, samples: int = 1025) -> Optional[LimitViolation]:

@@ -9,7 +9,7 @@ Where the robot has drives (``trajax.drives``) the torques are the drive torques
 
 ``evaluate`` returns one trajectory in full; ``summarize`` only the scalars, and ``batch_summary`` is
 ``jit(vmap(summarize))`` over a population of (shape, tf) pairs. ``joint_states`` is the kinematic half
-(the joint path's states along one trajectory), and ``evaluate_jit`` runs it and the dynamics as two stored
+(the joint path's states along one trajectory), and ``evaluate_jit`` runs it and the dynamics as stored
 programs.
 """
 
@@ -27,7 +27,7 @@ from trajax.aot import persistent_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
-from trajax.joint_path import IKSolution, sample_path, solve_path
+from trajax.joint_path import IKSolution, path_points, sample_path
 from trajax.robot import Robot
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
 from trajax.xla_options import jit as xla_jit
@@ -74,23 +74,29 @@ def _states(path, shape, tf, samples: int, profile: str, solution: IKSolution | 
 
 
 @persistent_jit(static_argnames=("samples", "profile"), compiler_options=ONE_SHOT)
-def _path_samples(length, shape, tf, *, samples: int, profile: str):
-    return time_samples(length, shape, tf, samples, profile)[1]
+def _time_samples(length, shape, tf, *, samples: int, profile: str):
+    return time_samples(length, shape, tf, samples, profile)
 
 
-@persistent_jit(static_argnames=("samples", "profile"), compiler_options=ONE_SHOT)
-def _joint_states(path, shape, tf, solution, *, samples: int, profile: str) -> JointStates:
-    return _states(path, shape, tf, samples, profile, solution)
+@persistent_jit(compiler_options=ONE_SHOT)
+def _states_at(path, t, sd, sdd, pts) -> JointStates:
+    """``_states`` from the path's points ``pts`` at the samples (``path_points``) and the profile's t, s_dot,
+    s_ddot there."""
+    qd = pts.dq * sd[:, None]
+    qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
+    return JointStates(t, pts.s, pts.q, qd, qdd, jax.vmap(path.tool_position)(pts.s), pts.valid)
 
 
 def joint_states(path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> JointStates:
     """``JointStates`` of one trajectory (shape, tf: () arrays), compiled: the kinematic half of
-    ``evaluate``, for an answer whose torques come from the path-dynamics tables (one program per path type,
-    sample count and profile, at ``ONE_SHOT``; a path that solves its IK per sample is solved at the samples
-    first, by a program with LLVM's full optimisation: ``trajax.joint_path.solve_path``)."""
-    solution = (solve_path(path, _path_samples(path.length, shape, tf, samples=samples, profile=profile))
-                if path.solves_ik else None)
-    return _joint_states(path, shape, tf, solution, samples=samples, profile=profile)
+    ``evaluate``, for an answer whose torques come from the path-dynamics tables. Three programs at
+    ``ONE_SHOT``: the profile's samples, the path at them (``trajax.joint_path.path_points``: the program the
+    path tables' nodes use, one per path type; a path that solves its IK per sample is solved there first, by
+    a program with LLVM's full optimisation, ``trajax.joint_path.solve_path``) and the chain rule
+    qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 (eq. 2.28) with the tool's positions."""
+    t, s, sd, sdd = _time_samples(path.length, shape, tf, samples=samples, profile=profile)
+    pts = path_points(path, s)
+    return _states_at(path, t, sd, sdd, pts._replace(dddq=None))
 
 
 def _finish(robot: Robot, st, tau, tf) -> EvalResult:
@@ -144,9 +150,9 @@ def _as_array(x, robot: Robot):
 
 def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic") -> EvalResult:
-    """``evaluate``, compiled as two programs: the joint path's states (``joint_states``: the expensive
-    compile, one per path type, sample count and profile, whatever the robot's dynamics) and the RNEA with
-    the summary (one per robot structure and sample count, whatever the path and profile). A robot with
+    """``evaluate``, compiled as the joint path's states (``joint_states``: its path program is the path
+    tables', one per path type, whatever the robot's dynamics) and the RNEA with the summary (one per robot
+    structure and sample count, whatever the path and profile). A robot with
     drives runs the rigid-body program (its drive switch cleared) and then the drive terms in a third, small
     one. A Python or numpy scalar shape or tf is passed as an array of the robot's dtype, so that every caller
     shares these programs (the values are the same either way)."""

@@ -45,7 +45,7 @@ from trajax.aot import persistent_jit, persistent_value
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary, check_totals, make_summary, unit_samples
-from trajax.joint_path import sample_path, solve_path
+from trajax.joint_path import path_points
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
@@ -124,14 +124,11 @@ def node_positions(length, grid: int):
     return jnp.linspace(0.0, 1.0, grid, dtype=jnp.result_type(length)) * length
 
 
-@persistent_jit(static_argnames=("grid",), compiler_options=ONE_SHOT)
-def _rigid_nodes(robot: Robot, path, solution, *, grid: int):
-    """s [G], the joint path's points to third order and the rigid-body rows [G, 8 n] (the expensive part:
-    compiled once per path type and rigid-body robot structure, with or without drives). ``solution``: the
-    numerical IK's ``solve_path`` at the nodes (None for another path)."""
-    pts = sample_path(path, node_positions(path.length, grid), 3, solution)
-    nodes = jax.vmap(lambda q, q1, q2, q3: _node_row(robot, q, q1, q2, q3))(pts.q, pts.dq, pts.ddq, pts.dddq)
-    return pts.s, pts, nodes
+@persistent_jit(compiler_options=ONE_SHOT)
+def _rigid_rows(robot: Robot, pts):
+    """The rigid-body rows [G, 8 n] at the joint path's points to third order ``pts`` (compiled once per
+    rigid-body robot structure and node count, with or without drives, whatever the path)."""
+    return jax.vmap(lambda q, q1, q2, q3: _node_row(robot, q, q1, q2, q3))(pts.q, pts.dq, pts.ddq, pts.dddq)
 
 
 @persistent_jit(compiler_options=ONE_SHOT)
@@ -153,10 +150,11 @@ def tables_robot(robot: Robot) -> Robot:
 def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     """The tables of a joint path on ``grid`` nodes uniform in s: one batched call of the path (to third
     order) and of the RNEA. The path is sampled at the node parameters, so the joint path is the one the
-    direct evaluator samples at its own points. Two compiled calls: the rigid-body rows (the robot's drive
-    switch cleared, so a robot with drives shares that program with its rigid body) and the drive columns
-    and Hermite coefficients; before them, for a path that solves its IK per sample, its continuation at
-    the nodes (``trajax.joint_path.solve_path``). With ``trajax.aot``'s cache on, the tables of a robot and
+    direct evaluator samples at its own points. Three compiled calls: the joint path to third order
+    (``trajax.joint_path.path_points``, the program an answer's joint states share; before it, for a path that
+    solves its IK per sample, its continuation at the nodes), the rigid-body rows (the robot's drive switch
+    cleared, so a robot with drives shares that program with its rigid body) and the drive columns and
+    Hermite coefficients. With ``trajax.aot``'s cache on, the tables of a robot and
     path already built under the same library and platform are read back instead (``persistent_value``:
     the same bits; a warm start then loads none of these programs)."""
     return _build_tables(robot, path, grid=grid)
@@ -165,9 +163,8 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
 @persistent_value(static_argnames=("grid",))
 def _build_tables(robot: Robot, path, *, grid: int) -> PathTables:
     rigid = dataclasses.replace(robot, has_drives=False) if robot.has_drives else robot
-    solution = solve_path(path, node_positions(path.length, grid)) if path.solves_ik else None
-    s, pts, nodes = _rigid_nodes(rigid, path, solution, grid=grid)
-    return _finish_tables(robot, s, pts, nodes, path.length)
+    pts = path_points(path, node_positions(path.length, grid))
+    return _finish_tables(robot, pts.s, pts, _rigid_rows(rigid, pts), path.length)
 
 
 def interpolate(tables: PathTables, s):
