@@ -28,6 +28,7 @@ from typing import NamedTuple, Optional
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from trajax import small_linalg
 from trajax.aot import persistent_jit
@@ -498,8 +499,6 @@ def solve_path(path: NumericalIKPath, s) -> IKSolution:
     CONTINUATION_CHUNK samples (one program for every N, each chunk from the end of the one before), so that
     the programs that take the derivatives and dynamics at these samples compile at ``ONE_SHOT``. The same
     values as ``path.solve(s)``, which it is inside a caller's trace (s or the path traced)."""
-    import numpy as np
-
     if tracing((path, s)):
         return IKSolution(s, *path.solve(s))  # inside a caller's trace: part of its program
     s_host = np.asarray(s)
@@ -522,8 +521,6 @@ def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
 
 def check_path(path: NumericalIKPath, samples: int = 513) -> None:
     """Raise RouteError with the path position of the first sample the continuation cannot follow."""
-    import numpy as np
-
     length = float(path.length)
     s = jnp.linspace(0.0, 1.0, samples) * length
     res, sig, step = (np.asarray(x) for x in solve_path(path, s).diagnostics)
@@ -571,25 +568,29 @@ def _path_points(path, s, solution):
     return sample_path(path, s, 3, solution)
 
 
+def _rows_to(a, size: int):
+    """a [N, ...] -> [size, ...], its last row repeated (numpy, but inside a caller's trace)."""
+    if isinstance(a, jax.core.Tracer):
+        return jnp.concatenate([a, jnp.broadcast_to(a[-1:], (size - a.shape[0],) + a.shape[1:])])
+    a = np.asarray(a)
+    return np.concatenate([a, np.broadcast_to(a[-1:], (size - a.shape[0],) + a.shape[1:])])
+
+
 def path_points(path, s) -> PathPoints:
     """The path to third order at sorted path parameters s [N] (``sample_path``; a numerical IK path is solved
-    there first, ``solve_path``), by one compiled program per path type: N < PATH_POINTS is padded to
-    PATH_POINTS by repeating the last point and cut back (as numpy arrays, but inside a caller's trace). A point's values do not depend on
-    the points after it (the wrist reference and the unwrapping run forward along s), so padding changes
-    none of them."""
-    import numpy as np
-
+    there first, ``solve_path``), by one compiled program per path type: N < PATH_POINTS points are padded to
+    PATH_POINTS by repeating the last one (a numerical IK path's solution at the N points, so that the
+    continuation runs at those alone) and cut back (numpy arrays, but inside a caller's trace). A point's
+    values do not depend on the points after it (the wrist reference and the unwrapping run forward along s),
+    so the padding changes none of them but by rounding."""
     count = int(s.shape[0])
+    solution = solve_path(path, s) if path.solves_ik else None
     if count >= PATH_POINTS:
-        padded = s
-    else:
-        padded = jnp.concatenate([s, jnp.broadcast_to(s[-1:], (PATH_POINTS - count,))])
-    solution = solve_path(path, padded) if path.solves_ik else None
-    pts = _path_points(path, padded, solution)
-    if count >= PATH_POINTS:
-        return pts
-    traced = isinstance(pts.q, jax.core.Tracer)  # inside a caller's jit: slices of its trace
-    cut = (lambda a: a[:count]) if traced else (lambda a: np.asarray(a)[:count])
+        return _path_points(path, s, solution)
+    pad = lambda a: _rows_to(a, PATH_POINTS)
+    solution = None if solution is None else jax.tree_util.tree_map(pad, solution)
+    pts = _path_points(path, pad(s), solution)
+    cut = lambda a: a[:count] if isinstance(a, jax.core.Tracer) else np.asarray(a)[:count]
     return pts._replace(s=cut(pts.s), q=cut(pts.q), dq=cut(pts.dq), ddq=cut(pts.ddq), dddq=cut(pts.dddq))
 
 
@@ -603,8 +604,6 @@ def position_limit_violation(robot: Robot, path, samples: int = 1025) -> Optiona
     """Check q(s) against robot.q_min/q_max [n] on ``samples`` nodes uniform in s (continuous joints have
     infinite limits). The path does not depend on the time profile, so a violation makes the move infeasible
     for every index_m and tf. Returns None when the path stays inside, else the first violation."""
-    import numpy as np
-
     length = float(path.length)
     s = jnp.linspace(0.0, 1.0, samples) * length
     q = np.asarray(path_q(path, s))
