@@ -71,6 +71,21 @@ def test_numerical_ik_equals_the_closed_form(route1_paths, number):
         np.testing.assert_allclose(got, want, rtol=0, atol=tol * max(1.0, float(np.max(np.abs(want)))))
 
 
+def test_path_points_padded_are_the_path_at_its_points(route1_paths):
+    """path_points (one program at PATH_POINTS points, fewer padded by repeating the last) against the path
+    sampled at the S points alone, to third order, on the closed form and the numerical IK: the padding
+    changes nothing but rounding."""
+    from trajax.joint_path import PATH_POINTS, path_points
+
+    for path in route1_paths:
+        s = along(path.route)
+        got, want = path_points(path, s), sample3(path, s)
+        assert got.q.shape == want.q.shape and S < PATH_POINTS and bool(got.valid)
+        for a, b in ((got.s, want.s), (got.q, want.q), (got.dq, want.dq), (got.ddq, want.ddq), (got.dddq, want.dddq)):
+            b = np.asarray(b)
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, float(np.abs(b).max())))
+
+
 def test_solve_path_in_chunks_is_the_one_continuation(route1_paths):
     """solve_path runs the continuation in chunks of CONTINUATION_CHUNK samples (here three, the last one
     padded) and gives the q and diagnostics of one scan over every sample; a program that samples the path from such a
