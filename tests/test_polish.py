@@ -55,3 +55,6 @@ def test_polish_never_worse(robot, tables, exact_optimum):
         res = polish(bumpy, x0, steps=30)
         assert float(res.value) <= float(res.value0)
         assert 35 / 24 <= float(res.x) <= 35 / 16
+        # the derivative the iteration used at each point (forward mode) against the closed form
+        x = np.asarray(res.history.x)
+        np.testing.assert_allclose(res.history.grad, 40.0 * np.cos(40.0 * x) + 0.1, rtol=1e-12, atol=1e-12)

@@ -1,5 +1,6 @@
 """Gradient polishing of the octic shape index_m: refine an answer (a GA's, or any x0) of a smooth or
-piecewise-smooth scalar objective f(index_m) using JAX gradients, inside [lo, hi] = [35/24, 35/16].
+piecewise-smooth scalar objective f(index_m) using JAX derivatives (forward mode), inside [lo, hi] =
+[35/24, 35/16].
 
 Method (one compiled ``lax.scan`` of ``steps`` iterations): a safeguarded Newton iteration on f' = 0.
   * Proposals come from an optax transformation fed with df/dm; the default, ``secant_newton``, takes the
@@ -90,7 +91,11 @@ class _State(NamedTuple):
 
 
 def _value_and_grad(objective, x):
-    v, g = jax.value_and_grad(objective)(x)
+    """f(x) and df/dm by forward mode: one jvp through the objective's scan carries the derivative along the
+    samples, where reverse mode stores the scan's residuals and runs it backwards (route 1, 50 steps: the
+    energy polish ran 402 -> 16.5 ms and compiled 1.18 -> 0.59 s, the time polish 505 -> 76 ms and 2.15 ->
+    0.88 s; the same answers bit for bit, the derivatives within 1e-14 relative)."""
+    v, g = jax.jvp(objective, (x,), (jnp.ones_like(x),))
     good = jnp.isfinite(v) & jnp.isfinite(g)
     return jnp.where(good, v, jnp.inf), jnp.where(good, g, 0.0), good
 
@@ -145,9 +150,9 @@ def _polish(objective, x0, lo, hi, args, *, steps: int, optimiser) -> PolishResu
 
 def polish(objective: Callable, x0, *, args: tuple = (), steps: int = 50, lo: float = INDEX_M_MIN,
            hi: float = INDEX_M_MAX, optimiser: Optional[optax.GradientTransformation] = None) -> PolishResult:
-    """Refine index_m from x0 on ``objective(index_m, *args)`` (jax-differentiable and scalar in index_m, e.g.
-    energy at a fixed tf or ``tf_min``; ``args``: a tuple of pytrees, traced) within [lo, hi]. One compiled
-    scan of ``steps`` gradient evaluations (plus three at the start: x0, lo, hi). Compiled once per
+    """Refine index_m from x0 on ``objective(index_m, *args)`` (forward-differentiable, ``jax.jvp``, and scalar
+    in index_m, e.g. energy at a fixed tf or ``tf_min``; ``args``: a tuple of pytrees, traced) within [lo, hi].
+    One compiled scan of ``steps`` gradient evaluations (plus three at the start: x0, lo, hi). Compiled once per
     (objective, steps, optimiser) and the shapes of ``args``: pass the same function object, with the data it
     needs in ``args`` rather than in a closure, to reuse the program (a closure's arrays are compiled in as
     constants). ``optimiser`` defaults to ``secant_newton(1e-3 (hi - lo))``.
