@@ -137,20 +137,26 @@ def _summaries_equal(a, b):
 
 def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
     """The sorted-population kernel (two table rows per block of WINDOW_BLOCK neighbours) gives the gather
-    kernel's values bit for bit: on a sorted grid, where every step takes its window branch (checked), and on a
-    random population, where its steps fall back to a gather (with drives: tests/test_drives.py); so does
-    tf_min's window kernel."""
-    from trajax.evaluators.path_tables import WINDOW_BLOCK, _window_fits, octic_terms
+    kernel's values bit for bit: on a sorted grid, where every block of every step is within two rows (checked)
+    and the steps take each of its paths (checked: one row per block, one row per block with the blocks that
+    span two evaluated again, and a gather where more blocks than the slots span two), and on a random
+    population, where its steps fall back to a gather (with drives: tests/test_drives.py); so does tf_min's
+    window kernel."""
+    from trajax.evaluators.path_tables import SPARE_PER, WINDOW_BLOCK, _window_fits, octic_terms
 
     count = 4 * WINDOW_BLOCK
     grid = jnp.asarray(1.6 + 1e-5 * np.arange(count))  # sorted, as a sweep's or an exhaustive search's chunk
     tf = jnp.asarray(np.linspace(0.5, 1.4, count))
     terms = octic_terms(N_FAST)
     n_int = tables[2].coeffs.shape[0]
+    spare, spanning = -(-4 // SPARE_PER), []
     for k in range(N_FAST):  # every step of this grid reads two rows per block
         x = (terms.sigma0[k] + grid * terms.sigma1[k]) * n_int
         j = jnp.clip(jnp.floor(x), 0, n_int - 1).astype(jnp.int32).reshape(-1, WINDOW_BLOCK)
         assert bool(_window_fits(j)[1]), k
+        spanning.append(int(jnp.sum(jnp.max(j, axis=1) != jnp.min(j, axis=1))))
+    spanning = np.asarray(spanning)
+    assert (spanning == 0).any() and ((spanning > 0) & (spanning <= spare)).any() and (spanning > spare).any()
     m_random, tf_random = _pairs(11, count)
     x = (terms.sigma0[N_FAST // 4] + m_random * terms.sigma1[N_FAST // 4]) * n_int  # (sigma1(1/2) = 0)
     assert not bool(_window_fits(jnp.floor(x).astype(jnp.int32).reshape(-1, WINDOW_BLOCK))[1])
