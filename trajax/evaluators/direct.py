@@ -27,7 +27,7 @@ from trajax.aot import persistent_jit
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
-from trajax.joint_path import IKSolution, path_points, sample_path
+from trajax.joint_path import path_points, sample_path
 from trajax.robot import Robot
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
 from trajax.xla_options import jit as xla_jit
@@ -63,14 +63,18 @@ class JointStates(NamedTuple):
     valid: jnp.ndarray  # () bool, every sample reachable (the path's own flag)
 
 
-def _states(path, shape, tf, samples: int, profile: str, solution: IKSolution | None = None) -> JointStates:
-    """qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 at the trajectory's samples (eq. 2.28); ``solution``: the
-    path solved at those samples (``trajax.joint_path.sample_path``)."""
-    t, s, sd, sdd = time_samples(path.length, shape, tf, samples, profile)
-    pts = sample_path(path, s, 2, solution)
+def _chain(path, t, sd, sdd, pts) -> JointStates:
+    """qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 (eq. 2.28) at the path's points ``pts`` (its s, q, q', q'' at
+    the trajectory's samples) and the profile's t, s_dot, s_ddot there, with the tool's positions."""
     qd = pts.dq * sd[:, None]
     qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
     return JointStates(t, pts.s, pts.q, qd, qdd, jax.vmap(path.tool_position)(pts.s), pts.valid)
+
+
+def _states(path, shape, tf, samples: int, profile: str) -> JointStates:
+    """The joint path's states at the trajectory's samples (``_chain``), inside the caller's program."""
+    t, s, sd, sdd = time_samples(path.length, shape, tf, samples, profile)
+    return _chain(path, t, sd, sdd, sample_path(path, s, 2, None))
 
 
 @persistent_jit(static_argnames=("samples", "profile"), compiler_options=ONE_SHOT)
@@ -80,11 +84,8 @@ def _time_samples(length, shape, tf, *, samples: int, profile: str):
 
 @persistent_jit(compiler_options=ONE_SHOT)
 def _states_at(path, t, sd, sdd, pts) -> JointStates:
-    """``_states`` from the path's points ``pts`` at the samples (``path_points``) and the profile's t, s_dot,
-    s_ddot there."""
-    qd = pts.dq * sd[:, None]
-    qdd = pts.dq * sdd[:, None] + pts.ddq * (sd**2)[:, None]
-    return JointStates(t, pts.s, pts.q, qd, qdd, jax.vmap(path.tool_position)(pts.s), pts.valid)
+    """``_chain`` as a program of its own, on the points of ``path_points``."""
+    return _chain(path, t, sd, sdd, pts)
 
 
 def joint_states(path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> JointStates:
