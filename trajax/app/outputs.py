@@ -90,8 +90,11 @@ def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
 
 
 def write_npz(path: Path, **arrays) -> Path:
+    """``arrays`` as an uncompressed .npz, written atomically. Uncompressed: deflating route 1's exhaustive
+    arrays (729,167 points) took 0.96 s of the run for a file 35 % smaller (8.5 against 13.1 MB); np.savez
+    takes 0.02 s."""
     buf = io.BytesIO()
-    np.savez_compressed(buf, **arrays)
+    np.savez(buf, **arrays)
     return atomic_write_bytes(path, buf.getvalue())
 
 
