@@ -129,15 +129,14 @@ def _tight(fig: Figure, **kw) -> None:
 
 
 def save_figure(fig: Figure, path) -> Path:
-    """Render ``fig`` in the format of ``path``'s suffix (png if none), write it atomically, release it."""
+    """Render ``fig`` in the format of ``path``'s suffix (png if none) and write it atomically. The figure is
+    left as it is, for the garbage collector (``Figure.clear`` took 0.2 s of the torques and speeds figure's
+    0.8 s)."""
     path = Path(path)
     fmt = (path.suffix[1:] if path.suffix else "png").lower()
-    try:
-        buf = io.BytesIO()
-        fig.savefig(buf, dpi=DPI, format=fmt)
-        atomic_write_bytes(path, buf.getvalue())
-    finally:
-        fig.clear()
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=DPI, format=fmt)
+    atomic_write_bytes(path, buf.getvalue())
     return path
 
 
@@ -313,9 +312,11 @@ def build_torques_speeds(t, tau, qd, tau_max, qd_max, title: str = "", torque_la
                 txt, bad = f"peak {ratio:.2f} of limit", ratio > 1.0
             else:
                 txt, bad = f"peak {peak:.3g} (no limit)", False
-            ax.set_title(txt, loc="right", fontsize=8, color="r" if bad else "k", pad=2)
+            # y given: the titles sit at the axes' top (ticks and labels are below it), and matplotlib does not
+            # measure every tick label to place them (0.1 s of the figure)
+            ax.set_title(txt, loc="right", fontsize=8, color="r" if bad else "k", pad=2, y=1.0)
             if i == 0:
-                ax.set_title(torque_label if c == 0 else "joint speed", loc="left", fontsize=10, pad=2)
+                ax.set_title(torque_label if c == 0 else "joint speed", loc="left", fontsize=10, pad=2, y=1.0)
             ax.set_ylabel(f"joint {i + 1}\n{unit}", fontsize=9)
             ax.grid(True, alpha=0.3)
             ax.tick_params(labelsize=8)
