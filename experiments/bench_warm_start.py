@@ -20,7 +20,8 @@ Phases (seconds, from the process's start):
   = before search   the target
   search       the mode's own ``search_s``
   after search answer evaluation, plots (``plots`` of it), result files
-  exit         from the end of the run to the process's exit
+  exit         from the end of the run to the process's exit (the child ends as the command line does,
+               ``trajax.run.leave``)
 and, inside "before search": Python tracing, lowering to MLIR, XLA compiles or JAX-cache loads (JAX's
 monitoring events), and the executable cache's loads and compiles (``trajax.aot``; its compiles include their
 own tracing, lowering and XLA compile). A mode that does not mark its search's start (``search_clock``)
@@ -212,7 +213,9 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.child:
         child(args.child, args.out, args.jax_only)
-        return 0
+        from trajax.run import leave
+
+        leave(0)  # as ``python -m trajax.run`` ends (its "exit" phase is the command line's)
 
     variants = [False, True] if args.jax_only else [False]
     load_before = os.getloadavg()

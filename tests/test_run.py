@@ -119,6 +119,19 @@ def test_subprocess_error_has_no_traceback(tmp_path):
     assert not (tmp_path / "trajax-out").exists()
 
 
+def test_the_command_line_leaves_after_the_exit_handlers(tmp_path):
+    """``python -m trajax.run`` ends by os._exit (``trajax.run.leave``): the exit handlers registered before
+    it run, what was printed and not yet flushed comes out, and the status is the run's."""
+    cfg = tmp_path / "bad.toml"
+    cfg.write_text(EVALUATE.format(model="thesis", profile="octic", shape="index_m = 9"))
+    code = ("import atexit, runpy, sys; atexit.register(print, 'handler ran'); print('unflushed', end=''); "
+            f"sys.argv = ['trajax.run', {str(cfg)!r}]; runpy.run_module('trajax.run', run_name='__main__')")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert proc.stdout == "unflushedhandler ran\n"
+    assert proc.stderr.startswith("trajax: ") and proc.stderr.count("\n") == 1
+
+
 SMALL = EVALUATE.format(model="thesis", profile="octic", shape="index_m = 1.8")
 
 

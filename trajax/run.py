@@ -1,10 +1,24 @@
 """``python -m trajax.run [CONFIG.toml] [--out DIR]``: the command line (``trajax.app.cli``)."""
 
+import atexit
+import os
 import sys
 
 from trajax.app.cli import main
 
-__all__ = ["main"]
+__all__ = ["leave", "main"]
+
+
+def leave(code: int) -> None:
+    """End the process with ``code`` once the run has written its files: the exit handlers run (JAX's and any
+    other library's), the standard streams are flushed, and the interpreter's own teardown, which frees every
+    module and compiled program one by one (0.36 s of a run on this project's machine), is left to the
+    operating system."""
+    atexit._run_exitfuncs()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
+
 
 if __name__ == "__main__":
-    sys.exit(main())
+    leave(main())
