@@ -581,3 +581,19 @@ def test_overwrite_existing_and_format_from_suffix(tmp_path):
     s.parent.mkdir()
     plots.plot_convergence(s, [3.0, 2.0], [4.0, 3.0])
     assert b"<svg" in s.read_bytes()[:400]
+
+
+def test_preload_imports_what_the_figures_use_in_the_background():
+    """``plots.preload`` (started by the command line once its config is read) imports matplotlib in a thread:
+    in a fresh interpreter nothing of it is loaded before, every module the figures import is after, and a
+    module that cannot be imported ends the thread quietly (the figure that needs it reports the error)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from trajax.app import plots; assert 'matplotlib' not in sys.modules; "
+            "plots.preload().join(); missing = [m for m in plots._PRELOAD if m not in sys.modules]; "
+            "assert not missing, missing; plots._PRELOAD = ('no_such_module_here',); t = plots.preload(); "
+            "t.join(); assert not t.is_alive(); print('ok')")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr

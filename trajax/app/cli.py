@@ -69,6 +69,9 @@ def main(argv: list[str] | None = None) -> int:
         from trajax.app.modes import RunOptions, run
 
         cfg = load_config(args.config, force=args.force)
+        from trajax.app.plots import preload
+
+        preload()  # matplotlib for the figures, imported while the run compiles
         out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
         run(cfg, out, RunOptions.from_args(args), started=started)
     except KeyboardInterrupt:

@@ -37,6 +37,7 @@ from __future__ import annotations
 import importlib
 import io
 import math
+import threading
 import warnings
 from pathlib import Path
 from typing import Callable, Mapping, NamedTuple, Sequence
@@ -64,6 +65,29 @@ class _Lazy:
 
     def __call__(self, *args, **kwargs):
         return self._target()(*args, **kwargs)
+
+
+# What the figures import (``_Lazy`` above), in an order in which each module's own imports come first.
+_PRELOAD = ("matplotlib", "matplotlib.figure", "matplotlib.backends.backend_agg", "matplotlib.lines",
+            "matplotlib.patches", "matplotlib.cm", "matplotlib.colors")
+
+
+def preload() -> threading.Thread:
+    """Import matplotlib in a background thread (about 0.4 s of CPU), so that it overlaps a run's compiles
+    and program loads, which release the interpreter's lock, instead of delaying the first figure. The first
+    figure's own import waits for an import in progress (Python's per-module import locks) and finds the
+    modules loaded; an import that fails here (a broken matplotlib) is left for that figure to report."""
+
+    def run():
+        for name in _PRELOAD:
+            try:
+                importlib.import_module(name)
+            except Exception:  # reported by the figure that imports it
+                return
+
+    thread = threading.Thread(target=run, name="trajax-preload-matplotlib", daemon=True)
+    thread.start()
+    return thread
 
 
 matplotlib = _Lazy("matplotlib")
