@@ -15,7 +15,12 @@
   (uniform over the table) or sequential (the batch reads consecutive rows, wrapping around).
 
 Both run on every local device at once (``jax.pmap``; one copy of the data per device), as the sharded path
-evaluator does, and report the total over devices. Each timing is the best of a few repetitions.
+evaluator does, and report the total over devices. Each timing is the best of a few repetitions. Each
+kernel is compiled with each of XLA CPU's code generators that ``trajax.xla_options`` names (the fusion
+emitters, which the path evaluator uses, and the elemental ones, the default of a process that imported
+trajax) and the best counts: on the AMD host of 2026-12-22 the FMA chains ran 10.6 G FMA/s with the
+elemental emitters and about 40 G with the fusion emitters (two devices), so a ceiling measured with one of
+them alone put the evaluator above "100 %".
 """
 
 from __future__ import annotations
@@ -25,6 +30,19 @@ import time
 import jax
 import jax.numpy as jnp
 import numpy as np
+
+from trajax.xla_options import ELEMENTAL, FUSION
+
+# XLA CPU's code generators tried for each ceiling: (name, compiler options); XLA's default where
+# trajax.xla_options knows neither (another jaxlib).
+EMITTERS = tuple((name, opts) for name, opts in (("fusion", FUSION), ("elemental", ELEMENTAL)) if opts) or (
+    ("default", {}),)
+
+
+def _compiled(fn, *args):
+    """{emitter name: fn (a jax.pmap) lowered for args and compiled with that emitter's options}."""
+    lowered = fn.lower(*args)
+    return {name: lowered.compile(compiler_options=opts or None) for name, opts in EMITTERS}
 
 
 def _best(fn, min_time: float, max_reps: int) -> float:
@@ -62,13 +80,15 @@ def fma_peak(*, width: int = 2048, steps: int = 2000, shapes=((8, 8), (16, 8), (
     a, b = jnp.float64(0.999999), jnp.float64(1e-7)
     trials = []
     for chains, unroll in shapes:
-        fn = _fma_kernel(chains, unroll, steps)
-        best = _best(lambda: fn(x, a, b), min_time, max_reps)
-        fmas = n_dev * width * chains * unroll * steps
-        trials.append({"chains": chains, "unroll": unroll, "fma_per_s": fmas / best, "seconds": best})
+        for emitter, fn in _compiled(_fma_kernel(chains, unroll, steps), x, a, b).items():
+            best = _best(lambda: fn(x, a, b), min_time, max_reps)
+            fmas = n_dev * width * chains * unroll * steps
+            trials.append({"chains": chains, "unroll": unroll, "emitter": emitter, "fma_per_s": fmas / best,
+                           "seconds": best})
     peak = max(trials, key=lambda t: t["fma_per_s"])
     return {"fma_per_s": peak["fma_per_s"], "devices": n_dev, "width": width, "steps": steps,
-            "best_shape": {"chains": peak["chains"], "unroll": peak["unroll"]}, "trials": trials}
+            "best_shape": {"chains": peak["chains"], "unroll": peak["unroll"], "emitter": peak["emitter"]},
+            "trials": trials}
 
 
 @jax.jit
@@ -109,10 +129,15 @@ def gather_bandwidth(*, tables=(1025, 4097), row_width: int = 96, batch: int = 1
             "sequential": (np.arange(samples)[:, None] * batch + np.arange(batch)[None, :]) % n_rows,
         }
         res = {"table_bytes": n_rows * row_width * 8}
+        patterns = {name: jnp.asarray(np.broadcast_to(rows.astype(np.int32), (n_dev,) + rows.shape))
+                    for name, rows in patterns.items()}
+        programs = _compiled(_consume_all, table, patterns["random"])  # both patterns have one shape
         for name, rows in patterns.items():
-            rows = jnp.asarray(np.broadcast_to(rows.astype(np.int32), (n_dev,) + rows.shape))
-            best = _best(lambda: _consume_all(table, rows), min_time, max_reps)
+            times = {emitter: _best(lambda: fn(table, rows), min_time, max_reps) for emitter, fn in programs.items()}
+            emitter = min(times, key=times.get)
+            best = times[emitter]
             read = n_dev * samples * batch * row_width * 8
-            res[name] = {"bytes_per_s": read / best, "rows_per_s": n_dev * samples * batch / best, "seconds": best}
+            res[name] = {"bytes_per_s": read / best, "rows_per_s": n_dev * samples * batch / best, "seconds": best,
+                         "emitter": emitter, "bytes_per_s_by_emitter": {e: read / t for e, t in times.items()}}
         out["tables"][str(nodes)] = res
     return out

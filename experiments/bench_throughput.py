@@ -384,7 +384,8 @@ def roofline_section(args, results, measurements, log, kernels=None) -> dict:
     # the measured table nearest the evaluator's grid
     bw_nodes = min(gather["tables"], key=lambda k: abs(int(k) - grid))
     bw = gather["tables"][bw_nodes]
-    log(f"  roofline FMA peak {fma['fma_per_s'] / 1e9:7.2f} G FMA/s ({fma['devices']} devices, float64)")
+    log(f"  roofline FMA peak {fma['fma_per_s'] / 1e9:7.2f} G FMA/s ({fma['devices']} devices, float64, XLA's "
+        f"{fma['best_shape']['emitter']} emitters)")
     for k, v in gather["tables"].items():
         log(f"  roofline gather G={k:>5} ({v['table_bytes'] / 2**20:5.2f} MiB): random "
             f"{v['random']['bytes_per_s'] / 1e9:6.2f} GB/s, sequential {v['sequential']['bytes_per_s'] / 1e9:6.2f} GB/s")

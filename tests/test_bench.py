@@ -44,9 +44,17 @@ def test_quick_benchmark_writes_json_and_plot(tmp_path, tables):
     roof = doc["roofline"]
     assert roof["path_fma_per_sample"] == 113 and roof["path_bytes_per_sample"] == 768
     assert roof["fma"]["fma_per_s"] > 0 and roof["fma"]["devices"] >= 1
+    # each ceiling is the best over XLA CPU's code generators (trajax.xla_options), each tried
+    from trajax.xla_options import ELEMENTAL
+    emitters = {"fusion", "elemental"} if ELEMENTAL else {"default"}
+    assert {t["emitter"] for t in roof["fma"]["trials"]} == emitters
+    assert roof["fma"]["fma_per_s"] == max(t["fma_per_s"] for t in roof["fma"]["trials"])
     assert set(roof["gather"]["tables"]) == {"65", "257"}
     for table in roof["gather"]["tables"].values():
         assert table["random"]["bytes_per_s"] > 0 and table["sequential"]["bytes_per_s"] > 0
+        for pattern in ("random", "sequential"):
+            by = table[pattern]["bytes_per_s_by_emitter"]
+            assert set(by) == emitters and table[pattern]["bytes_per_s"] == max(by.values())
     bw = roof["gather"]["tables"][str(roof["bandwidth_table_nodes"])]
     assert [e["population"] for e in roof["path_float64"]] == [4]
     for e, path in zip(roof["path_float64"], res["path"]):
