@@ -15,8 +15,11 @@ def leave(code: int) -> None:
     module and compiled program one by one (0.36 s of a run on this project's machine), is left to the
     operating system."""
     atexit._run_exitfuncs()
-    sys.stdout.flush()
-    sys.stderr.flush()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe (``| head``) or stream: nothing more can reach it
+            pass
     os._exit(code)
 
 
