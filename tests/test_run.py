@@ -132,6 +132,21 @@ def test_the_command_line_leaves_after_the_exit_handlers(tmp_path):
     assert proc.stderr.startswith("trajax: ") and proc.stderr.count("\n") == 1
 
 
+def test_a_closed_stdout_pipe_still_gives_the_answer(tmp_path):
+    """``python -m trajax.run ... | head``: the reader of stdout goes away at once; the run still finishes,
+    with status 0 and its files, and says nothing on stderr (cli._PipeSafe)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(EVALUATE.format(model="thesis", profile="octic", shape="index_m = 1.8"))
+    out = tmp_path / "o"
+    proc = subprocess.Popen([sys.executable, "-m", "trajax.run", str(cfg), "--no-animation", "--out", str(out)],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # as `head` does once it has its lines (here before any)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=600) == 0, err[-2000:]
+    assert err == ""
+    assert json.loads((out / "result.json").read_text())["energy_J"] > 0
+
+
 SMALL = EVALUATE.format(model="thesis", profile="octic", shape="index_m = 1.8")
 
 

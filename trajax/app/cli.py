@@ -52,7 +52,42 @@ def _fail(args, code: int, message: str) -> int:
     return code
 
 
+class _PipeSafe:
+    """The run's stdout: once the reader of a pipe has gone (``python -m trajax.run ... | head``), writes and
+    flushes are dropped instead of raising BrokenPipeError, so that the run still finishes and writes its
+    files (it would otherwise end as an internal error with nothing written)."""
+
+    def __init__(self, stream):
+        self._stream, self._gone = stream, False
+
+    def write(self, text):
+        if not self._gone:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._gone = True
+        return len(text)
+
+    def flush(self):
+        if not self._gone:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone = True
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
 def main(argv: list[str] | None = None) -> int:
+    stdout, sys.stdout = sys.stdout, _PipeSafe(sys.stdout)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout = stdout
+
+
+def _main(argv: list[str] | None) -> int:
     started = time.perf_counter()
     args = build_parser().parse_args(argv)
     enable_compilation_cache(disabled=args.no_cache)  # before the first compilation of the process
