@@ -32,6 +32,7 @@ import numpy as np
 
 from trajax import small_linalg
 from trajax.aot import persistent_jit
+from trajax.batching import pad_rows
 from trajax.errors import ModelError, RouteError
 from trajax.kinematics import (arm_solution, fk, ik_algebraic, link_frames, resolve_branch, skew, tool_pose,
                                wrap_angle, wrist_line_angle)
@@ -568,14 +569,6 @@ def _path_points(path, s, solution):
     return sample_path(path, s, 3, solution)
 
 
-def _rows_to(a, size: int):
-    """a [N, ...] -> [size, ...], its last row repeated (numpy, but inside a caller's trace)."""
-    if isinstance(a, jax.core.Tracer):
-        return jnp.concatenate([a, jnp.broadcast_to(a[-1:], (size - a.shape[0],) + a.shape[1:])])
-    a = np.asarray(a)
-    return np.concatenate([a, np.broadcast_to(a[-1:], (size - a.shape[0],) + a.shape[1:])])
-
-
 def path_points(path, s) -> PathPoints:
     """The path to third order at sorted path parameters s [N] (``sample_path``; a numerical IK path is solved
     there first, ``solve_path``), by one compiled program per path type: N < PATH_POINTS points are padded to
@@ -587,7 +580,8 @@ def path_points(path, s) -> PathPoints:
     solution = solve_path(path, s) if path.solves_ik else None
     if count >= PATH_POINTS:
         return _path_points(path, s, solution)
-    pad = lambda a: _rows_to(a, PATH_POINTS)
+    # the last row repeated: in numpy outside a trace (no eager concatenate to compile), jnp inside one
+    pad = lambda a: pad_rows(a if isinstance(a, jax.core.Tracer) else np.asarray(a), PATH_POINTS)
     solution = None if solution is None else jax.tree_util.tree_map(pad, solution)
     pts = _path_points(path, pad(s), solution)
     cut = lambda a: a[:count] if isinstance(a, jax.core.Tracer) else np.asarray(a)[:count]
