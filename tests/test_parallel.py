@@ -25,6 +25,7 @@ from trajax.evaluators.sharding import padded_size, shard_batched
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROCESS_TIMEOUT_S = 420
+DENSE_HALF = 512  # trajectories per device of the dense-grid kernel's check (two blocks)
 
 
 def _env(**extra) -> dict:
@@ -92,9 +93,16 @@ _TWO_DEVICES = textwrap.dedent("""
     print("GA " + json.dumps({"index_m": float(res.best_index_m).hex(), "energy": float(res.best_objective).hex(),
                               "generations": int(res.generations),
                               "history": [float(x).hex() for x in res.history_best]}))
+    # the dense-grid energy kernel over the two devices, a block-aligned half each (an exhaustive search's chunk)
+    from trajax.evaluators.population import make_grid_energy_evaluator
+    path3 = closed_form_path(builtin_robot(), thesis_route(3))
+    m = 1.6 + 1e-6 * np.arange(2 * DENSE_HALF); tf = np.full(2 * DENSE_HALF, 0.7)
+    out = make_grid_energy_evaluator(builtin_robot(), path3, samples=101)(jnp.asarray(m), jnp.asarray(tf))
+    print("DENSE " + json.dumps({"energy": [float(x).hex() for x in np.asarray(out.energy)],
+                                 "feasible": np.asarray(out.feasible).tolist()}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
-""")
+""").replace("DENSE_HALF", str(DENSE_HALF))
 
 
 def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
@@ -128,6 +136,17 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
     assert two["energy"] == float(one.best_objective).hex()
     assert two["generations"] == int(one.generations)
     assert two["history"] == [float(x).hex() for x in one.history_best]
+    # the dense-grid kernel: each device's half as one call on one device
+    from trajax.evaluators.dense_grid import grid_energy
+    from trajax.evaluators.path_tables import build_tables
+
+    dense = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("DENSE "))[6:])
+    tables = build_tables(robot, closed_form_path(robot, thesis_route(3)))
+    m = jnp.asarray(1.6 + 1e-6 * np.arange(2 * DENSE_HALF))
+    halves = [grid_energy(tables, robot, m[k * DENSE_HALF:(k + 1) * DENSE_HALF], jnp.full(DENSE_HALF, 0.7),
+                          samples=101) for k in range(2)]
+    assert dense["energy"] == [float(x).hex() for h in halves for x in np.asarray(h.energy)]
+    assert dense["feasible"] == [bool(x) for h in halves for x in np.asarray(h.feasible)]
 
 
 def _free_port() -> int:

@@ -130,7 +130,9 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
                       target: str = "energy", on_progress: Optional[Callable[[int, int], None]] = None,
                       on_start: Optional[Callable[[], object]] = None) -> ExhaustiveResult:
     """Evaluate every index_m of ``index_m_grid`` [K] at travel time ``tf`` with a population evaluator
-    ``(index_m [B], tf [B]) -> Summary`` (e.g. ``make_population_evaluator(..., evaluator="path")``).
+    ``(index_m [B], tf [B]) -> Summary`` (e.g. ``make_population_evaluator(..., evaluator="path")``; for target
+    "energy", which reads the energy, feasible and ok alone, also ``make_grid_energy_evaluator``'s, with
+    ``chunk=grid_energy_chunk(robot)``).
 
     target "energy": values = energy, best = the smallest among feasible trajectories;
     target "ratio": values = max(torque ratio, speed ratio), best = the smallest among ``ok`` ones.
@@ -155,8 +157,7 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     @functools.partial(jax.jit, compiler_options=(FUSION if options is None else options) or None)
     def values_of(index_m, tf_values):
         s = evaluator(index_m, tf_values)
-        ratio = jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
-        value = s.energy if target == "energy" else ratio
+        value = s.energy if target == "energy" else jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
         return jnp.where(s.ok, value, jnp.nan), s.feasible, s.ok
 
     # Compiled (or, on a later run, loaded from the caches) before the clock starts: ``seconds`` and ``rate``

@@ -12,6 +12,7 @@ from typing import Callable
 
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
+from trajax.evaluators.dense_grid import GridEnergy, grid_energy
 from trajax.evaluators.direct import batch_summary
 from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
 from trajax.evaluators.sharding import shard_batched
@@ -47,6 +48,16 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
     # the options of the single-device program (batch_summary's, path_summary's) for the sharded one too
     return shard_batched(fn, compiler_options=ELEMENTAL if evaluator == "direct" else FUSION)
+
+
+def make_grid_energy_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
+                                tables: PathTables | None = None) -> Callable[..., GridEnergy]:
+    """``(index_m [B], tf [B]) -> GridEnergy [B]`` (``trajax.evaluators.dense_grid.grid_energy``: energy,
+    feasible, ok; fastest on a dense sorted grid at one tf, an exhaustive search of the energy), on the path's
+    tables (built here, or ``tables``), split over the local devices like ``make_population_evaluator``'s."""
+    tables = build_tables(robot, path) if tables is None else tables
+    fn = functools.partial(grid_energy, tables, robot, samples=samples, profile=profile)
+    return shard_batched(fn, compiler_options=FUSION)
 
 
 # Kinds whose population evaluation uses the path-dynamics tables when the config leaves the choice open.

@@ -18,7 +18,8 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
                                      search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
 from trajax.app.progress import Progress
-from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
+from trajax.evaluators.dense_grid import grid_energy_chunk
+from trajax.evaluators.population import make_grid_energy_evaluator, make_population_evaluator, resolve_evaluator
 from trajax.exact import EXHAUSTIVE_TOTALS, default_exhaustive_grid, exhaustive_search
 
 UNITS = {"energy": "J", "ratio": ""}
@@ -56,12 +57,17 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = time.perf_counter()  # the search "with compile": the tables, the chunk program, the evaluation
-    population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
-                                                evaluator=evaluator, kernel="window",  # the grid is sorted
-                                                totals=EXHAUSTIVE_TOTALS[spec.target])
+    chunk = spec.chunk
+    if spec.target == "energy" and evaluator == "path":  # one polynomial per block of the sorted grid
+        population_eval = make_grid_energy_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
+        chunk = chunk or grid_energy_chunk(robot, traj.profile)
+    else:
+        population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
+                                                    evaluator=evaluator, kernel="window",  # the grid is sorted
+                                                    totals=EXHAUSTIVE_TOTALS[spec.target])
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
-    res = exhaustive_search(population_eval, grid, traj.tf, chunk=spec.chunk, target=spec.target, on_progress=bar,
+    res = exhaustive_search(population_eval, grid, traj.tf, chunk=chunk, target=spec.target, on_progress=bar,
                             on_start=search_clock)  # search_s, res.seconds, counts from there
     bar.close()
     search_s = time.perf_counter() - t0

@@ -1,0 +1,329 @@
+"""Energy and feasibility of a dense sorted grid of index_m at one travel time (an exhaustive search's chunk,
+thesis section 6.1.1) from one polynomial per block of neighbours instead of one evaluation per trajectory.
+
+The path-dynamics tables (``trajax.evaluators.path_tables``) give, on each table interval, f = [q', a, b, g]
+as a cubic in the local coordinate t. At sample u_i the octic profile is linear in index_m:
+s = L (sigma0 + m sigma1), s_dot = (L / tf) (sigma0' + m sigma1'), s_ddot = (L / tf^2) (sigma0'' + m
+sigma1''), and t is affine in m. So for the trajectories of a block of neighbours m = m0 + mu (mu in [0,
+mu_max]) that lie on one table interval at that sample, every per-sample quantity is a polynomial in mu:
+  q'_k, a_k, b_k, g_k cubic (the interval's cubic re-expanded about m0), qd_k = q'_k s_dot of degree 4,
+  tau_k = a_k s_ddot + b_k s_dot^2 + g_k of degree 5, tau_k qd_k of degree 9.
+Where neither tau_k nor qd_k changes sign on [0, mu_max] (checked by a bound on the polynomial's variation),
+the energy integrand sum_k |tau_k| |qd_k| (eq. 5.2) is the single degree-9 polynomial
+sum_k sign(tau_k) sign(qd_k) tau_k qd_k, and the trapezoid sum of those polynomials over the samples is
+accumulated per block (10 numbers), to be evaluated at each trajectory's mu once at the end: the work per
+sample is per block, not per trajectory. The same bounds bracket each |tau_k| / tau_max_k and |qd_k| /
+qd_max_k over the block.
+
+The other cases are evaluated per trajectory, at that sample only:
+* a block on one table interval where a sign is not certain: the joints' polynomials one by one,
+  sum_k |tau_k(mu)| |qd_k(mu)| (``MIXED_SLOTS`` blocks per round);
+* a block that straddles two table intervals (a row boundary falls inside it; on route 1's default grid about
+  17 of the 256 blocks of a 65,536-trajectory chunk at a sample): both intervals' polynomials, each
+  trajectory taking those of the interval the gather kernel reads for it (``SPLIT_SLOTS`` blocks per round);
+* a block that spans more than two intervals, is not sorted or has more than one tf: the gather kernel's own
+  arithmetic, its integrand and its exact ratios (``EXACT_SLOTS`` blocks per round).
+Rounds repeat until every such block of the sample is done, so a block's values depend on its own
+trajectories only (one and several devices agree bit for bit when each device's share is a whole number of
+blocks, as with ``DENSE_CHUNK_PER_DEVICE``).
+
+Feasibility: a trajectory's max ratio lies between the largest lower bound and the largest upper bound of the
+block's polynomial samples, joined with the exact ratios of its per-trajectory samples. Where those decide
+(with a relative margin ``MARGIN`` for round-off) the answer is the gather kernel's; the trajectories they
+leave undecided (a ratio within the bounds' width, or MARGIN, of 1) are evaluated again by the gather kernel (the peaks alone,
+``CHECK_SLOTS`` per round). So ``feasible`` and ``ok`` are those of ``path_summary`` exactly; the energy
+differs from its bits by round-off (the same sums in another order: ~1e-15 relative, against the tables'
+~1e-13 to the direct evaluator).
+
+A robot with drives, or a profile other than the octic, takes ``path_summary``'s window kernel instead (the
+same fields). Units: J, s; index_m dimensionless.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from trajax.evaluators.common import DEFAULT_SAMPLES
+from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
+from trajax.evaluators.path_tables import columns, path_summary
+from trajax.robot import Robot
+from trajax.xla_options import FUSION
+from trajax.xla_options import jit as xla_jit
+
+# Trajectories per block: route 1's default grid (step 1e-6), one host device, 65,536 trajectories: blocks of
+# 64 / 256 evaluate the polynomial part in 550 / 96 ms; the straddling blocks per sample are about as many
+# either way (one per row boundary inside the chunk's range), so larger blocks cost more per straddle.
+DENSE_BLOCK = 256
+SPLIT_SLOTS = 32  # straddling blocks per round
+MIXED_SLOTS = 16  # blocks per round with a sign not certain
+EXACT_SLOTS = 8  # blocks per round of the gather kernel's arithmetic
+CHECK_SLOTS = 256  # undecided trajectories per round of the feasibility check
+# Trajectories per device and compiled call (``trajax.exact.exhaustive_search``'s chunk for this kernel): its
+# per-trajectory state is two numbers, so a chunk can be long; a multiple of DENSE_BLOCK.
+DENSE_CHUNK_PER_DEVICE = 65536
+MARGIN = 1e-9  # relative: a bound within MARGIN of a limit decides nothing
+
+
+def grid_energy_chunk(robot: Robot, profile: str = "octic") -> int | None:
+    """Trajectories per compiled call for ``grid_energy`` over all local devices: DENSE_CHUNK_PER_DEVICE on
+    each where its polynomial path applies (no drives, the octic profile), else None (the caller's default)."""
+    if robot.has_drives or profile != "octic":
+        return None
+    return DENSE_CHUNK_PER_DEVICE * jax.local_device_count()
+
+
+class GridEnergy(NamedTuple):
+    """Per trajectory [B]: the energy of eq. 5.2 (J) and the Summary's feasible and ok (``make_summary``)."""
+
+    energy: jnp.ndarray
+    feasible: jnp.ndarray
+    ok: jnp.ndarray
+
+
+def _pmul(p, q):
+    """Product of polynomials given as coefficient lists (lowest first) of arrays."""
+    out = [None] * (len(p) + len(q) - 1)
+    for i, a in enumerate(p):
+        for k, b in enumerate(q):
+            out[i + k] = a * b if out[i + k] is None else out[i + k] + a * b
+    return out
+
+
+def _padd(*ps):
+    """Sum of polynomials as coefficient lists."""
+    out = []
+    for i in range(max(len(p) for p in ps)):
+        terms = [p[i] for p in ps if i < len(p)]
+        out.append(sum(terms[1:], terms[0]))
+    return out
+
+
+def _horner(p, mu):
+    """p(mu) for coefficient arrays p [...] (lowest first) broadcast against mu."""
+    acc = p[-1]
+    for c in reversed(p[:-1]):
+        acc = acc * mu + c
+    return acc
+
+
+def _variation(p, mu_max):
+    """sum_{q >= 1} |p_q| mu_max^q: a bound on |p(mu) - p(0)| for mu in [0, mu_max]."""
+    acc = jnp.abs(p[-1])
+    for c in reversed(p[1:-1]):
+        acc = acc * mu_max + jnp.abs(c)
+    return acc * mu_max
+
+
+def _every(flags):
+    """Element-wise AND of a list of boolean arrays."""
+    out = flags[0]
+    for f in flags[1:]:
+        out = out & f
+    return out
+
+
+class _BlockPoly(NamedTuple):
+    """One sample of blocks on one table interval each, in powers of mu: the integrand and the ratio bounds."""
+
+    power: list  # 10 arrays [nb]: sum_k sign(tau_k) sign(qd_k) tau_k qd_k (the integrand where ``clean``)
+    tau: list  # 6 arrays [nb, n]: tau per joint
+    qd: list  # 5 arrays [nb, n]: qd per joint
+    high: jnp.ndarray  # [nb] upper bound of every |tau_k| / tau_max_k and |qd_k| / qd_max_k on [0, mu_max]
+    low: jnp.ndarray  # [nb] lower bound of the largest of them
+    clean: jnp.ndarray  # [nb] no tau_k and no qd_k changes sign on [0, mu_max] (or one of them is 0)
+
+    def take(self, c) -> "_BlockPoly":
+        """The blocks c [slots] of it."""
+        return jax.tree_util.tree_map(lambda a: a[c], self)
+
+    def integrand(self, mu, clean):
+        """The integrand sum_k |tau_k| |qd_k| of eq. 5.2 at mu [nb, b]: the signed polynomial where ``clean``
+        [nb] (a bool array or a Python bool), else the joints' polynomials one by one."""
+        signed = None if clean is False else _horner([c[:, None] for c in self.power], mu)
+        if clean is True:
+            return signed
+        col = lambda p, k: [c[:, k, None] for c in p]
+        parts = [jnp.abs(_horner(col(self.tau, k), mu)) * jnp.abs(_horner(col(self.qd, k), mu))
+                 for k in range(self.tau[0].shape[-1])]
+        by_joint = sum(parts[1:], parts[0])
+        return by_joint if clean is False else jnp.where(clean[:, None], signed, by_joint)
+
+
+def _block_poly(robot: Robot, row, t0, kappa, sd, sdd, mu_max) -> _BlockPoly:
+    """The polynomials in mu of blocks whose trajectories all read table row ``row`` [nb, 16 n] at local
+    coordinate t = t0 + kappa mu; t0, kappa, mu_max [nb]; sd, sdd: s_dot and s_ddot as [c0, c1] in powers of
+    mu. The joints are the last axis of every array."""
+    n = robot.n_joints
+    coef = row.reshape(row.shape[0], 4, 4, n)  # [nb, power of t, function (q', a, b, g), joint]
+    t0, kappa, mu_max = (jnp.asarray(v)[..., None] for v in (t0, kappa, mu_max))
+    sd, sdd = [c[..., None] for c in sd], [c[..., None] for c in sdd]
+
+    def expand(f):  # the interval's cubic in t about t0, in powers of mu: [4] arrays [nb, n]
+        c0, c1, c2, c3 = (coef[:, q, f] for q in range(4))
+        return [((c3 * t0 + c2) * t0 + c1) * t0 + c0, kappa * (c1 + t0 * (2.0 * c2 + 3.0 * c3 * t0)),
+                (kappa * kappa) * (c2 + 3.0 * c3 * t0), (kappa * kappa * kappa) * c3]
+
+    qp, a, b, g = (expand(f) for f in range(4))
+    tau = _padd(_pmul(a, sdd), _pmul(b, _pmul(sd, sd)), g)
+    qd = _pmul(qp, sd)
+    var_t, var_q = _variation(tau, mu_max), _variation(qd, mu_max)
+    zero = lambda p: _every([c == 0 for c in p])
+    kept = zero(tau) | zero(qd) | ((jnp.abs(tau[0]) > var_t * (1.0 + MARGIN))
+                                   & (jnp.abs(qd[0]) > var_q * (1.0 + MARGIN)))
+    sign = jnp.sign(tau[0]) * jnp.sign(qd[0])
+    power = [jnp.sum(sign * c, axis=-1) for c in _pmul(tau, qd)]
+    high = jnp.maximum((jnp.abs(tau[0]) + var_t) / robot.tau_max, (jnp.abs(qd[0]) + var_q) / robot.qd_max)
+    low = jnp.maximum((jnp.abs(tau[0]) - var_t) / robot.tau_max, (jnp.abs(qd[0]) - var_q) / robot.qd_max)
+    return _BlockPoly(power, tau, qd, jnp.max(high, axis=-1), jnp.max(low, axis=-1), jnp.all(kept, axis=-1))
+
+
+def _rounds(mask, slots: int, body, state):
+    """body(idx, valid, state) -> state over the set entries of ``mask`` [nb], ``slots`` at a time (idx [slots]
+    int32, entries past the set ones = nb, valid [slots]); no round where none is set."""
+    nb = mask.shape[0]
+    total = jnp.sum(mask.astype(jnp.int32))
+    rank = jnp.cumsum(mask.astype(jnp.int32)) - 1
+
+    def one(carry):
+        r, st = carry
+        pick = mask & (rank >= r * slots) & (rank < (r + 1) * slots)
+        idx = jnp.nonzero(pick, size=slots, fill_value=nb)[0].astype(jnp.int32)
+        return r + 1, body(idx, idx < nb, st)
+
+    _, state = jax.lax.while_loop(lambda c: c[0] * slots < total, one, (jnp.asarray(0, jnp.int32), state))
+    return state
+
+
+@xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
+def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+                profile: str = "octic") -> GridEnergy:
+    """Energy (eq. 5.2, J), feasible and ok of a population index_m [B], tf [B] (s), fastest when index_m is
+    sorted and dense at one tf (an exhaustive search's grid); any population gives the right values. Blocks of
+    ``DENSE_BLOCK`` consecutive trajectories (the batch padded by repeating its last one); see the module's
+    docstring. feasible and ok equal ``path_summary``'s; the energy equals it to round-off."""
+    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
+    tf = jnp.broadcast_to(jnp.asarray(tf, index_m.dtype), index_m.shape)
+    if robot.has_drives or profile != "octic":
+        s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window",
+                         totals=("energy",))
+        return GridEnergy(s.energy, s.feasible, s.ok)
+    shape = index_m.shape
+    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    count = m_flat.shape[0]
+    block = min(DENSE_BLOCK, count)
+    nb = -(-count // block)
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (nb * block - count,))])
+    m_b, tf_b = pad(m_flat).reshape(nb, block), pad(tf_flat).reshape(nb, block)
+    m0, m_last = m_b[:, 0], m_b[:, -1]
+    mu = m_b - m0[:, None]  # exact (Sterbenz) for index_m within a factor 2 of each other, as in [35/24, 35/16]
+    mu_max = jnp.max(mu, axis=1)
+    tf0 = tf_b[:, 0]
+    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf0[:, None], axis=1)
+    n = robot.n_joints
+    qp_, a_, b_, g_ = columns(n)
+    coeffs, length = tables.coeffs, tables.length
+    n_int = coeffs.shape[0]
+    dtype = m_b.dtype
+    u, weight, terms = _scan_inputs(samples, profile, dtype)
+    sd_scale0 = length / tf0
+    sdd_scale0 = sd_scale0 / tf0
+    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)  # interpolate's x for sigma
+    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+
+    def body(carry, xs):
+        poly, high, low, e_dir, r_dir = carry
+        u_i, w_i, term_i = xs
+        s0, s1, d0, d1, dd0, dd1 = term_i
+        x0 = position(m0, s0, s1)
+        j0, jl = interval(x0), interval(position(m_last, s0, s1))
+        j_lo = jnp.minimum(j0, jl)
+        span = jnp.abs(jl - j0)
+        kappa = (length * s1) * (n_int / length)
+        sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
+        sdd = [sdd_scale0 * (dd0 + m0 * dd1), sdd_scale0 * dd1]
+        j_int = j_lo.astype(jnp.int32)
+        lower = _block_poly(robot, coeffs.at[j_int].get(mode="promise_in_bounds"), x0 - j_lo, kappa, sd, sdd,
+                            mu_max)
+        one = ordered & (span == 0)
+        regular = one & lower.clean
+        keep = lambda c: jnp.where(regular, c, 0.0)
+        poly = poly + w_i * jnp.stack([keep(c) for c in lower.power])
+        high = jnp.where(one, jnp.maximum(high, lower.high), high)
+        low = jnp.where(one, jnp.maximum(low, lower.low), low)
+
+        def mixed(idx, valid, e_dir):  # one interval, a sign not certain: the joints one by one
+            c = jnp.minimum(idx, nb - 1)
+            value = lower.take(c).integrand(mu[c], False)
+            return e_dir.at[idx].add(jnp.where(valid[:, None], w_i * value, 0.0), mode="drop")
+
+        e_dir = _rounds(one & ~lower.clean, MIXED_SLOTS, mixed, e_dir)
+
+        def straddle(idx, valid, st):  # two intervals: each trajectory takes its own one's polynomials
+            e_dir, high, low = st
+            c = jnp.minimum(idx, nb - 1)
+            pick = lambda a: a[c]
+            below = lower.take(c)
+            above = _block_poly(robot, coeffs.at[j_int[c] + 1].get(mode="promise_in_bounds"),
+                                x0[c] - (j_lo[c] + 1.0), kappa, [pick(v) for v in sd], [pick(v) for v in sdd],
+                                mu_max[c])
+            mu_s = mu[c]
+            upper = interval(position(m_b[c], s0, s1)) > j_lo[c][:, None]  # the gather kernel's interval
+            clean = below.clean & above.clean
+            value = jax.lax.cond(
+                jnp.all(clean | ~valid),
+                lambda: jnp.where(upper, above.integrand(mu_s, True), below.integrand(mu_s, True)),
+                lambda: jnp.where(upper, above.integrand(mu_s, clean), below.integrand(mu_s, clean)))
+            e_dir = e_dir.at[idx].add(jnp.where(valid[:, None], w_i * value, 0.0), mode="drop")
+            high = high.at[idx].max(jnp.where(valid, jnp.maximum(above.high, below.high), 0.0), mode="drop")
+            low = low.at[idx].max(jnp.where(valid, jnp.minimum(above.low, below.low), 0.0), mode="drop")
+            return e_dir, high, low
+
+        e_dir, high, low = _rounds(ordered & (span == 1), SPLIT_SLOTS, straddle, (e_dir, high, low))
+
+        def exact(idx, valid, st):  # the gather kernel's arithmetic per trajectory
+            e_dir, r_dir = st
+            c = jnp.minimum(idx, nb - 1)
+            m_s, tf_s = m_b[c], tf_b[c]
+            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_s)
+            f = interpolate(tables, length * sig)
+            sd_scale = length / tf_s
+            sd_ = (sd_scale * dsig)[..., None]
+            sdd_ = ((sd_scale / tf_s) * ddsig)[..., None]
+            qd = f[..., qp_] * sd_
+            tau = f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., g_]
+            both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
+            tau, qd = both[..., :n], both[..., n:]
+            integrand = _sample_powers(robot, tau, qd, joint_axis=-1)["energy"]
+            ratio = jnp.max(jnp.concatenate([jnp.abs(tau) / robot.tau_max, jnp.abs(qd) / robot.qd_max], -1), -1)
+            e_dir = e_dir.at[idx].add(jnp.where(valid[:, None], w_i * integrand, 0.0), mode="drop")
+            r_dir = r_dir.at[idx].max(jnp.where(valid[:, None], ratio, 0.0), mode="drop")
+            return e_dir, r_dir
+
+        e_dir, r_dir = _rounds(~ordered | (span > 1), EXACT_SLOTS, exact, (e_dir, r_dir))
+        return (poly, high, low, e_dir, r_dir), None
+
+    zeros = jnp.zeros(nb, dtype)
+    init = (jnp.zeros((10, nb), dtype), zeros, zeros, jnp.zeros((nb, block), dtype), jnp.zeros((nb, block), dtype))
+    (poly, high, low, e_dir, r_dir), _ = jax.lax.scan(body, init, (u, weight, terms))
+    dt = tf_b / (samples - 1)
+    energy = (_horner([p[:, None] for p in poly], mu) + e_dir) * dt
+    top = jnp.maximum((high * (1.0 + MARGIN))[:, None], r_dir)
+    bottom = jnp.maximum((low * (1.0 - MARGIN))[:, None], r_dir)
+    ok = tables.reachable & jnp.isfinite(energy) & jnp.isfinite(top)
+    feasible = ok & (top <= 1.0)
+    undecided = (ok & ~feasible & ~(bottom > 1.0)).reshape(-1)
+
+    m_pad, tf_pad = m_b.reshape(-1), tf_b.reshape(-1)
+
+    def check(idx, valid, feasible):
+        c = jnp.minimum(idx, m_pad.shape[0] - 1)
+        s = path_summary(tables, robot, m_pad[c], tf_pad[c], samples=samples, profile=profile, kernel="gather",
+                         totals=())
+        return feasible.at[idx].set(s.feasible, mode="drop")
+
+    feasible = _rounds(undecided, CHECK_SLOTS, check, feasible.reshape(-1))
+    trim = lambda a: a.reshape(-1)[:count].reshape(shape)
+    return GridEnergy(trim(energy), trim(feasible), trim(ok))
