@@ -33,6 +33,7 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
+from trajax.evaluators.dense_grid import grid_energy, grid_energy_chunk
 from trajax.evaluators.sharding import shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot, tf_min
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
@@ -191,6 +192,9 @@ def _time_values(tables, robot, index_m, *, samples, profile):
 
 
 def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):
+    if energy == "thesis":  # the genome grid and the zoom's points are dense and sorted, at one tf
+        s = grid_energy(tables, robot, index_m, tf, samples=samples, profile=profile)
+        return jnp.where(s.feasible, s.energy, jnp.inf)
     s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile,
                      kernel="window",  # the genome grid and the zoom's points are sorted
                      totals=(energy_total(energy),))
@@ -273,6 +277,8 @@ def exact_min_energy(evaluator: PathEvaluator, tf: float, *, bits: int = GENOME_
     objective = functools.partial(_energy_objective, tables, robot, tf=jnp.asarray(tf, jnp.float64),
                                   samples=evaluator.samples, profile=evaluator.profile, energy=energy)
     grid = genome_grid(bits, lo, hi)
+    if chunk is None and energy == "thesis":
+        chunk = grid_energy_chunk(robot, evaluator.profile)
     k, values = _grid_minimum(objective, grid, chunk, on_progress)
     if k < 0:
         raise NoFeasibleTrajectory(f"no index_m on the grid is feasible at tf = {tf} s")
