@@ -34,7 +34,7 @@ import numpy as np
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
 from trajax.evaluators.dense_grid import grid_energy, grid_energy_chunk
-from trajax.evaluators.sharding import shard_batched
+from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot, tf_min
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
@@ -164,12 +164,19 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     # Compiled (or, on a later run, loaded from the caches) before the clock starts: ``seconds`` and ``rate``
     # are the evaluation's alone, on a first run as on a second.
     # (map_chunks passes jnp.asarray of the grid's rows: its dtype canonicalised, float32 without x64)
-    compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), jax.dtypes.canonicalize_dtype(grid.dtype)),
-                               tf_chunk).compile()
+    dtype = jax.dtypes.canonicalize_dtype(grid.dtype)
+    stored = _stored_chunk_program(evaluator, target)
+    if stored is None:
+        compiled = values_of.lower(jax.ShapeDtypeStruct((chunk,), dtype), tf_chunk).compile()
+        run = lambda x: compiled(x, tf_chunk)
+    else:
+        program, replicated, static = stored
+        program.precompile(*replicated, jnp.zeros(chunk, dtype), tf_chunk, **static)
+        run = lambda x: program(*replicated, x, tf_chunk, **static)
     if on_start is not None:
         on_start()
     start = time.perf_counter()
-    values, feasible, ok = map_chunks(lambda x: compiled(x, tf_chunk), (grid,), chunk, on_progress)
+    values, feasible, ok = map_chunks(run, (grid,), chunk, on_progress)
     seconds = time.perf_counter() - start
     pick = feasible if target == "energy" else ok
     if np.any(pick):
@@ -178,6 +185,26 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     else:
         best, best_m, best_v = -1, float("nan"), float("nan")
     return ExhaustiveResult(grid, values, best, best_m, best_v, feasible, seconds, grid.size / seconds)
+
+
+@persistent_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
+def _grid_energy_chunk(tables, robot, index_m, tf, *, samples, profile):
+    """``exhaustive_search``'s chunk program of the energy for ``make_grid_energy_evaluator``'s evaluators:
+    the same values as its generic one, in trajax's executable cache, so that a second run loads it without
+    tracing it again."""
+    fn = functools.partial(grid_energy, samples=samples, profile=profile)
+    s = shard_batched(fn, tables, robot)(index_m, tf)
+    return jnp.where(s.ok, s.energy, jnp.nan), s.feasible, s.ok
+
+
+def _stored_chunk_program(evaluator, target: str):
+    """(program, replicated arguments, static keywords) of a stored chunk program for this evaluator and
+    target, or None: the energy of a ``grid_energy`` evaluator over the local devices."""
+    fn = getattr(evaluator, "fn", None)
+    if (target != "energy" or not isinstance(evaluator, ShardedFunction) or getattr(fn, "func", None) is not grid_energy
+            or tuple(evaluator.devices) != tuple(jax.local_devices()) or set(fn.keywords) != {"samples", "profile"}):
+        return None
+    return _grid_energy_chunk, evaluator.replicated, fn.keywords
 
 
 # --------------------------------------------------------------------------------------------------------
