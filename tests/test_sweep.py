@@ -250,6 +250,22 @@ def test_progress_in_a_log_is_a_few_plain_lines():
     assert lines[-1].startswith("exhaustive: 1,000/1,000 (100%)")
 
 
+def test_progress_rate_counts_from_start(monkeypatch):
+    """``start()`` (an exhaustive search calls it once its program is ready) restarts the rate's clock: the
+    compile before it is not counted."""
+    import types
+
+    import trajax.app.progress as progress
+
+    now = iter([0.0, 10.0, 12.0])
+    monkeypatch.setattr(progress, "time", types.SimpleNamespace(perf_counter=lambda: next(now)))
+    buf = io.StringIO()
+    bar = Progress("exhaustive", 100, stream=buf)  # t = 0
+    bar.start()  # t = 10
+    bar(100, 100)  # t = 12
+    assert buf.getvalue() == "exhaustive: 100/100 (100%), 50 traj/s, 2.0 s\n"
+
+
 def test_resume_of_a_finished_sweep_reuses_it(tiny, tmp_path, capsys, tiny_sweep):
     """--resume on a finished sweep says it is complete and reuses sweep.npz (nothing recomputed)."""
     config = tiny_sweep.write_config(tmp_path)

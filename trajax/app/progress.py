@@ -28,6 +28,11 @@ class Progress:
         self.next_quarter = 1
         self.drawn = False
 
+    def start(self) -> None:
+        """Restart the clock of the rate and the elapsed time: where the work itself starts (an exhaustive
+        search's, once its program is compiled or loaded)."""
+        self.t0 = time.perf_counter()
+
     def __call__(self, done: int, total: int | None = None, computed: int | None = None) -> None:
         """``done`` of ``total`` items; ``computed`` of them evaluated here (the rate's numerator; default done)."""
         if not self.enabled:

@@ -67,8 +67,12 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
                                                     totals=EXHAUSTIVE_TOTALS[spec.target])
     grid = default_exhaustive_grid(spec.step)
     bar = Progress(f"exhaustive ({spec.target}, tf = {traj.tf:g} s)", grid.size)
+    def started():  # search_s, res.seconds and the bar's rate count from there
+        bar.start()
+        search_clock()
+
     res = exhaustive_search(population_eval, grid, traj.tf, chunk=chunk, target=spec.target, on_progress=bar,
-                            on_start=search_clock)  # search_s, res.seconds, counts from there
+                            on_start=started)
     bar.close()
     search_s = time.perf_counter() - t0
     ok = np.isfinite(res.values)
