@@ -1,14 +1,15 @@
-"""The dense-grid energy kernel (``trajax.evaluators.dense_grid``) against the gather kernel of the path
-evaluator, its oracle: the same feasible and ok, the energy to round-off, on a sorted grid across a feasibility
-boundary (blocks on one table interval, blocks across two, signs not certain, a ratio within the margin of 1),
-on an unsorted population with several travel times (every block through the gather arithmetic), and through
-the exhaustive search."""
+"""The dense-grid kernels (``trajax.evaluators.dense_grid``) against the gather kernel of the path evaluator,
+their oracle. grid_energy: the same feasible and ok, the energy to round-off, on a sorted grid across a
+feasibility boundary (blocks on one table interval, blocks across two, signs not certain, a ratio within the
+margin of 1), on tables of random cubics, on an unsorted population with several travel times (every block
+through the gather arithmetic), and through the exhaustive search. grid_tf_min: tf_min bit for bit on the
+same populations."""
 
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from trajax.evaluators.dense_grid import DENSE_BLOCK, MARGIN, grid_energy
+from trajax.evaluators.dense_grid import DENSE_BLOCK, MARGIN, grid_energy, grid_tf_min
 from trajax.evaluators.path_tables import path_summary, tf_min
 from trajax.evaluators.population import make_grid_energy_evaluator, make_population_evaluator
 from trajax.exact import exhaustive_search
@@ -101,3 +102,26 @@ def test_exhaustive_search_with_the_dense_kernel(robot, paths, tables):
     np.testing.assert_array_equal(got.feasible, want.feasible)
     np.testing.assert_allclose(got.values, want.values, rtol=ENERGY_RTOL, atol=0)
     assert got.best_index == want.best_index >= 0 and not want.feasible.all()
+
+
+def _tf_min_gather(tables, robot, m):
+    return np.asarray(tf_min(tables, robot, jnp.asarray(m), samples=N_FAST, kernel="gather"))
+
+
+@pytest.mark.parametrize("number", [1, 2, 3])
+def test_tf_min_on_a_sorted_grid_is_the_gather_kernels(robot, tables, number):
+    m = _grid()
+    got = np.asarray(grid_tf_min(tables[number], robot, jnp.asarray(m), samples=N_FAST))
+    np.testing.assert_array_equal(got, _tf_min_gather(tables[number], robot, m))
+
+
+def test_tf_min_on_rough_tables_and_unsorted_grids(robot, tables):
+    rough = _rough_tables(tables, robot)
+    m = CENTRE + 1e-4 * (np.arange(COUNT) - MIDDLE)
+    wide = 35 / 24 + 3.5e-4 * np.arange(COUNT)  # blocks over up to one interval: bounds far apart
+    for table, grid in ((rough, m), (rough, wide), (rough, np.random.default_rng(5).permutation(m)),
+                        (tables[1], m[::-1])):
+        got = np.asarray(grid_tf_min(table, robot, jnp.asarray(grid), samples=N_FAST))
+        want = _tf_min_gather(table, robot, grid)
+        np.testing.assert_array_equal(got, want)
+        assert np.all(np.isfinite(want)) and np.ptp(want) > 0

@@ -33,9 +33,9 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
-from trajax.evaluators.dense_grid import grid_energy, grid_energy_chunk
+from trajax.evaluators.dense_grid import grid_energy, grid_energy_chunk, grid_tf_min
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
-from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot, tf_min
+from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.xla_options import ELEMENTAL, FUSION
@@ -214,8 +214,8 @@ def _stored_chunk_program(evaluator, target: str):
 # The objectives of the enumerations, per element; their compiled programs split a chunk over the local
 # devices (``shard_batched``: the same values bit for bit on one device or several).
 def _time_values(tables, robot, index_m, *, samples, profile):
-    return tf_min(tables, robot, index_m, samples=samples, profile=profile,
-                  kernel="window")  # the genome grid and the zoom's points are sorted
+    # the genome grid and the zoom's points are dense and sorted: tf_min's values bit for bit, by candidate samples
+    return grid_tf_min(tables, robot, index_m, samples=samples, profile=profile)
 
 
 def _energy_values(tables, robot, index_m, tf, *, samples, profile, energy):
@@ -283,7 +283,7 @@ def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: flo
     objective = functools.partial(_time_objective, tables, robot, samples=evaluator.samples,
                                   profile=evaluator.profile)
     grid = genome_grid(bits, lo, hi)
-    k, values = _grid_minimum(objective, grid, chunk, on_progress)
+    k, values = _grid_minimum(objective, grid, chunk or grid_energy_chunk(robot, evaluator.profile), on_progress)
     if k < 0:
         raise NoFeasibleTrajectory("no index_m on the grid admits a finite travel time")
     spacing = (hi - lo) / (2**bits - 1)

@@ -48,7 +48,7 @@ import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
 from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
-from trajax.evaluators.path_tables import columns, path_summary
+from trajax.evaluators.path_tables import _time_bounds, columns, path_summary, tf_min
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
 from trajax.xla_options import jit as xla_jit
@@ -327,3 +327,121 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
     feasible = _rounds(undecided, CHECK_SLOTS, check, feasible.reshape(-1))
     trim = lambda a: a.reshape(-1)[:count].reshape(shape)
     return GridEnergy(trim(energy), trim(feasible), trim(ok))
+
+
+# --------------------------------------------------------------------------------------------------------
+# The minimum travel time of a dense sorted grid (``path_tables.tf_min`` by candidate samples)
+# --------------------------------------------------------------------------------------------------------
+
+PAIR_SLOTS = 128  # (sample, block) pairs per round of tf_min's exact pass
+
+
+def _time_bounds_poly(robot: Robot, row, t0, kappa, ld, ldd, mu_max):
+    """Bounds (high, low) [nb] on the largest tf^2 bound of ``path_tables._joint_bounds`` over the joints and
+    over mu in [0, mu_max], for blocks whose trajectories all read table row ``row`` [nb, 16 n] at t = t0 +
+    kappa mu; ld, ldd: L sigma' and L sigma'' as [c0, c1] in powers of mu. high is +inf where a joint's
+    gravity torque may reach its limit (tf_min is then +inf for some trajectory: the exact pass decides)."""
+    n = robot.n_joints
+    coef = row.reshape(row.shape[0], 4, 4, n)
+    t0, kappa, mu_max = (jnp.asarray(v)[..., None] for v in (t0, kappa, mu_max))
+    ld, ldd = [c[..., None] for c in ld], [c[..., None] for c in ldd]
+
+    def expand(f):
+        c0, c1, c2, c3 = (coef[:, q, f] for q in range(4))
+        return [((c3 * t0 + c2) * t0 + c1) * t0 + c0, kappa * (c1 + t0 * (2.0 * c2 + 3.0 * c3 * t0)),
+                (kappa * kappa) * (c2 + 3.0 * c3 * t0), (kappa * kappa * kappa) * c3]
+
+    qp, a, b, g = (expand(f) for f in range(4))
+    big_a = _padd(_pmul(a, ldd), _pmul(b, _pmul(ld, ld)))
+    speed = _pmul(qp, ld)
+    var_a, var_g, var_v = _variation(big_a, mu_max), _variation(g, mu_max), _variation(speed, mu_max)
+    a0, g0, v0 = jnp.abs(big_a[0]), g[0], jnp.abs(speed[0])
+    g_top = jnp.abs(g0) + var_g
+    inside = robot.tau_max - g_top > 0  # |g| < tau_max over the block: every trajectory's bound finite
+    certain = a0 > var_a  # the sign of A over the block, hence which limit binds
+    side = jnp.sign(big_a[0]) * g0
+    room_low = jnp.where(certain, robot.tau_max - side - var_g, robot.tau_max - g_top)
+    room_high = jnp.where(certain, robot.tau_max - side + var_g, robot.tau_max + g_top)
+    torque_high = jnp.where(inside, (a0 + var_a) / jnp.where(inside, room_low, 1.0), jnp.inf)
+    torque_low = jnp.where(inside & certain, (a0 - var_a) / room_high, 0.0)
+    speed_high = jnp.square((v0 + var_v) / robot.qd_max)
+    speed_low = jnp.square(jnp.maximum(v0 - var_v, 0.0) / robot.qd_max)
+    high = jnp.max(jnp.maximum(torque_high, speed_high), axis=-1)
+    low = jnp.max(jnp.maximum(torque_low, speed_low), axis=-1)
+    return high, low
+
+
+@xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
+def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES,
+                profile: str = "octic"):
+    """``path_tables.tf_min`` of index_m [B] (s), the same values bit for bit, fastest when index_m is sorted
+    and dense (the exact minimum time's genome grid and its zoom).
+
+    tf_min^2 is the largest over the samples and joints of a per-sample bound; for a block of DENSE_BLOCK
+    neighbours on one table interval (or two: both intervals' polynomials) at a sample, the polynomials of
+    A = a L sigma'' + b (L sigma')^2, g and q' L sigma' in mu = index_m - m0 bound it from above and below over
+    the block (``_time_bounds_poly``). A sample whose upper bound lies below the largest lower bound of the
+    block's samples is no trajectory's maximum; the others (those within MARGIN included, and every sample of
+    a block that is not sorted or spans more intervals) are evaluated per trajectory with the gather kernel's
+    arithmetic, and the maximum over them is the gather kernel's maximum over all samples, bit for bit (a
+    maximum does not depend on the order). A robot with drives, or another profile, takes ``tf_min`` itself."""
+    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
+    if robot.has_drives or profile != "octic":
+        return tf_min(tables, robot, index_m, samples=samples, profile=profile, kernel="window")
+    shape = index_m.shape
+    m_flat = index_m.reshape(-1)
+    count = m_flat.shape[0]
+    block = min(DENSE_BLOCK, count)
+    nb = -(-count // block)
+    m_b = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (nb * block - count,))]).reshape(nb, block)
+    m0, m_last = m_b[:, 0], m_b[:, -1]
+    mu_max = m_last - m0
+    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1)
+    coeffs, length = tables.coeffs, tables.length
+    n_int = coeffs.shape[0]
+    u, _, terms = _scan_inputs(samples, profile, m_b.dtype)
+    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)
+    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+
+    def bounds(_, term_i):
+        s0, s1, d0, d1, dd0, dd1 = term_i
+        x0 = position(m0, s0, s1)
+        j0, jl = interval(x0), interval(position(m_last, s0, s1))
+        j_lo = jnp.minimum(j0, jl)
+        span = jnp.abs(jl - j0)
+        kappa = (length * s1) * (n_int / length)
+        ld = [length * (d0 + m0 * d1), jnp.broadcast_to(length * d1, m0.shape)]
+        ldd = [length * (dd0 + m0 * dd1), jnp.broadcast_to(length * dd1, m0.shape)]
+        rows = j_lo.astype(jnp.int32)
+        high, low = _time_bounds_poly(robot, coeffs.at[rows].get(mode="promise_in_bounds"), x0 - j_lo, kappa, ld,
+                                      ldd, mu_max)
+        up = jnp.minimum(rows + 1, n_int - 1)
+        high2, low2 = _time_bounds_poly(robot, coeffs.at[up].get(mode="promise_in_bounds"), x0 - (j_lo + 1.0),
+                                        kappa, ld, ldd, mu_max)
+        two = span == 1
+        high = jnp.where(two, jnp.maximum(high, high2), high)
+        low = jnp.where(two, jnp.minimum(low, low2), low)
+        fits = ordered & (span <= 1)
+        return None, (jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0))
+
+    _, (high, low) = jax.lax.scan(bounds, None, terms)  # [N, nb] each
+    floor = jnp.max(low, axis=0) * (1.0 - MARGIN)
+    candidate = ~(high * (1.0 + MARGIN) < floor[None, :])  # NaN: a candidate
+
+    def exact(idx, valid, bound):  # (sample, block) pairs idx = i nb + c: the gather kernel's bound per trajectory
+        pair = jnp.minimum(idx, samples * nb - 1)
+        i, c = pair // nb, pair % nb
+        s0, s1, d0, d1, dd0, dd1 = (t[i][:, None] for t in terms)
+        m = m_b[c]
+        sig, dsig, ddsig = s0 + m * s1, d0 + m * d1, dd0 + m * dd1
+        f = interpolate(tables, length * sig)
+        worst = _time_bounds(robot, f, dsig, ddsig, length)
+        top = worst[..., 0]
+        for k in range(1, worst.shape[-1]):
+            top = jnp.maximum(top, worst[..., k])
+        return bound.at[jnp.where(valid, c, nb)].max(top, mode="drop")
+
+    bound = _rounds(candidate.reshape(-1), PAIR_SLOTS, exact, jnp.zeros((nb, block), m_b.dtype))
+    bound = bound.reshape(-1)[:count].reshape(shape)
+    ok = tables.reachable & ~jnp.isnan(bound)
+    return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
