@@ -94,10 +94,10 @@ _TWO_DEVICES = textwrap.dedent("""
                               "generations": int(res.generations),
                               "history": [float(x).hex() for x in res.history_best]}))
     # the dense-grid energy kernel over the two devices, a block-aligned half each (an exhaustive search's chunk)
-    from trajax.evaluators.population import make_grid_energy_evaluator
+    from trajax.evaluators.population import make_grid_evaluator
     path3 = closed_form_path(builtin_robot(), thesis_route(3))
     m = 1.6 + 1e-6 * np.arange(2 * DENSE_HALF); tf = np.full(2 * DENSE_HALF, 0.7)
-    out = make_grid_energy_evaluator(builtin_robot(), path3, samples=101)(jnp.asarray(m), jnp.asarray(tf))
+    out = make_grid_evaluator(builtin_robot(), path3, samples=101)(jnp.asarray(m), jnp.asarray(tf))
     print("DENSE " + json.dumps({"energy": [float(x).hex() for x in np.asarray(out.energy)],
                                  "feasible": np.asarray(out.feasible).tolist()}))
     from trajax.run import main

@@ -33,7 +33,7 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
-from trajax.evaluators.dense_grid import grid_energy, grid_energy_chunk, grid_tf_min
+from trajax.evaluators.dense_grid import GridRatio, grid_chunk, grid_energy, grid_ratio, grid_tf_min
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
@@ -132,8 +132,8 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
                       on_start: Optional[Callable[[], object]] = None) -> ExhaustiveResult:
     """Evaluate every index_m of ``index_m_grid`` [K] at travel time ``tf`` with a population evaluator
     ``(index_m [B], tf [B]) -> Summary`` (e.g. ``make_population_evaluator(..., evaluator="path")``; for target
-    "energy", which reads the energy, feasible and ok alone, also ``make_grid_energy_evaluator``'s, with
-    ``chunk=grid_energy_chunk(robot)``).
+    "energy", which reads the energy, feasible and ok alone, and for "ratio", also ``make_grid_evaluator``'s
+    for that target, with ``chunk=grid_chunk(robot)``).
 
     target "energy": values = energy, best = the smallest among feasible trajectories;
     target "ratio": values = max(torque ratio, speed ratio), best = the smallest among ``ok`` ones.
@@ -158,7 +158,10 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     @functools.partial(jax.jit, compiler_options=(FUSION if options is None else options) or None)
     def values_of(index_m, tf_values):
         s = evaluator(index_m, tf_values)
-        value = s.energy if target == "energy" else jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
+        if target == "energy":
+            value = s.energy
+        else:
+            value = s.ratio if isinstance(s, GridRatio) else jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
         return jnp.where(s.ok, value, jnp.nan), s.feasible, s.ok
 
     # Compiled (or, on a later run, loaded from the caches) before the clock starts: ``seconds`` and ``rate``
@@ -187,24 +190,26 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     return ExhaustiveResult(grid, values, best, best_m, best_v, feasible, seconds, grid.size / seconds)
 
 
-@persistent_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
-def _grid_energy_chunk(tables, robot, index_m, tf, *, samples, profile):
-    """``exhaustive_search``'s chunk program of the energy for ``make_grid_energy_evaluator``'s evaluators:
-    the same values as its generic one, in trajax's executable cache, so that a second run loads it without
-    tracing it again."""
-    fn = functools.partial(grid_energy, samples=samples, profile=profile)
+_GRID_KERNELS = {"energy": grid_energy, "ratio": grid_ratio}
+
+
+@persistent_jit(static_argnames=("target", "samples", "profile"), compiler_options=FUSION)
+def _grid_chunk_values(tables, robot, index_m, tf, *, target, samples, profile):
+    """``exhaustive_search``'s chunk program for ``make_grid_evaluator``'s evaluators: the same values as its
+    generic one, in trajax's executable cache, so that a second run loads it without tracing it again."""
+    fn = functools.partial(_GRID_KERNELS[target], samples=samples, profile=profile)
     s = shard_batched(fn, tables, robot)(index_m, tf)
-    return jnp.where(s.ok, s.energy, jnp.nan), s.feasible, s.ok
+    return jnp.where(s.ok, s.energy if target == "energy" else s.ratio, jnp.nan), s.feasible, s.ok
 
 
 def _stored_chunk_program(evaluator, target: str):
     """(program, replicated arguments, static keywords) of a stored chunk program for this evaluator and
-    target, or None: the energy of a ``grid_energy`` evaluator over the local devices."""
+    target, or None: a ``make_grid_evaluator`` evaluator of that target over the local devices."""
     fn = getattr(evaluator, "fn", None)
-    if (target != "energy" or not isinstance(evaluator, ShardedFunction) or getattr(fn, "func", None) is not grid_energy
+    if (not isinstance(evaluator, ShardedFunction) or getattr(fn, "func", None) is not _GRID_KERNELS.get(target)
             or tuple(evaluator.devices) != tuple(jax.local_devices()) or set(fn.keywords) != {"samples", "profile"}):
         return None
-    return _grid_energy_chunk, evaluator.replicated, fn.keywords
+    return _grid_chunk_values, evaluator.replicated, {"target": target, **fn.keywords}
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -283,7 +288,7 @@ def exact_min_time(evaluator: PathEvaluator, *, bits: int = GENOME_BITS, lo: flo
     objective = functools.partial(_time_objective, tables, robot, samples=evaluator.samples,
                                   profile=evaluator.profile)
     grid = genome_grid(bits, lo, hi)
-    k, values = _grid_minimum(objective, grid, chunk or grid_energy_chunk(robot, evaluator.profile), on_progress)
+    k, values = _grid_minimum(objective, grid, chunk or grid_chunk(robot, evaluator.profile), on_progress)
     if k < 0:
         raise NoFeasibleTrajectory("no index_m on the grid admits a finite travel time")
     spacing = (hi - lo) / (2**bits - 1)
@@ -305,7 +310,7 @@ def exact_min_energy(evaluator: PathEvaluator, tf: float, *, bits: int = GENOME_
                                   samples=evaluator.samples, profile=evaluator.profile, energy=energy)
     grid = genome_grid(bits, lo, hi)
     if chunk is None and energy == "thesis":
-        chunk = grid_energy_chunk(robot, evaluator.profile)
+        chunk = grid_chunk(robot, evaluator.profile)
     k, values = _grid_minimum(objective, grid, chunk, on_progress)
     if k < 0:
         raise NoFeasibleTrajectory(f"no index_m on the grid is feasible at tf = {tf} s")

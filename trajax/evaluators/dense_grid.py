@@ -67,8 +67,8 @@ DENSE_CHUNK_PER_DEVICE = 65536
 MARGIN = 1e-9  # relative: a bound within MARGIN of a limit decides nothing
 
 
-def grid_energy_chunk(robot: Robot, profile: str = "octic") -> int | None:
-    """Trajectories per compiled call for ``grid_energy`` over all local devices: DENSE_CHUNK_PER_DEVICE on
+def grid_chunk(robot: Robot, profile: str = "octic") -> int | None:
+    """Trajectories per compiled call for ``grid_energy``, ``grid_ratio`` and ``grid_tf_min`` over all local devices: DENSE_CHUNK_PER_DEVICE on
     each where its polynomial path applies (no drives, the octic profile), else None (the caller's default)."""
     if robot.has_drives or profile != "octic":
         return None
@@ -371,6 +371,26 @@ def _time_bounds_poly(robot: Robot, row, t0, kappa, ld, ldd, mu_max):
     return high, low
 
 
+def _max_by_candidates(bounds, exact, terms, samples: int, nb: int, block: int, dtype):
+    """max over the N samples of a per-trajectory value, [nb, block], from per-block bounds and exact values at
+    the candidate samples alone. bounds(None, term_i) -> (None, (high [nb], low [nb])) brackets the value over
+    each block at one sample (``lax.scan`` over the samples' profile terms); a sample whose high lies below
+    the largest low of its block's samples (within MARGIN) is no trajectory's maximum. exact(i [P], c [P],
+    term_i of [P, 1]) -> [P, block] evaluates the pairs (sample i, block c) that are left, ``PAIR_SLOTS`` per
+    round; the maximum over them is the maximum over all samples, bit for bit."""
+    _, (high, low) = jax.lax.scan(bounds, None, terms)  # [N, nb] each
+    floor = jnp.max(low, axis=0) * (1.0 - MARGIN)
+    candidate = ~(high * (1.0 + MARGIN) < floor[None, :])  # NaN: a candidate
+
+    def pairs(idx, valid, best):  # idx = i nb + c
+        pair = jnp.minimum(idx, samples * nb - 1)
+        i, c = pair // nb, pair % nb
+        value = exact(i, c, tuple(t[i][:, None] for t in terms))
+        return best.at[jnp.where(valid, c, nb)].max(value, mode="drop")
+
+    return _rounds(candidate.reshape(-1), PAIR_SLOTS, pairs, jnp.zeros((nb, block), dtype))
+
+
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
 def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES,
                 profile: str = "octic"):
@@ -424,24 +444,108 @@ def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEF
         fits = ordered & (span <= 1)
         return None, (jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0))
 
-    _, (high, low) = jax.lax.scan(bounds, None, terms)  # [N, nb] each
-    floor = jnp.max(low, axis=0) * (1.0 - MARGIN)
-    candidate = ~(high * (1.0 + MARGIN) < floor[None, :])  # NaN: a candidate
-
-    def exact(idx, valid, bound):  # (sample, block) pairs idx = i nb + c: the gather kernel's bound per trajectory
-        pair = jnp.minimum(idx, samples * nb - 1)
-        i, c = pair // nb, pair % nb
-        s0, s1, d0, d1, dd0, dd1 = (t[i][:, None] for t in terms)
+    def exact(i, c, term_i):  # the gather kernel's bound per trajectory at samples i [P] of blocks c [P]
+        s0, s1, d0, d1, dd0, dd1 = term_i
         m = m_b[c]
-        sig, dsig, ddsig = s0 + m * s1, d0 + m * d1, dd0 + m * dd1
-        f = interpolate(tables, length * sig)
-        worst = _time_bounds(robot, f, dsig, ddsig, length)
+        f = interpolate(tables, length * (s0 + m * s1))
+        worst = _time_bounds(robot, f, d0 + m * d1, dd0 + m * dd1, length)
         top = worst[..., 0]
         for k in range(1, worst.shape[-1]):
             top = jnp.maximum(top, worst[..., k])
-        return bound.at[jnp.where(valid, c, nb)].max(top, mode="drop")
+        return top
 
-    bound = _rounds(candidate.reshape(-1), PAIR_SLOTS, exact, jnp.zeros((nb, block), m_b.dtype))
+    bound = _max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype)
     bound = bound.reshape(-1)[:count].reshape(shape)
     ok = tables.reachable & ~jnp.isnan(bound)
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
+
+
+# --------------------------------------------------------------------------------------------------------
+# The max ratio of a dense sorted grid at one tf (an exhaustive search of the ratio)
+# --------------------------------------------------------------------------------------------------------
+
+class GridRatio(NamedTuple):
+    """Per trajectory [B]: r = max(max torque ratio, max speed ratio) of eq. 5.7 and the Summary's feasible
+    (r <= 1 and ok) and ok (``make_summary``)."""
+
+    ratio: jnp.ndarray
+    feasible: jnp.ndarray
+    ok: jnp.ndarray
+
+
+@xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
+def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+               profile: str = "octic") -> GridRatio:
+    """max(max_torque_ratio, max_speed_ratio), feasible and ok of ``path_summary`` for index_m [B], tf [B]
+    (s), the same values bit for bit, fastest on a dense sorted grid at one tf: the ratios' bounds of
+    ``grid_energy``'s block polynomials (both intervals' for a block across two) pick the candidate samples
+    (``_max_by_candidates``), where the gather kernel's arithmetic gives |tau_k| / tau_max_k and |qd_k| /
+    qd_max_k per trajectory (the maximum of the quotients is the quotient of the maximum: a division by a
+    positive number is monotone). A block that is not sorted, has several tf or spans more intervals has
+    every sample a candidate. A robot with drives, or another profile, takes ``path_summary``'s window kernel."""
+    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
+    tf = jnp.broadcast_to(jnp.asarray(tf, index_m.dtype), index_m.shape)
+    if robot.has_drives or profile != "octic":
+        s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window", totals=())
+        return GridRatio(jnp.maximum(s.max_torque_ratio, s.max_speed_ratio), s.feasible, s.ok)
+    shape = index_m.shape
+    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    count = m_flat.shape[0]
+    block = min(DENSE_BLOCK, count)
+    nb = -(-count // block)
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (nb * block - count,))])
+    m_b, tf_b = pad(m_flat).reshape(nb, block), pad(tf_flat).reshape(nb, block)
+    m0, m_last = m_b[:, 0], m_b[:, -1]
+    mu_max = m_last - m0
+    tf0 = tf_b[:, 0]
+    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf0[:, None], axis=1)
+    n = robot.n_joints
+    qp_, a_, b_, g_ = columns(n)
+    coeffs, length = tables.coeffs, tables.length
+    n_int = coeffs.shape[0]
+    _, _, terms = _scan_inputs(samples, profile, m_b.dtype)
+    sd_scale0 = length / tf0
+    sdd_scale0 = sd_scale0 / tf0
+    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)
+    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+
+    def bounds(_, term_i):
+        s0, s1, d0, d1, dd0, dd1 = term_i
+        x0 = position(m0, s0, s1)
+        j0, jl = interval(x0), interval(position(m_last, s0, s1))
+        j_lo = jnp.minimum(j0, jl)
+        span = jnp.abs(jl - j0)
+        kappa = (length * s1) * (n_int / length)
+        sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
+        sdd = [sdd_scale0 * (dd0 + m0 * dd1), sdd_scale0 * dd1]
+        rows = j_lo.astype(jnp.int32)
+        lower = _block_poly(robot, coeffs.at[rows].get(mode="promise_in_bounds"), x0 - j_lo, kappa, sd, sdd, mu_max)
+        up = jnp.minimum(rows + 1, n_int - 1)
+        upper = _block_poly(robot, coeffs.at[up].get(mode="promise_in_bounds"), x0 - (j_lo + 1.0), kappa, sd, sdd,
+                            mu_max)
+        two = span == 1
+        high = jnp.where(two, jnp.maximum(lower.high, upper.high), lower.high)
+        low = jnp.where(two, jnp.minimum(lower.low, upper.low), lower.low)
+        fits = ordered & (span <= 1)
+        return None, (jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0))
+
+    def exact(i, c, term_i):  # the gather kernel's torque and speed per trajectory, as ratios
+        s0, s1, d0, d1, dd0, dd1 = term_i
+        m, tf_s = m_b[c], tf_b[c]
+        f = interpolate(tables, length * (s0 + m * s1))
+        sd_scale = length / tf_s
+        sd = (sd_scale * (d0 + m * d1))[..., None]
+        sdd = ((sd_scale / tf_s) * (dd0 + m * dd1))[..., None]
+        qd = f[..., qp_] * sd
+        tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+        both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
+        ratios = jnp.abs(both) / jnp.concatenate([robot.tau_max, robot.qd_max])
+        top = ratios[..., 0]
+        for k in range(1, 2 * n):
+            top = jnp.maximum(top, ratios[..., k])
+        return top
+
+    ratio = _max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype).reshape(-1)[:count]
+    ratio = ratio.reshape(shape)
+    ok = tables.reachable & jnp.isfinite(ratio)
+    return GridRatio(ratio, ok & (ratio <= 1.0), ok)

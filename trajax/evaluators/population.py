@@ -12,7 +12,7 @@ from typing import Callable
 
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
-from trajax.evaluators.dense_grid import GridEnergy, grid_energy
+from trajax.evaluators.dense_grid import GridEnergy, GridRatio, grid_energy, grid_ratio
 from trajax.evaluators.direct import batch_summary
 from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
 from trajax.evaluators.sharding import shard_batched
@@ -50,13 +50,18 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     return shard_batched(fn, compiler_options=ELEMENTAL if evaluator == "direct" else FUSION)
 
 
-def make_grid_energy_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
-                                tables: PathTables | None = None) -> Callable[..., GridEnergy]:
-    """``(index_m [B], tf [B]) -> GridEnergy [B]`` (``trajax.evaluators.dense_grid.grid_energy``: energy,
-    feasible, ok; fastest on a dense sorted grid at one tf, an exhaustive search of the energy), on the path's
-    tables (built here, or ``tables``), split over the local devices like ``make_population_evaluator``'s."""
+def make_grid_evaluator(robot, path, *, target: str = "energy", samples: int = DEFAULT_SAMPLES,
+                        profile: str = "octic", tables: PathTables | None = None
+                        ) -> Callable[..., GridEnergy | GridRatio]:
+    """``(index_m [B], tf [B]) -> GridEnergy [B]`` (target "energy": ``trajax.evaluators.dense_grid.grid_energy``,
+    energy, feasible, ok) or ``GridRatio [B]`` (target "ratio": ``grid_ratio``, the max ratio, feasible, ok),
+    fastest on a dense sorted grid at one tf (an exhaustive search), on the path's tables (built here, or
+    ``tables``), split over the local devices like ``make_population_evaluator``'s."""
+    kernels = {"energy": grid_energy, "ratio": grid_ratio}
+    if target not in kernels:
+        raise ValueError(f"make_grid_evaluator: target must be 'energy' or 'ratio', got {target!r}")
     tables = build_tables(robot, path) if tables is None else tables
-    fn = functools.partial(grid_energy, tables, robot, samples=samples, profile=profile)
+    fn = functools.partial(kernels[target], tables, robot, samples=samples, profile=profile)
     return shard_batched(fn, compiler_options=FUSION)
 
 

@@ -18,8 +18,8 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
                                      search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
 from trajax.app.progress import Progress
-from trajax.evaluators.dense_grid import grid_energy_chunk
-from trajax.evaluators.population import make_grid_energy_evaluator, make_population_evaluator, resolve_evaluator
+from trajax.evaluators.dense_grid import grid_chunk
+from trajax.evaluators.population import make_grid_evaluator, make_population_evaluator, resolve_evaluator
 from trajax.exact import EXHAUSTIVE_TOTALS, default_exhaustive_grid, exhaustive_search
 
 UNITS = {"energy": "J", "ratio": ""}
@@ -58,9 +58,10 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = time.perf_counter()  # the search "with compile": the tables, the chunk program, the evaluation
     chunk = spec.chunk
-    if spec.target == "energy" and evaluator == "path":  # one polynomial per block of the sorted grid
-        population_eval = make_grid_energy_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
-        chunk = chunk or grid_energy_chunk(robot, traj.profile)
+    if evaluator == "path":  # the grid is dense and sorted: one polynomial per block of neighbours
+        population_eval = make_grid_evaluator(robot, jpath, target=spec.target, samples=traj.samples,
+                                              profile=traj.profile)
+        chunk = chunk or grid_chunk(robot, traj.profile)
     else:
         population_eval = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
                                                     evaluator=evaluator, kernel="window",  # the grid is sorted
