@@ -41,6 +41,7 @@ same fields). Units: J, s; index_m dimensionless.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import jax
@@ -48,7 +49,7 @@ import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
 from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
-from trajax.evaluators.path_tables import _time_bounds, columns, path_summary, tf_min
+from trajax.evaluators.path_tables import _time_bounds, columns, in_blocks, path_summary, tf_min
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
 from trajax.xla_options import jit as xla_jit
@@ -180,6 +181,62 @@ def _block_poly(robot: Robot, row, t0, kappa, sd, sdd, mu_max) -> _BlockPoly:
     return _BlockPoly(power, tau, qd, jnp.max(high, axis=-1), jnp.max(low, axis=-1), jnp.all(kept, axis=-1))
 
 
+class _Blocks(NamedTuple):
+    """A population cut into blocks of DENSE_BLOCK consecutive trajectories (``path_tables.in_blocks``)."""
+
+    m: jnp.ndarray  # [nb, b] index_m
+    tf: jnp.ndarray  # [nb, b] s
+    mu: jnp.ndarray  # [nb, b] index_m - the block's first (exact, Sterbenz, within a factor 2 as in [35/24, 35/16])
+    mu_max: jnp.ndarray  # [nb]
+    ordered: jnp.ndarray  # [nb] index_m non-decreasing and one tf: what the block polynomials need
+    shape: tuple  # the population's
+
+    @property
+    def first(self):
+        return self.m[:, 0]
+
+    @property
+    def last(self):
+        return self.m[:, -1]
+
+    def trim(self, a):
+        """[nb, b] (or flat, [nb * b]) -> the population's shape, the padding dropped."""
+        return a.reshape(-1)[:math.prod(self.shape)].reshape(self.shape)
+
+
+def _blocks(index_m, tf) -> _Blocks:
+    m_b, tf_b = in_blocks(DENSE_BLOCK, index_m.reshape(-1), tf.reshape(-1))
+    mu = m_b - m_b[:, :1]
+    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf_b[:, :1], axis=1)
+    return _Blocks(m_b, tf_b, mu, jnp.max(mu, axis=1), ordered, index_m.shape)
+
+
+class _Place(NamedTuple):
+    """One sample's blocks against the table's intervals, as ``interpolate`` places a trajectory."""
+
+    x0: jnp.ndarray  # [nb] interpolate's x (intervals) of each block's first trajectory
+    j_lo: jnp.ndarray  # [nb] the lowest interval of the block's trajectories (float)
+    span: jnp.ndarray  # [nb] how many interval boundaries the block crosses
+    kappa: jnp.ndarray  # () dx / d index_m
+
+
+def _position(tables: PathTables, m, s0, s1):
+    """interpolate's x for sigma = s0 + m s1 (the gather kernel's arithmetic)."""
+    n_int = tables.coeffs.shape[0]
+    return (tables.length * (s0 + m * s1)) * (n_int / tables.length)
+
+
+def _interval(tables: PathTables, x):
+    return jnp.clip(jnp.floor(x), 0, tables.coeffs.shape[0] - 1)
+
+
+def _place(tables: PathTables, blocks: _Blocks, s0, s1) -> _Place:
+    x0 = _position(tables, blocks.first, s0, s1)
+    j0, jl = _interval(tables, x0), _interval(tables, _position(tables, blocks.last, s0, s1))
+    kappa = (tables.length * s1) * (tables.coeffs.shape[0] / tables.length)
+    return _Place(x0, jnp.minimum(j0, jl), jnp.abs(jl - j0), kappa)
+
+
 def _rounds(mask, slots: int, body, state):
     """body(idx, valid, state) -> state over the set entries of ``mask`` [nb], ``slots`` at a time (idx [slots]
     int32, entries past the set ones = nb, valid [slots]); no round where none is set."""
@@ -210,38 +267,23 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
         s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window",
                          totals=("energy",))
         return GridEnergy(s.energy, s.feasible, s.ok)
-    shape = index_m.shape
-    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
-    count = m_flat.shape[0]
-    block = min(DENSE_BLOCK, count)
-    nb = -(-count // block)
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (nb * block - count,))])
-    m_b, tf_b = pad(m_flat).reshape(nb, block), pad(tf_flat).reshape(nb, block)
-    m0, m_last = m_b[:, 0], m_b[:, -1]
-    mu = m_b - m0[:, None]  # exact (Sterbenz) for index_m within a factor 2 of each other, as in [35/24, 35/16]
-    mu_max = jnp.max(mu, axis=1)
-    tf0 = tf_b[:, 0]
-    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf0[:, None], axis=1)
+    blocks = _blocks(index_m, tf)
+    m_b, tf_b, mu, mu_max, ordered = blocks.m, blocks.tf, blocks.mu, blocks.mu_max, blocks.ordered
+    nb, block = m_b.shape
+    m0 = blocks.first
     n = robot.n_joints
     qp_, a_, b_, g_ = columns(n)
     coeffs, length = tables.coeffs, tables.length
-    n_int = coeffs.shape[0]
     dtype = m_b.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
-    sd_scale0 = length / tf0
-    sdd_scale0 = sd_scale0 / tf0
-    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)  # interpolate's x for sigma
-    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+    sd_scale0 = length / tf_b[:, 0]
+    sdd_scale0 = sd_scale0 / tf_b[:, 0]
 
     def body(carry, xs):
         poly, high, low, e_dir, r_dir = carry
         u_i, w_i, term_i = xs
         s0, s1, d0, d1, dd0, dd1 = term_i
-        x0 = position(m0, s0, s1)
-        j0, jl = interval(x0), interval(position(m_last, s0, s1))
-        j_lo = jnp.minimum(j0, jl)
-        span = jnp.abs(jl - j0)
-        kappa = (length * s1) * (n_int / length)
+        x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
         sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
         sdd = [sdd_scale0 * (dd0 + m0 * dd1), sdd_scale0 * dd1]
         j_int = j_lo.astype(jnp.int32)
@@ -270,7 +312,7 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
                                 x0[c] - (j_lo[c] + 1.0), kappa, [pick(v) for v in sd], [pick(v) for v in sdd],
                                 mu_max[c])
             mu_s = mu[c]
-            upper = interval(position(m_b[c], s0, s1)) > j_lo[c][:, None]  # the gather kernel's interval
+            upper = _interval(tables, _position(tables, m_b[c], s0, s1)) > j_lo[c][:, None]  # the gather's interval
             clean = below.clean & above.clean
             value = jax.lax.cond(
                 jnp.all(clean | ~valid),
@@ -325,8 +367,7 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
         return feasible.at[idx].set(s.feasible, mode="drop")
 
     feasible = _rounds(undecided, CHECK_SLOTS, check, feasible.reshape(-1))
-    trim = lambda a: a.reshape(-1)[:count].reshape(shape)
-    return GridEnergy(trim(energy), trim(feasible), trim(ok))
+    return GridEnergy(blocks.trim(energy), blocks.trim(feasible), blocks.trim(ok))
 
 
 # --------------------------------------------------------------------------------------------------------
@@ -408,28 +449,16 @@ def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEF
     index_m = jnp.asarray(index_m, tables.coeffs.dtype)
     if robot.has_drives or profile != "octic":
         return tf_min(tables, robot, index_m, samples=samples, profile=profile, kernel="window")
-    shape = index_m.shape
-    m_flat = index_m.reshape(-1)
-    count = m_flat.shape[0]
-    block = min(DENSE_BLOCK, count)
-    nb = -(-count // block)
-    m_b = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (nb * block - count,))]).reshape(nb, block)
-    m0, m_last = m_b[:, 0], m_b[:, -1]
-    mu_max = m_last - m0
-    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1)
+    blocks = _blocks(index_m, jnp.zeros_like(index_m))
+    m_b, mu_max, ordered, m0 = blocks.m, blocks.mu_max, blocks.ordered, blocks.first
+    nb, block = m_b.shape
     coeffs, length = tables.coeffs, tables.length
     n_int = coeffs.shape[0]
-    u, _, terms = _scan_inputs(samples, profile, m_b.dtype)
-    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)
-    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+    _, _, terms = _scan_inputs(samples, profile, m_b.dtype)
 
     def bounds(_, term_i):
         s0, s1, d0, d1, dd0, dd1 = term_i
-        x0 = position(m0, s0, s1)
-        j0, jl = interval(x0), interval(position(m_last, s0, s1))
-        j_lo = jnp.minimum(j0, jl)
-        span = jnp.abs(jl - j0)
-        kappa = (length * s1) * (n_int / length)
+        x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
         ld = [length * (d0 + m0 * d1), jnp.broadcast_to(length * d1, m0.shape)]
         ldd = [length * (dd0 + m0 * dd1), jnp.broadcast_to(length * dd1, m0.shape)]
         rows = j_lo.astype(jnp.int32)
@@ -454,8 +483,7 @@ def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEF
             top = jnp.maximum(top, worst[..., k])
         return top
 
-    bound = _max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype)
-    bound = bound.reshape(-1)[:count].reshape(shape)
+    bound = blocks.trim(_max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype))
     ok = tables.reachable & ~jnp.isnan(bound)
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
 
@@ -488,34 +516,20 @@ def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = 
     if robot.has_drives or profile != "octic":
         s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window", totals=())
         return GridRatio(jnp.maximum(s.max_torque_ratio, s.max_speed_ratio), s.feasible, s.ok)
-    shape = index_m.shape
-    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
-    count = m_flat.shape[0]
-    block = min(DENSE_BLOCK, count)
-    nb = -(-count // block)
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (nb * block - count,))])
-    m_b, tf_b = pad(m_flat).reshape(nb, block), pad(tf_flat).reshape(nb, block)
-    m0, m_last = m_b[:, 0], m_b[:, -1]
-    mu_max = m_last - m0
-    tf0 = tf_b[:, 0]
-    ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf0[:, None], axis=1)
+    blocks = _blocks(index_m, tf)
+    m_b, tf_b, mu_max, ordered, m0 = blocks.m, blocks.tf, blocks.mu_max, blocks.ordered, blocks.first
+    nb, block = m_b.shape
     n = robot.n_joints
     qp_, a_, b_, g_ = columns(n)
     coeffs, length = tables.coeffs, tables.length
     n_int = coeffs.shape[0]
     _, _, terms = _scan_inputs(samples, profile, m_b.dtype)
-    sd_scale0 = length / tf0
-    sdd_scale0 = sd_scale0 / tf0
-    position = lambda m, s0, s1: (length * (s0 + m * s1)) * (n_int / length)
-    interval = lambda x: jnp.clip(jnp.floor(x), 0, n_int - 1)
+    sd_scale0 = length / tf_b[:, 0]
+    sdd_scale0 = sd_scale0 / tf_b[:, 0]
 
     def bounds(_, term_i):
         s0, s1, d0, d1, dd0, dd1 = term_i
-        x0 = position(m0, s0, s1)
-        j0, jl = interval(x0), interval(position(m_last, s0, s1))
-        j_lo = jnp.minimum(j0, jl)
-        span = jnp.abs(jl - j0)
-        kappa = (length * s1) * (n_int / length)
+        x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
         sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
         sdd = [sdd_scale0 * (dd0 + m0 * dd1), sdd_scale0 * dd1]
         rows = j_lo.astype(jnp.int32)
@@ -545,7 +559,6 @@ def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = 
             top = jnp.maximum(top, ratios[..., k])
         return top
 
-    ratio = _max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype).reshape(-1)[:count]
-    ratio = ratio.reshape(shape)
+    ratio = blocks.trim(_max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype))
     ok = tables.reachable & jnp.isfinite(ratio)
     return GridRatio(ratio, ok & (ratio <= 1.0), ok)

@@ -386,6 +386,17 @@ WINDOW_PASS = 4096
 SPARE_PER = 8
 
 
+def in_blocks(block: int, *flat):
+    """Flat arrays [count] -> arrays [nb, b] of consecutive elements, b = min(block, count), nb = ceil(count /
+    b), the last block padded by repeating the last element (a valid input: the padding computes nothing
+    undefined)."""
+    count = flat[0].shape[0]
+    block = min(block, count)
+    n_blocks = -(-count // block)
+    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (n_blocks * block - count,))])
+    return tuple(pad(x).reshape(n_blocks, block) for x in flat)
+
+
 def _window_fits(j, rows: int = _WINDOW_ROWS):
     """Row indices j [nb, b] (int32) -> (lowest row per block [nb], every block within ``rows`` rows)."""
     j_lo = jnp.min(j, axis=1)
@@ -513,10 +524,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
     count = m_flat.shape[0]
-    block = min(block, count)
-    n_blocks = -(-count // block)
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (n_blocks * block - count,))])
-    m_b, tf_b = pad(m_flat).reshape(n_blocks, block), pad(tf_flat).reshape(n_blocks, block)
+    m_b, tf_b = in_blocks(block, m_flat, tf_flat)
+    n_blocks = m_b.shape[0]
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     c_ = drive_column(n)
@@ -666,10 +675,7 @@ def _tf_min_window_pass(tables: PathTables, robot: Robot, m_flat, *, samples: in
     """``_tf_min_bound_window`` for one pass, m_flat [count] sorted, in blocks of ``block`` (the batch padded
     by repeating its last trajectory)."""
     count = m_flat.shape[0]
-    block = min(block, count)
-    n_blocks = -(-count // block)
-    m_b = jnp.concatenate([m_flat, jnp.broadcast_to(m_flat[-1:], (n_blocks * block - count,))])
-    m_b = m_b.reshape(n_blocks, block)
+    (m_b,) = in_blocks(block, m_flat)
     n = tables.q.shape[1]
     u, _, terms = _scan_inputs(samples, profile, m_b.dtype)
     length = tables.length
