@@ -177,3 +177,9 @@ def test_exhaustive_search_of_the_ratio_with_the_dense_kernel(robot, paths, tabl
     np.testing.assert_array_equal(got.values, want_ratio[: grid.size])
     np.testing.assert_array_equal(got.feasible, np.asarray(want.feasible)[: grid.size])
     assert got.best_index == int(np.argmin(want_ratio[: grid.size]))
+
+
+def test_exhaustive_search_refuses_a_grid_evaluator_of_the_other_target(robot, paths, tables):
+    dense = make_grid_evaluator(robot, paths[2], samples=N_FAST, tables=tables[2])  # the energy
+    with pytest.raises(ValueError, match="target 'ratio' needs make_grid_evaluator"):
+        exhaustive_search(dense, _grid(), tf=1.0, chunk=COUNT, target="ratio")

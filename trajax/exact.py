@@ -33,7 +33,7 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
-from trajax.evaluators.dense_grid import GridRatio, grid_chunk, grid_energy, grid_ratio, grid_tf_min
+from trajax.evaluators.dense_grid import GridEnergy, GridRatio, grid_chunk, grid_energy, grid_ratio, grid_tf_min
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
@@ -158,6 +158,9 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     @functools.partial(jax.jit, compiler_options=(FUSION if options is None else options) or None)
     def values_of(index_m, tf_values):
         s = evaluator(index_m, tf_values)
+        if isinstance(s, GridRatio if target == "energy" else GridEnergy):
+            raise ValueError(f"exhaustive_search: target {target!r} needs make_grid_evaluator(..., "
+                             f"target={target!r}), got a {type(s).__name__} evaluator")
         if target == "energy":
             value = s.energy
         else:
