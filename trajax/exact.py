@@ -33,7 +33,7 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import map_chunks
-from trajax.evaluators.dense_grid import GridEnergy, GridRatio, grid_chunk, grid_energy, grid_ratio, grid_tf_min
+from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio, grid_chunk, grid_energy, grid_tf_min
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.evaluators.path_tables import PathEvaluator, path_summary, tables_robot
 from trajax.objectives import ENERGY_MODELS, energy_total, energy_value
@@ -193,14 +193,11 @@ def exhaustive_search(evaluator, index_m_grid=None, tf: float = 1.0, chunk: int 
     return ExhaustiveResult(grid, values, best, best_m, best_v, feasible, seconds, grid.size / seconds)
 
 
-_GRID_KERNELS = {"energy": grid_energy, "ratio": grid_ratio}
-
-
 @persistent_jit(static_argnames=("target", "samples", "profile"), compiler_options=FUSION)
 def _grid_chunk_values(tables, robot, index_m, tf, *, target, samples, profile):
     """``exhaustive_search``'s chunk program for ``make_grid_evaluator``'s evaluators: the same values as its
     generic one, in trajax's executable cache, so that a second run loads it without tracing it again."""
-    fn = functools.partial(_GRID_KERNELS[target], samples=samples, profile=profile)
+    fn = functools.partial(GRID_KERNELS[target], samples=samples, profile=profile)
     s = shard_batched(fn, tables, robot)(index_m, tf)
     return jnp.where(s.ok, s.energy if target == "energy" else s.ratio, jnp.nan), s.feasible, s.ok
 
@@ -209,7 +206,7 @@ def _stored_chunk_program(evaluator, target: str):
     """(program, replicated arguments, static keywords) of a stored chunk program for this evaluator and
     target, or None: a ``make_grid_evaluator`` evaluator of that target over the local devices."""
     fn = getattr(evaluator, "fn", None)
-    if (not isinstance(evaluator, ShardedFunction) or getattr(fn, "func", None) is not _GRID_KERNELS.get(target)
+    if (not isinstance(evaluator, ShardedFunction) or getattr(fn, "func", None) is not GRID_KERNELS.get(target)
             or tuple(evaluator.devices) != tuple(jax.local_devices()) or set(fn.keywords) != {"samples", "profile"}):
         return None
     return _grid_chunk_values, evaluator.replicated, {"target": target, **fn.keywords}

@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
-from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
+from trajax.evaluators.path_tables import PathTables, _sample_powers, _scan_inputs, interpolate
 from trajax.evaluators.path_tables import _time_bounds, columns, in_blocks, path_summary, tf_min
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
@@ -69,8 +69,9 @@ MARGIN = 1e-9  # relative: a bound within MARGIN of a limit decides nothing
 
 
 def grid_chunk(robot: Robot, profile: str = "octic") -> int | None:
-    """Trajectories per compiled call for ``grid_energy``, ``grid_ratio`` and ``grid_tf_min`` over all local devices: DENSE_CHUNK_PER_DEVICE on
-    each where its polynomial path applies (no drives, the octic profile), else None (the caller's default)."""
+    """Trajectories per compiled call for ``grid_energy``, ``grid_ratio`` and ``grid_tf_min`` over all local
+    devices: DENSE_CHUNK_PER_DEVICE on each where their polynomial path applies (no drives, the octic
+    profile), else None (the caller's default)."""
     if robot.has_drives or profile != "octic":
         return None
     return DENSE_CHUNK_PER_DEVICE * jax.local_device_count()
@@ -153,21 +154,28 @@ class _BlockPoly(NamedTuple):
         return by_joint if clean is False else jnp.where(clean[:, None], signed, by_joint)
 
 
-def _block_poly(robot: Robot, row, t0, kappa, sd, sdd, mu_max) -> _BlockPoly:
-    """The polynomials in mu of blocks whose trajectories all read table row ``row`` [nb, 16 n] at local
-    coordinate t = t0 + kappa mu; t0, kappa, mu_max [nb]; sd, sdd: s_dot and s_ddot as [c0, c1] in powers of
-    mu. The joints are the last axis of every array."""
-    n = robot.n_joints
-    coef = row.reshape(row.shape[0], 4, 4, n)  # [nb, power of t, function (q', a, b, g), joint]
-    t0, kappa, mu_max = (jnp.asarray(v)[..., None] for v in (t0, kappa, mu_max))
-    sd, sdd = [c[..., None] for c in sd], [c[..., None] for c in sdd]
+def _row_cubics(robot: Robot, row, t0, kappa):
+    """q', a, b, g of table rows ``row`` [nb, 16 n] read at local coordinate t = t0 + kappa mu (t0 [nb], kappa
+    ()): each interval's cubic in t re-expanded about t0, in powers of mu, 4 coefficient arrays [nb, n] (the
+    joints last) per function."""
+    coef = row.reshape(row.shape[0], 4, 4, robot.n_joints)  # [nb, power of t, function (q', a, b, g), joint]
+    t0, kappa = jnp.asarray(t0)[..., None], jnp.asarray(kappa)[..., None]
 
-    def expand(f):  # the interval's cubic in t about t0, in powers of mu: [4] arrays [nb, n]
+    def expand(f):
         c0, c1, c2, c3 = (coef[:, q, f] for q in range(4))
         return [((c3 * t0 + c2) * t0 + c1) * t0 + c0, kappa * (c1 + t0 * (2.0 * c2 + 3.0 * c3 * t0)),
                 (kappa * kappa) * (c2 + 3.0 * c3 * t0), (kappa * kappa * kappa) * c3]
 
-    qp, a, b, g = (expand(f) for f in range(4))
+    return tuple(expand(f) for f in range(4))
+
+
+def _block_poly(robot: Robot, row, t0, kappa, sd, sdd, mu_max) -> _BlockPoly:
+    """The polynomials in mu of blocks whose trajectories all read table row ``row`` [nb, 16 n] at local
+    coordinate t = t0 + kappa mu; t0, kappa, mu_max [nb]; sd, sdd: s_dot and s_ddot as [c0, c1] in powers of
+    mu. The joints are the last axis of every array."""
+    qp, a, b, g = _row_cubics(robot, row, t0, kappa)
+    mu_max = jnp.asarray(mu_max)[..., None]
+    sd, sdd = [c[..., None] for c in sd], [c[..., None] for c in sdd]
     tau = _padd(_pmul(a, sdd), _pmul(b, _pmul(sd, sd)), g)
     qd = _pmul(qp, sd)
     var_t, var_q = _variation(tau, mu_max), _variation(qd, mu_max)
@@ -237,6 +245,23 @@ def _place(tables: PathTables, blocks: _Blocks, s0, s1) -> _Place:
     return _Place(x0, jnp.minimum(j0, jl), jnp.abs(jl - j0), kappa)
 
 
+def _gather_tau_qd(tables: PathTables, robot: Robot, term_i, m, tf):
+    """tau and qd [..., n] by the gather kernel's arithmetic (``path_summary``, octic profile) at one sample,
+    term_i its profile terms, for trajectories index_m m and tf [...] (s); materialised by an optimisation
+    barrier as there."""
+    n = robot.n_joints
+    qp_, a_, b_, g_ = columns(n)
+    s0, s1, d0, d1, dd0, dd1 = term_i
+    f = interpolate(tables, tables.length * (s0 + m * s1))
+    sd_scale = tables.length / tf
+    sd = (sd_scale * (d0 + m * d1))[..., None]
+    sdd = ((sd_scale / tf) * (dd0 + m * dd1))[..., None]
+    qd = f[..., qp_] * sd
+    tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+    both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
+    return both[..., :n], both[..., n:]
+
+
 def _rounds(mask, slots: int, body, state):
     """body(idx, valid, state) -> state over the set entries of ``mask`` [nb], ``slots`` at a time (idx [slots]
     int32, entries past the set ones = nb, valid [slots]); no round where none is set."""
@@ -271,8 +296,6 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
     m_b, tf_b, mu, mu_max, ordered = blocks.m, blocks.tf, blocks.mu, blocks.mu_max, blocks.ordered
     nb, block = m_b.shape
     m0 = blocks.first
-    n = robot.n_joints
-    qp_, a_, b_, g_ = columns(n)
     coeffs, length = tables.coeffs, tables.length
     dtype = m_b.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
@@ -281,7 +304,7 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
 
     def body(carry, xs):
         poly, high, low, e_dir, r_dir = carry
-        u_i, w_i, term_i = xs
+        _, w_i, term_i = xs
         s0, s1, d0, d1, dd0, dd1 = term_i
         x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
         sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
@@ -328,16 +351,7 @@ def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int =
         def exact(idx, valid, st):  # the gather kernel's arithmetic per trajectory
             e_dir, r_dir = st
             c = jnp.minimum(idx, nb - 1)
-            m_s, tf_s = m_b[c], tf_b[c]
-            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, m_s)
-            f = interpolate(tables, length * sig)
-            sd_scale = length / tf_s
-            sd_ = (sd_scale * dsig)[..., None]
-            sdd_ = ((sd_scale / tf_s) * ddsig)[..., None]
-            qd = f[..., qp_] * sd_
-            tau = f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., g_]
-            both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
-            tau, qd = both[..., :n], both[..., n:]
+            tau, qd = _gather_tau_qd(tables, robot, term_i, m_b[c], tf_b[c])
             integrand = _sample_powers(robot, tau, qd, joint_axis=-1)["energy"]
             ratio = jnp.max(jnp.concatenate([jnp.abs(tau) / robot.tau_max, jnp.abs(qd) / robot.qd_max], -1), -1)
             e_dir = e_dir.at[idx].add(jnp.where(valid[:, None], w_i * integrand, 0.0), mode="drop")
@@ -382,17 +396,9 @@ def _time_bounds_poly(robot: Robot, row, t0, kappa, ld, ldd, mu_max):
     over mu in [0, mu_max], for blocks whose trajectories all read table row ``row`` [nb, 16 n] at t = t0 +
     kappa mu; ld, ldd: L sigma' and L sigma'' as [c0, c1] in powers of mu. high is +inf where a joint's
     gravity torque may reach its limit (tf_min is then +inf for some trajectory: the exact pass decides)."""
-    n = robot.n_joints
-    coef = row.reshape(row.shape[0], 4, 4, n)
-    t0, kappa, mu_max = (jnp.asarray(v)[..., None] for v in (t0, kappa, mu_max))
+    qp, a, b, g = _row_cubics(robot, row, t0, kappa)
+    mu_max = jnp.asarray(mu_max)[..., None]
     ld, ldd = [c[..., None] for c in ld], [c[..., None] for c in ldd]
-
-    def expand(f):
-        c0, c1, c2, c3 = (coef[:, q, f] for q in range(4))
-        return [((c3 * t0 + c2) * t0 + c1) * t0 + c0, kappa * (c1 + t0 * (2.0 * c2 + 3.0 * c3 * t0)),
-                (kappa * kappa) * (c2 + 3.0 * c3 * t0), (kappa * kappa * kappa) * c3]
-
-    qp, a, b, g = (expand(f) for f in range(4))
     big_a = _padd(_pmul(a, ldd), _pmul(b, _pmul(ld, ld)))
     speed = _pmul(qp, ld)
     var_a, var_g, var_v = _variation(big_a, mu_max), _variation(g, mu_max), _variation(speed, mu_max)
@@ -410,6 +416,22 @@ def _time_bounds_poly(robot: Robot, row, t0, kappa, ld, ldd, mu_max):
     high = jnp.max(jnp.maximum(torque_high, speed_high), axis=-1)
     low = jnp.max(jnp.maximum(torque_low, speed_low), axis=-1)
     return high, low
+
+
+def _two_row_bounds(tables: PathTables, blocks: _Blocks, place: _Place, bound):
+    """(high, low) [nb] of a value over each block at one sample for ``_max_by_candidates``: bound(row [nb, 16 n],
+    t0 [nb]) -> (high, low) of the blocks read at that row from local coordinate t0; a block across two
+    intervals takes the wider bracket of its two rows', one that is not sorted or spans more none ((+inf, 0):
+    every trajectory's value there is evaluated)."""
+    rows = place.j_lo.astype(jnp.int32)
+    up = jnp.minimum(rows + 1, tables.coeffs.shape[0] - 1)
+    high, low = bound(tables.coeffs.at[rows].get(mode="promise_in_bounds"), place.x0 - place.j_lo)
+    high2, low2 = bound(tables.coeffs.at[up].get(mode="promise_in_bounds"), place.x0 - (place.j_lo + 1.0))
+    two = place.span == 1
+    high = jnp.where(two, jnp.maximum(high, high2), high)
+    low = jnp.where(two, jnp.minimum(low, low2), low)
+    fits = blocks.ordered & (place.span <= 1)
+    return jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0)
 
 
 def _max_by_candidates(bounds, exact, terms, samples: int, nb: int, block: int, dtype):
@@ -450,28 +472,18 @@ def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEF
     if robot.has_drives or profile != "octic":
         return tf_min(tables, robot, index_m, samples=samples, profile=profile, kernel="window")
     blocks = _blocks(index_m, jnp.zeros_like(index_m))
-    m_b, mu_max, ordered, m0 = blocks.m, blocks.mu_max, blocks.ordered, blocks.first
+    m_b, mu_max, m0 = blocks.m, blocks.mu_max, blocks.first
     nb, block = m_b.shape
-    coeffs, length = tables.coeffs, tables.length
-    n_int = coeffs.shape[0]
+    length = tables.length
     _, _, terms = _scan_inputs(samples, profile, m_b.dtype)
 
     def bounds(_, term_i):
         s0, s1, d0, d1, dd0, dd1 = term_i
-        x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
+        place = _place(tables, blocks, s0, s1)
         ld = [length * (d0 + m0 * d1), jnp.broadcast_to(length * d1, m0.shape)]
         ldd = [length * (dd0 + m0 * dd1), jnp.broadcast_to(length * dd1, m0.shape)]
-        rows = j_lo.astype(jnp.int32)
-        high, low = _time_bounds_poly(robot, coeffs.at[rows].get(mode="promise_in_bounds"), x0 - j_lo, kappa, ld,
-                                      ldd, mu_max)
-        up = jnp.minimum(rows + 1, n_int - 1)
-        high2, low2 = _time_bounds_poly(robot, coeffs.at[up].get(mode="promise_in_bounds"), x0 - (j_lo + 1.0),
-                                        kappa, ld, ldd, mu_max)
-        two = span == 1
-        high = jnp.where(two, jnp.maximum(high, high2), high)
-        low = jnp.where(two, jnp.minimum(low, low2), low)
-        fits = ordered & (span <= 1)
-        return None, (jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0))
+        bound = lambda row, t0: _time_bounds_poly(robot, row, t0, place.kappa, ld, ldd, mu_max)
+        return None, _two_row_bounds(tables, blocks, place, bound)
 
     def exact(i, c, term_i):  # the gather kernel's bound per trajectory at samples i [P] of blocks c [P]
         s0, s1, d0, d1, dd0, dd1 = term_i
@@ -517,42 +529,28 @@ def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = 
         s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window", totals=())
         return GridRatio(jnp.maximum(s.max_torque_ratio, s.max_speed_ratio), s.feasible, s.ok)
     blocks = _blocks(index_m, tf)
-    m_b, tf_b, mu_max, ordered, m0 = blocks.m, blocks.tf, blocks.mu_max, blocks.ordered, blocks.first
+    m_b, tf_b, mu_max, m0 = blocks.m, blocks.tf, blocks.mu_max, blocks.first
     nb, block = m_b.shape
     n = robot.n_joints
-    qp_, a_, b_, g_ = columns(n)
-    coeffs, length = tables.coeffs, tables.length
-    n_int = coeffs.shape[0]
+    length = tables.length
     _, _, terms = _scan_inputs(samples, profile, m_b.dtype)
     sd_scale0 = length / tf_b[:, 0]
     sdd_scale0 = sd_scale0 / tf_b[:, 0]
 
     def bounds(_, term_i):
         s0, s1, d0, d1, dd0, dd1 = term_i
-        x0, j_lo, span, kappa = _place(tables, blocks, s0, s1)
+        place = _place(tables, blocks, s0, s1)
         sd = [sd_scale0 * (d0 + m0 * d1), sd_scale0 * d1]
         sdd = [sdd_scale0 * (dd0 + m0 * dd1), sdd_scale0 * dd1]
-        rows = j_lo.astype(jnp.int32)
-        lower = _block_poly(robot, coeffs.at[rows].get(mode="promise_in_bounds"), x0 - j_lo, kappa, sd, sdd, mu_max)
-        up = jnp.minimum(rows + 1, n_int - 1)
-        upper = _block_poly(robot, coeffs.at[up].get(mode="promise_in_bounds"), x0 - (j_lo + 1.0), kappa, sd, sdd,
-                            mu_max)
-        two = span == 1
-        high = jnp.where(two, jnp.maximum(lower.high, upper.high), lower.high)
-        low = jnp.where(two, jnp.minimum(lower.low, upper.low), lower.low)
-        fits = ordered & (span <= 1)
-        return None, (jnp.where(fits, high, jnp.inf), jnp.where(fits, low, 0.0))
+
+        def bound(row, t0):
+            poly = _block_poly(robot, row, t0, place.kappa, sd, sdd, mu_max)
+            return poly.high, poly.low
+
+        return None, _two_row_bounds(tables, blocks, place, bound)
 
     def exact(i, c, term_i):  # the gather kernel's torque and speed per trajectory, as ratios
-        s0, s1, d0, d1, dd0, dd1 = term_i
-        m, tf_s = m_b[c], tf_b[c]
-        f = interpolate(tables, length * (s0 + m * s1))
-        sd_scale = length / tf_s
-        sd = (sd_scale * (d0 + m * d1))[..., None]
-        sdd = ((sd_scale / tf_s) * (dd0 + m * dd1))[..., None]
-        qd = f[..., qp_] * sd
-        tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
-        both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
+        both = jnp.concatenate(_gather_tau_qd(tables, robot, term_i, m_b[c], tf_b[c]), axis=-1)
         ratios = jnp.abs(both) / jnp.concatenate([robot.tau_max, robot.qd_max])
         top = ratios[..., 0]
         for k in range(1, 2 * n):
@@ -562,3 +560,7 @@ def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = 
     ratio = blocks.trim(_max_by_candidates(bounds, exact, terms, samples, nb, block, m_b.dtype))
     ok = tables.reachable & jnp.isfinite(ratio)
     return GridRatio(ratio, ok & (ratio <= 1.0), ok)
+
+
+# The exhaustive search's kernel per target ("energy": GridEnergy, "ratio": GridRatio).
+GRID_KERNELS = {"energy": grid_energy, "ratio": grid_ratio}

@@ -42,6 +42,7 @@ import jax
 import jax.numpy as jnp
 
 from trajax.aot import persistent_jit, persistent_value
+from trajax.batching import pad_rows
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary, check_totals, make_summary, unit_samples
@@ -393,8 +394,7 @@ def in_blocks(block: int, *flat):
     count = flat[0].shape[0]
     block = min(block, count)
     n_blocks = -(-count // block)
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (n_blocks * block - count,))])
-    return tuple(pad(x).reshape(n_blocks, block) for x in flat)
+    return tuple(pad_rows(x, n_blocks * block).reshape(n_blocks, block) for x in flat)
 
 
 def _window_fits(j, rows: int = _WINDOW_ROWS):

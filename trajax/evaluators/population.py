@@ -12,7 +12,7 @@ from typing import Callable
 
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
-from trajax.evaluators.dense_grid import GridEnergy, GridRatio, grid_energy, grid_ratio
+from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
 from trajax.evaluators.direct import batch_summary
 from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
 from trajax.evaluators.sharding import shard_batched
@@ -57,11 +57,10 @@ def make_grid_evaluator(robot, path, *, target: str = "energy", samples: int = D
     energy, feasible, ok) or ``GridRatio [B]`` (target "ratio": ``grid_ratio``, the max ratio, feasible, ok),
     fastest on a dense sorted grid at one tf (an exhaustive search), on the path's tables (built here, or
     ``tables``), split over the local devices like ``make_population_evaluator``'s."""
-    kernels = {"energy": grid_energy, "ratio": grid_ratio}
-    if target not in kernels:
+    if target not in GRID_KERNELS:
         raise ValueError(f"make_grid_evaluator: target must be 'energy' or 'ratio', got {target!r}")
     tables = build_tables(robot, path) if tables is None else tables
-    fn = functools.partial(kernels[target], tables, robot, samples=samples, profile=profile)
+    fn = functools.partial(GRID_KERNELS[target], tables, robot, samples=samples, profile=profile)
     return shard_batched(fn, compiler_options=FUSION)
 
 
