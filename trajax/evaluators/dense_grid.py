@@ -30,8 +30,8 @@ blocks, as with ``DENSE_CHUNK_PER_DEVICE``).
 Feasibility: a trajectory's max ratio lies between the largest lower bound and the largest upper bound of the
 block's polynomial samples, joined with the exact ratios of its per-trajectory samples. Where those decide
 (with a relative margin ``MARGIN`` for round-off) the answer is the gather kernel's; the trajectories they
-leave undecided (a ratio within the bounds' width, or MARGIN, of 1) are evaluated again by the gather kernel (the peaks alone,
-``CHECK_SLOTS`` per round). So ``feasible`` and ``ok`` are those of ``path_summary`` exactly; the energy
+leave undecided (a ratio within the bounds' width, or MARGIN, of 1) are evaluated again by the gather kernel
+(the peaks alone, ``CHECK_SLOTS`` per round). So ``feasible`` and ``ok`` are those of ``path_summary`` exactly; the energy
 differs from its bits by round-off (the same sums in another order: ~1e-15 relative, against the tables'
 ~1e-13 to the direct evaluator).
 

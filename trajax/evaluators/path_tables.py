@@ -469,8 +469,7 @@ def _by_passes(run, inputs: tuple, block: int):
         return run(*inputs)
     passes = -(-count // WINDOW_PASS)
     size = -(-count // (passes * block)) * block
-    pad = lambda x: jnp.concatenate([x, jnp.broadcast_to(x[-1:], (passes * size - count,))])
-    out = jax.lax.map(lambda xs: run(*xs), tuple(pad(x).reshape(passes, size) for x in inputs))
+    out = jax.lax.map(lambda xs: run(*xs), tuple(pad_rows(x, passes * size).reshape(passes, size) for x in inputs))
     return jax.tree_util.tree_map(lambda a: a.reshape((passes * size,) + a.shape[2:])[:count], out)
 
 
