@@ -139,11 +139,12 @@ def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tab
         assert int(path.max_torque_joint[k]) == int(direct.max_torque_joint)
     assert bool(np.all(path.ok))
     # the sorted-population kernel: the same bits, on these random pairs (its gather fallback) and on a sorted
-    # grid (its window branch); the gather kernel 16 samples per step (a GA population's tile: its padding
-    # repeats the last sample, where the holding copper loss is not 0, with weight 0) too
+    # grid (its window branch), and sorting them itself (blocks of 4: the two-row step at some samples, the
+    # gather at others, one array per joint); the gather kernel 16 samples per step (a GA population's tile:
+    # its padding repeats the last sample, where the holding copper loss is not 0, with weight 0) too
     sorted_m = jnp.asarray(1.7 + 1e-5 * np.arange(BATCH))
     for mm, options in ((jnp.asarray(m), {"kernel": "window"}), (sorted_m, {"kernel": "window"}),
-                        (jnp.asarray(m), {"tile": 16})):
+                        (jnp.asarray(m), {"kernel": "sorted"}), (jnp.asarray(m), {"tile": 16})):
         want = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL)
         got = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL, **options)
         for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio", "feasible"):

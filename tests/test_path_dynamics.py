@@ -172,19 +172,24 @@ def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
 def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tables):
     """kernel="sorted" (sort by index_m, the window kernel in passes of at most WINDOW_PASS, results put
     back) gives the gather kernel's values bit for bit and in the caller's order, on a random population
-    longer than one pass whose sorted blocks take the window branch at some steps (checked); "auto" picks
-    it for such a batch."""
+    longer than one pass whose sorted blocks take the window branch at some steps and fall back to the gather
+    at others (checked: most of it dense in a narrow index_m range, the rest sparse over the whole range);
+    "auto" picks it for such a batch."""
     from trajax.evaluators.path_tables import WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
     count = WINDOW_PASS + 300
     m, tf = _pairs(5, count)
+    m = m.at[:count - 200].set(1.7 + 0.01 * (m[:count - 200] - 35 / 24))
     block = sorted_block(count)
     terms = octic_terms(N_FAST)
     n_int = tables[1].coeffs.shape[0]
-    ordered = jnp.sort(m)[:count // block * block]
-    fits = [bool(_window_fits(jnp.floor((terms.sigma0[k] + ordered * terms.sigma1[k]) * n_int)
-                              .astype(jnp.int32).reshape(-1, block))[1]) for k in range(0, N_FAST, 10)]
-    assert any(fits), "no step of the sorted population takes the window branch"
+    ordered = jnp.sort(m)
+    passes = -(-count // WINDOW_PASS)
+    size = -(-count // (passes * block)) * block  # _by_passes's pass length
+    fits = [all(bool(_window_fits(jnp.floor((terms.sigma0[k] + part * terms.sigma1[k]) * n_int)
+                                  .astype(jnp.int32)[:part.shape[0] // block * block].reshape(-1, block))[1])
+                for part in (ordered[:size], ordered[size:])) for k in range(N_FAST)]
+    assert any(fits) and not all(fits), "the sorted population's steps do not take both branches"
     want = path_summary(tables[1], robot, m, tf, samples=N_FAST)
     _summaries_equal(path_summary(tables[1], robot, m, tf, samples=N_FAST, kernel="sorted"), want)
     traced = lambda kernel, b: str(jax.make_jaxpr(lambda x, y: path_summary(  # traced only: no compile

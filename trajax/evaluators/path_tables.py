@@ -225,23 +225,33 @@ def _as_population(tables: PathTables, index_m, tf=None):
 
 
 def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int) -> dict:
-    """Per sample, from tau and qd with the joints along ``joint_axis`` (-1: [..., n]; 0: [n, ...]), the
-    integrands of TOTALS by name: of the energy sum_k |tau_k| |qd_k| (eq. 5.2), of the work sum_k tau_k qd_k,
-    and of the electrical energy, the bus power (``trajax.drives``: + sum_k R_k i_k^2 with drives) with braking
-    power recovered at ``robot.regen_efficiency``. Both kernels use it, so they compute the same bits; those
-    a kernel does not accumulate are dead code."""
-    n = tau.shape[joint_axis]
-    if joint_axis == 0:
-        pick, along = (lambda a, k: a[k]), (lambda v: v.reshape((n,) + (1,) * (tau.ndim - 1)))
+    """Per sample, from tau and qd with the joints along ``joint_axis`` (-1: [..., n]; 0: [n, ...]; or tuples
+    of n arrays, one per joint), the integrands of TOTALS by name: of the energy sum_k |tau_k| |qd_k| (eq.
+    5.2), of the work sum_k tau_k qd_k, and of the electrical energy, the bus power (``trajax.drives``: +
+    sum_k R_k i_k^2 with drives) with braking power recovered at ``robot.regen_efficiency``. Both kernels use
+    it, so they compute the same bits; those a kernel does not accumulate are dead code."""
+    if isinstance(tau, tuple):  # one array per joint: the same elementwise arithmetic joint by joint
+        n = len(tau)
+        power = [jnp.abs(tau[k]) * jnp.abs(qd[k]) for k in range(n)]
+        rate = [tau[k] * qd[k] for k in range(n)]
+        if robot.has_drives:
+            scale = robot.gear_ratio * robot.torque_constant
+            copper = [robot.resistance[k] * jnp.square(tau[k] / scale[k]) for k in range(n)]
+        pick = lambda a, k: a[k]
     else:
-        pick, along = (lambda a, k: a[..., k]), (lambda v: v)
-    power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
+        n = tau.shape[joint_axis]
+        if joint_axis == 0:
+            pick, along = (lambda a, k: a[k]), (lambda v: v.reshape((n,) + (1,) * (tau.ndim - 1)))
+        else:
+            pick, along = (lambda a, k: a[..., k]), (lambda v: v)
+        power, rate = jnp.abs(tau) * jnp.abs(qd), tau * qd
+        if robot.has_drives:
+            copper = along(robot.resistance) * jnp.square(tau / along(robot.gear_ratio * robot.torque_constant))
     # Joint sums written out: a reduce here would be a separate (slower) kernel.
     power = sum(pick(power, k) for k in range(n))
     rate = sum(pick(rate, k) for k in range(n))
     bus = rate
     if robot.has_drives:
-        copper = along(robot.resistance) * jnp.square(tau / along(robot.gear_ratio * robot.torque_constant))
         bus = rate + sum(pick(copper, k) for k in range(n))
     eta = robot.regen_efficiency
     return dict(zip(TOTALS, (power, rate, jnp.maximum(bus, 0.0) - eta * jnp.maximum(-bus, 0.0))))
@@ -367,9 +377,12 @@ KERNELS = ("gather", "window", "sorted", "auto")
 # worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
 # block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows). Measured on route 1, two host
 # devices, random (index_m, tf), 20,000 per device: blocks of 32 95,000 traj/s, of 64 48,000, the gather
-# kernel 15,600. SORTED_MIN: the smallest batch (a device's) sorted by "auto" (1,000 per device: blocks of 4,
-# 31,000 traj/s against 17,600 gathered).
-SORTED_MIN = 1024
+# kernel 15,600. SORTED_MIN: the smallest batch (a device's) sorted by "auto". Measured on the AMD host of
+# 2026-12-22 (route 2, two host devices, random (index_m, tf), the population evaluator, sorted against
+# gathered): 2,000 per device 22,600 against 27,400 traj/s, 3,000 24,100 / 25,100, 4,000 26,500 / 26,000,
+# 5,000 (blocks of 8) 34,900 / 25,800, 10,000 54,400 / 22,700. (On the Intel host of earlier sessions, with
+# the kernel's older stacked outputs, 1,000 per device sorted 31,000 against 17,600 gathered.)
+SORTED_MIN = 4096
 
 
 def sorted_block(count: int) -> int:
@@ -516,9 +529,12 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     for every trajectory of such a block) and evaluates the blocks that span two again as the two-row step
     does, in a compacted batch of ``spare`` (blocks of 64 on route 1's exhaustive grid at step 1e-6 span at
     most 0.03 rows; at most 2 of a pass's 64 span two at any sample): 1.16x the two-row step's speed for 0.5 s
-    more compile (route 1, 4,096 trajectories, one device), the same bits. Joint-major arrays [n, nb, b] keep
-    the block axis contiguous; one optimisation barrier materialises tau and qd per step as in the gather
-    kernel. totals: as ``path_summary``'s.
+    more compile (route 1, 4,096 trajectories, one device), the same bits. The block axis is contiguous. With
+    one_row, tau and qd are one joint-major array [2 n, nb, b] per step, materialised by an optimisation
+    barrier as in the gather kernel; without it (the two-row step of sorted random populations) they are one
+    array [nb, b] per joint, each the output of the step's conditional, so that each is computed once by a
+    loop of its own (1.3x faster there than one stacked array, the same bits). totals: as
+    ``path_summary``'s.
     """
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
@@ -538,7 +554,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     spare = -(-n_blocks // SPARE_PER) if one_row else 0
 
     def tau_qd(f, sd, sdd):
-        """[2 n, nb, b]: tau (drive torque with drives) and qd from f(k), table function k."""
+        """(tau, qd), tuples of n arrays [nb, b]: tau (drive torque with drives) and qd from f(k), table
+        function k."""
         qd = [f(k) * sd for k in range(n)]
         tau = [f(n + k) * sdd + f(2 * n + k) * (sd * sd) for k in range(n)]
         if drives:
@@ -546,7 +563,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
             tau = [tau[k] + f(4 * n + k) * sd + f(3 * n + k) + robot.coulomb[k] * sign[k] for k in range(n)]
         else:
             tau = [tau[k] + f(3 * n + k) for k in range(n)]
-        return jnp.stack(tau + qd)
+        return tuple(tau), tuple(qd)
 
     def body(carry, xs):
         tmax, smax, acc = carry
@@ -557,12 +574,12 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
         sdd = sdd_scale * ddsig
 
         def single(_):
-            out = tau_qd(_one_row(tables.coeffs, view.j_lo, view.t), sd, sdd)
+            out = jnp.stack(sum(tau_qd(_one_row(tables.coeffs, view.j_lo, view.t), sd, sdd), ()))
             # the blocks that span two rows (at most ``spare``; the slots left over name block 0, whose two-row
             # values are its one-row values bit for bit) evaluated again as the window branch does
             idx = jnp.nonzero(view.split, size=spare, fill_value=0)[0]
             fix = tau_qd(_two_rows(tables.coeffs, view.j[idx], view.j_lo[idx], view.t[idx]), sd[idx], sdd[idx])
-            return out.at[:, idx].set(fix, unique_indices=False)
+            return out.at[:, idx].set(jnp.stack(sum(fix, ())), unique_indices=False)
 
         def window(_):
             return tau_qd(_two_rows(tables.coeffs, view.j, view.j_lo, view.t), sd, sdd)
@@ -576,24 +593,31 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
                        + robot.coulomb * coulomb_sign(robot, qd))
             else:
                 tau = f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., g_]
-            return jnp.moveaxis(jnp.concatenate([tau, qd], axis=-1), -1, 0)
+            if spare:
+                return jnp.moveaxis(jnp.concatenate([tau, qd], axis=-1), -1, 0)
+            return tuple(tau[..., k] for k in range(n)), tuple(qd[..., k] for k in range(n))
 
-        if spare:
+        if spare:  # one array [2 n, nb, b], materialised by an optimisation barrier
             both = jax.lax.cond(view.fits & (jnp.sum(view.split) <= spare), single, gather, None)
+            both = jax.lax.optimization_barrier(both)
+            tau, qd = both[:n], both[n:]
         else:
-            both = jax.lax.cond(view.fits, window, gather, None)
-        both = jax.lax.optimization_barrier(both)
-        tau, qd = both[:n], both[n:]
+            # one array [nb, b] per joint: the conditional's outputs are buffers, so each is computed once, by
+            # a loop of its own, and the accumulators below read them. (A stacked [2 n, nb, b] output was one
+            # loop over a concatenation: 1.3x slower on sorted random populations; the one-row branch above
+            # is 1.6x slower with one array per joint.)
+            tau, qd = jax.lax.cond(view.fits, window, gather, None)
         if acc:
             integrand = _sample_powers(robot, tau, qd, joint_axis=0)
             acc = {k: acc[k] + w_i * integrand[k] for k in acc}
-        return (jnp.maximum(tmax, jnp.abs(tau)), jnp.maximum(smax, jnp.abs(qd)), acc), None
+        peak = lambda carry, x: jax.tree_util.tree_map(lambda c, v: jnp.maximum(c, jnp.abs(v)), carry, x)
+        return (peak(tmax, tau), peak(smax, qd), acc), None
 
-    zeros_n = jnp.zeros((n,) + m_b.shape, dtype)
+    zeros_n = jnp.zeros((n,) + m_b.shape, dtype) if spare else tuple(jnp.zeros(m_b.shape, dtype) for _ in range(n))
     acc = {k: jnp.zeros(m_b.shape, dtype) for k in totals}
     (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
     flat = lambda a: a.reshape(-1)[:count].reshape(shape)
-    per_joint = lambda a: jnp.moveaxis(a.reshape(n, -1)[:, :count], 0, -1).reshape(shape + (n,))
+    per_joint = lambda a: jnp.stack([flat(a[k]) for k in range(n)], axis=-1)
     return _totals_summary(robot, {k: flat(v) for k, v in acc.items()}, tf / (samples - 1), per_joint(tmax),
                            per_joint(smax), tables.reachable)
 
