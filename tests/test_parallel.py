@@ -26,6 +26,7 @@ from trajax.evaluators.sharding import padded_size, shard_batched
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROCESS_TIMEOUT_S = 420
 DENSE_HALF = 512  # trajectories per device of the dense-grid kernel's check (two blocks)
+SUMMARY_FIELDS = ("energy", "work", "max_torque_ratio", "max_speed_ratio", "max_torque_joint", "feasible", "ok")
 
 
 def _env(**extra) -> dict:
@@ -100,9 +101,22 @@ _TWO_DEVICES = textwrap.dedent("""
     out = make_grid_evaluator(builtin_robot(), path3, samples=101)(jnp.asarray(m), jnp.asarray(tf))
     print("DENSE " + json.dumps({"energy": [float(x).hex() for x in np.asarray(out.energy)],
                                  "feasible": np.asarray(out.feasible).tolist()}))
+    # the population evaluator's default on a random population of SORTED_MIN: sorted before it is split
+    import hashlib
+    import trajax.evaluators.population as population
+    from trajax.evaluators.path_tables import SORTED_MIN
+    sorts, sort = [], population._sort_by_index_m
+    population._sort_by_index_m = lambda *a: sorts.append(1) or sort(*a)
+    rng = np.random.default_rng(3)
+    m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
+    out = population.make_population_evaluator(builtin_robot(), path3, samples=101, evaluator="path")(
+        jnp.asarray(m), jnp.asarray(tf))
+    assert sorts == [1], sorts
+    print("SORTED " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
+                                  for f in SUMMARY_FIELDS}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
-""").replace("DENSE_HALF", str(DENSE_HALF))
+""").replace("DENSE_HALF", str(DENSE_HALF)).replace("SUMMARY_FIELDS", repr(SUMMARY_FIELDS))
 
 
 def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
@@ -147,6 +161,17 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
                           samples=101) for k in range(2)]
     assert dense["energy"] == [float(x).hex() for h in halves for x in np.asarray(h.energy)]
     assert dense["feasible"] == [bool(x) for h in halves for x in np.asarray(h.feasible)]
+    # the population sorted before it is split over the two devices: the gather kernel's values on one device,
+    # in the caller's order
+    import hashlib
+
+    from trajax.evaluators.path_tables import SORTED_MIN, path_summary
+
+    rng = np.random.default_rng(3)
+    m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
+    want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=101)
+    got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
+    assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
 
 
 def _free_port() -> int:

@@ -174,8 +174,8 @@ def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tabl
     back) gives the gather kernel's values bit for bit and in the caller's order, on a random population
     longer than one pass whose sorted blocks take the window branch at some steps and fall back to the gather
     at others (checked: most of it dense in a narrow index_m range, the rest sparse over the whole range);
-    "auto" picks it for such a batch."""
-    from trajax.evaluators.path_tables import WINDOW_PASS, _window_fits, octic_terms, sorted_block
+    "auto" picks it from SORTED_MIN trajectories."""
+    from trajax.evaluators.path_tables import SORTED_MIN, WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
     count = WINDOW_PASS + 300
     m, tf = _pairs(5, count)
@@ -193,8 +193,8 @@ def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tabl
     want = path_summary(tables[1], robot, m, tf, samples=N_FAST)
     _summaries_equal(path_summary(tables[1], robot, m, tf, samples=N_FAST, kernel="sorted"), want)
     traced = lambda kernel, b: str(jax.make_jaxpr(lambda x, y: path_summary(  # traced only: no compile
-        tables[1], robot, x, y, samples=N_FAST, kernel=kernel))(m[:b], tf[:b]))
-    assert " sort[" in traced("auto", count) and " sort[" not in traced("auto", 1000)
+        tables[1], robot, x, y, samples=N_FAST, kernel=kernel))(jnp.full(b, 1.8), jnp.ones(b)))
+    assert " sort[" in traced("auto", SORTED_MIN) and " sort[" not in traced("auto", SORTED_MIN - 1)
 
 
 def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, tables):

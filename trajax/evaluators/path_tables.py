@@ -272,10 +272,10 @@ def tile_for(population: int) -> int:
     return 16 if population <= 256 else 1
 
 
-@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals"), compiler_options=FUSION)
+@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals", "slices"), compiler_options=FUSION)
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic", kernel: str = "gather", tile: int = 1,
-                 totals: tuple[str, ...] = TOTALS) -> Summary:
+                 totals: tuple[str, ...] = TOTALS, slices: int = 1) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -288,11 +288,14 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     kernel: "gather" (any population), "window" (``_window_summary``: the same values, several times faster
     when index_m is sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
     the population sorted by index_m, the window kernel on it, the results put back in the caller's order; the
-    same values, faster for large unsorted populations) or "auto" ("sorted" for a batch of at least
-    SORTED_MIN trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
+    same values, faster for large unsorted populations) or "auto" ("sorted" where slices times the batch is
+    at least SORTED_MIN trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
-    (``tile_for`` picks it for a GA population).
+    (``tile_for`` picks it for a GA population). slices ("sorted", "auto"): the batch is one of ``slices`` consecutive
+    slices of a population sorted by index_m (the population evaluator's share per device of a population it
+    sorted before splitting it), so its neighbours are ``slices`` times closer than a random batch's of its
+    size: blocks of ``sorted_block(slices * B)``. Only the speed depends on it.
 
     totals: the integrals to compute, of ``TOTALS`` ("energy", "work", "energy_electrical"); the others are
     None in the Summary and not part of ``ok`` (``make_summary``: a reachable path, finite peaks, finite kept
@@ -304,10 +307,12 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     totals = check_totals(totals)
     index_m, tf = _as_population(tables, index_m, tf)
     if kernel == "auto":
-        kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
-    if kernel in ("window", "sorted"):
-        run = _window_summary if kernel == "window" else _sorted_summary
-        return run(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals)
+        kernel = "sorted" if slices * index_m.size >= SORTED_MIN else "gather"
+    if kernel == "window":
+        return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals)
+    if kernel == "sorted":
+        return _sorted_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals,
+                               slices=slices)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -377,12 +382,13 @@ KERNELS = ("gather", "window", "sorted", "auto")
 # worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
 # block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows). Measured on route 1, two host
 # devices, random (index_m, tf), 20,000 per device: blocks of 32 95,000 traj/s, of 64 48,000, the gather
-# kernel 15,600. SORTED_MIN: the smallest batch (a device's) sorted by "auto". Measured on the AMD host of
-# 2026-12-22 (route 2, two host devices, random (index_m, tf), the population evaluator, sorted against
-# gathered): 2,000 per device 22,600 against 27,400 traj/s, 3,000 24,100 / 25,100, 4,000 26,500 / 26,000,
-# 5,000 (blocks of 8) 34,900 / 25,800, 10,000 54,400 / 22,700. (On the Intel host of earlier sessions, with
-# the kernel's older stacked outputs, 1,000 per device sorted 31,000 against 17,600 gathered.)
-SORTED_MIN = 4096
+# kernel 15,600. SORTED_MIN: the smallest population sorted by "auto" (``slices`` times a batch), where the
+# blocks reach 8 (below, blocks of 4 are no faster than the gather kernel). Measured on the AMD host of
+# 2026-12-22 (route 2, two host devices, random (index_m, tf), the population evaluator, which sorts before it
+# splits; trajectories/s sorted against gathered): 4,000 24,300 / 25,100, 6,000 40,900 / 27,000, 8,000
+# 38,700 / 24,000, 10,000 63,600 / 27,300, 20,000 72,100 / 23,000. (Sorting each device's random share
+# instead, as "auto" did then: 8,000 26,500, 10,000 37,100, 20,000 62,900.)
+SORTED_MIN = 5000
 
 
 def sorted_block(count: int) -> int:
@@ -487,15 +493,15 @@ def _by_passes(run, inputs: tuple, block: int):
 
 
 def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
-                    totals: tuple[str, ...] = TOTALS) -> Summary:
+                    totals: tuple[str, ...] = TOTALS, slices: int = 1) -> Summary:
     """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
-    blocks of ``sorted_block(B)``, and every output put back in the caller's order. Each trajectory's values are the
-    gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
+    blocks of ``sorted_block(slices * B)``, and every output put back in the caller's order. Each trajectory's
+    values are the gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
     order = jnp.argsort(m_flat, stable=True)
     out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
-                          block=sorted_block(m_flat.shape[0]), totals=totals,
+                          block=sorted_block(slices * m_flat.shape[0]), totals=totals,
                           one_row=False)  # sparse blocks: the one-row branch would seldom run
     inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
     back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])

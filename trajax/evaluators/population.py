@@ -10,12 +10,15 @@ from __future__ import annotations
 import functools
 from typing import Callable
 
+import jax
+import jax.numpy as jnp
+
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
 from trajax.evaluators.direct import batch_summary
-from trajax.evaluators.path_tables import PathTables, build_tables, path_summary
-from trajax.evaluators.sharding import shard_batched
+from trajax.evaluators.path_tables import SORTED_MIN, PathTables, build_tables, path_summary
+from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.xla_options import ELEMENTAL, FUSION
 
 PopulationEvaluator = Callable[..., Summary]
@@ -31,8 +34,9 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     path: a joint path (``trajax.joint_path``). evaluator: "direct" (``batch_summary``) or "path" (tables
     built here, once, and passed to the sharded call as operands, not constants; or ``tables``, the path's
     ``build_tables(robot, path)`` built by the caller, and then ``path`` is not used). kernel: the path
-    evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a device's batch of at least
-    SORTED_MIN trajectories, else "gather"), "gather", "sorted", or "window" for sorted populations (sweeps
+    evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a population of at least SORTED_MIN
+    trajectories, else "gather"; over several devices the population is sorted before it is split,
+    ``_sorted_before_split``), "gather", "sorted", or "window" for sorted populations (sweeps
     and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
     the gather kernel's samples per step (``tile_for`` of the whole population, the same values);
     totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
@@ -42,12 +46,53 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
     elif evaluator == "path":
         tables = build_tables(robot, path) if tables is None else tables
-        fn = functools.partial(path_summary, tables, robot, samples=samples, profile=profile, kernel=kernel,
-                               tile=tile, totals=totals)
+        keywords = {"samples": samples, "profile": profile, "tile": tile, "totals": totals}
+        fn = functools.partial(path_summary, tables, robot, kernel=kernel, **keywords)
+        sharded = shard_batched(fn, compiler_options=FUSION)
+        if kernel in ("auto", "sorted") and len(sharded.devices) > 1:
+            return _sorted_before_split(sharded, kernel, functools.partial(
+                path_summary, tables, robot, kernel="sorted", slices=len(sharded.devices), **keywords))
+        return sharded
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
-    # the options of the single-device program (batch_summary's, path_summary's) for the sharded one too
-    return shard_batched(fn, compiler_options=ELEMENTAL if evaluator == "direct" else FUSION)
+    # the options of the single-device program (batch_summary's) for the sharded one too
+    return shard_batched(fn, compiler_options=ELEMENTAL)
+
+
+def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> ShardedFunction:
+    """The path evaluator's "sorted" kernel over several devices (and "auto" for a population of at least
+    SORTED_MIN; smaller ones go to ``plain``, the gather kernel on each device's share): the population is
+    sorted by index_m before it is split, so that each device gets a slice of neighbours, ``slices`` = devices
+    times denser than a random share (``path_summary``'s blocks of ``sorted_block(slices * B)``), and the
+    results are put back in the caller's order. The sort and its inverse only permute: each trajectory's
+    values are the gather kernel's bit for bit, as with one device. On this project's 2-core host (route 2,
+    two host devices, random (index_m, tf)): 10,000 trajectories 37,100 -> 63,600 trajectories/s, 20,000
+    62,900 -> 72,100 (``SORTED_MIN``)."""
+    presorted = shard_batched(sorted_fn, compiler_options=FUSION)
+
+    def run(index_m, tf):
+        index_m, tf = jnp.asarray(index_m), jnp.asarray(tf)
+        batch = int(index_m.shape[0])
+        if batch == 0 or (kernel == "auto" and batch < SORTED_MIN):
+            return plain(index_m, tf)
+        index_m, tf, inverse = _sort_by_index_m(index_m, tf)
+        return _take(presorted(index_m, tf), inverse)
+
+    return ShardedFunction(plain.fn, plain.replicated, plain.devices, run, FUSION)
+
+
+@jax.jit
+def _sort_by_index_m(index_m, tf):
+    """(index_m, tf) [B] sorted by index_m (stable), and the inverse permutation [B]."""
+    order = jnp.argsort(index_m, stable=True)
+    inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
+    return index_m[order], tf[order], inverse
+
+
+@jax.jit
+def _take(tree, index):
+    """Every array of a pytree [B, ...] at rows ``index`` [B]."""
+    return jax.tree_util.tree_map(lambda a: a[index], tree)
 
 
 def make_grid_evaluator(robot, path, *, target: str = "energy", samples: int = DEFAULT_SAMPLES,
