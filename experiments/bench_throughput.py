@@ -24,7 +24,8 @@ sub-batches through one compiled function (flagged ``sub_batches``).
 Four more sections (each can be switched off):
 
   kernels   the path evaluator's "gather" kernel against its default "auto" (sorted: the population sorted by
-            index_m, the window kernel, results put back in order) on random populations of
+            index_m before it is split over the devices, the window kernel on each device's slice, results put
+            back in order) on random populations of
             ``--kernel-populations`` (10,000 and 100,000), checked identical bit for bit, and "auto" with the
             energy alone among the integrals (``totals=("energy",)``, what a search of the energy asks for; the
             same bits for what it computes) (skipped by --quick)
@@ -408,8 +409,9 @@ def roofline_section(args, results, measurements, log, kernels=None) -> dict:
 def kernels_section(args, log) -> dict:
     """The path evaluator's kernels on the same random populations (float64, all local devices): "gather"
     (a table row per trajectory and sample) and "auto", the population evaluator's default ("sorted" for a
-    device's batch of at least SORTED_MIN: sorted by index_m, the window kernel, results put back). Their
-    values are checked equal bit for bit before timing."""
+    population of at least SORTED_MIN: sorted by index_m before it is split over the devices, the window
+    kernel on each device's slice, results put back). Their values are checked equal bit for bit before
+    timing."""
     robot = builtin_robot("thesis")
     route = closed_form_path(robot, thesis_route(ROUTE))
     tables = path_tables.build_tables(robot, route)
@@ -443,7 +445,7 @@ def kernels_section(args, log) -> dict:
             f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, identical bits; auto with "
             f"the energy alone {row['auto_energy']['traj_per_s']:10.1f} traj/s (the same bits)")
         rows.append(row)
-    return {"route": ROUTE, "devices": len(jax.local_devices()), "sorted_min_per_device": path_tables.SORTED_MIN,
+    return {"route": ROUTE, "devices": len(jax.local_devices()), "sorted_min": path_tables.SORTED_MIN,
             "rows": rows}
 
 
