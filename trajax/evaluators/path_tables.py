@@ -492,6 +492,13 @@ def _by_passes(run, inputs: tuple, block: int):
     return jax.tree_util.tree_map(lambda a: a.reshape((passes * size,) + a.shape[2:])[:count], out)
 
 
+def sort_order(index_m):
+    """index_m [B] -> (order, inverse) [B] int: the stable ascending order (index_m[order] is sorted) and its
+    inverse permutation (index_m[order][inverse] is index_m)."""
+    order = jnp.argsort(index_m, stable=True)
+    return order, jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
+
+
 def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
                     totals: tuple[str, ...] = TOTALS, slices: int = 1) -> Summary:
     """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
@@ -499,11 +506,10 @@ def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: i
     values are the gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
-    order = jnp.argsort(m_flat, stable=True)
+    order, inverse = sort_order(m_flat)
     out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
                           block=sorted_block(slices * m_flat.shape[0]), totals=totals,
                           one_row=False)  # sparse blocks: the one-row branch would seldom run
-    inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
     back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])
     return Summary(*(back(a) for a in out))
 

@@ -17,7 +17,7 @@ from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
 from trajax.evaluators.direct import batch_summary
-from trajax.evaluators.path_tables import SORTED_MIN, PathTables, build_tables, path_summary
+from trajax.evaluators.path_tables import SORTED_MIN, PathTables, build_tables, path_summary, sort_order
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.xla_options import ELEMENTAL, FUSION
 
@@ -84,8 +84,7 @@ def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> Shar
 @jax.jit
 def _sort_by_index_m(index_m, tf):
     """(index_m, tf) [B] sorted by index_m (stable), and the inverse permutation [B]."""
-    order = jnp.argsort(index_m, stable=True)
-    inverse = jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
+    order, inverse = sort_order(index_m)
     return index_m[order], tf[order], inverse
 
 
