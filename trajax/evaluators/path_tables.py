@@ -292,10 +292,12 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     at least SORTED_MIN trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
-    (``tile_for`` picks it for a GA population). slices ("sorted", "auto"): the batch is one of ``slices`` consecutive
-    slices of a population sorted by index_m (the population evaluator's share per device of a population it
-    sorted before splitting it), so its neighbours are ``slices`` times closer than a random batch's of its
-    size: blocks of ``sorted_block(slices * B)``. Only the speed depends on it.
+    (``tile_for`` picks 16 or 1: the same bits as each other, tests/test_path_dynamics.py; other tiles can
+    move the last bit of the work and the electrical energy, where XLA fuses their sums otherwise). slices
+    ("sorted", "auto"): the batch is one of ``slices`` consecutive slices of a population sorted by index_m
+    (the population evaluator's share per device of a population it sorted before splitting it), so its
+    neighbours are ``slices`` times closer than a random batch's of its size: blocks of ``sorted_block(slices
+    * B)``. Only the speed depends on it.
 
     totals: the integrals to compute, of ``TOTALS`` ("energy", "work", "energy_electrical"); the others are
     None in the Summary and not part of ``ok`` (``make_summary``: a reachable path, finite peaks, finite kept

@@ -38,7 +38,7 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     trajectories, else "gather"; over several devices the population is sorted before it is split,
     ``_sorted_before_split``), "gather", "sorted", or "window" for sorted populations (sweeps
     and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
-    the gather kernel's samples per step (``tile_for`` of the whole population, the same values);
+    the gather kernel's samples per step (``tile_for`` of the whole population; ``path_summary``'s);
     totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
     not computed); the direct evaluator computes every field whatever it says.
     """
