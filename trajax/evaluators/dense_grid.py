@@ -49,7 +49,7 @@ import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
 from trajax.evaluators.path_tables import PathTables, _sample_powers, _scan_inputs, interpolate
-from trajax.evaluators.path_tables import _time_bounds, columns, in_blocks, path_summary, tf_min
+from trajax.evaluators.path_tables import _time_bounds, in_blocks, path_summary, row_torques, tf_min
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
 from trajax.xla_options import jit as xla_jit
@@ -250,14 +250,11 @@ def _gather_tau_qd(tables: PathTables, robot: Robot, term_i, m, tf):
     term_i its profile terms, for trajectories index_m m and tf [...] (s); materialised by an optimisation
     barrier as there."""
     n = robot.n_joints
-    qp_, a_, b_, g_ = columns(n)
     s0, s1, d0, d1, dd0, dd1 = term_i
     f = interpolate(tables, tables.length * (s0 + m * s1))
     sd_scale = tables.length / tf
-    sd = (sd_scale * (d0 + m * d1))[..., None]
-    sdd = ((sd_scale / tf) * (dd0 + m * dd1))[..., None]
-    qd = f[..., qp_] * sd
-    tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+    tau, qd = row_torques(robot, f, (sd_scale * (d0 + m * d1))[..., None],
+                          ((sd_scale / tf) * (dd0 + m * dd1))[..., None])
     both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
     return both[..., :n], both[..., n:]
 

@@ -69,6 +69,21 @@ def drive_column(n: int):
     return slice(4 * n, 5 * n)
 
 
+def row_torques(robot: Robot, f, sd, sdd):
+    """The gather kernel's arithmetic: tau = a s_ddot + b s_dot^2 + g (the drive torque with drives: + c s_dot
+    + f_c sign(qd)) and qd = q' s_dot, [..., n] each, from interpolated rows f [..., 4 n] ([..., 5 n] with
+    drives) and s_dot, s_ddot [..., 1]. Every kernel's row-major path calls it, so they compute the same bits."""
+    n = robot.n_joints
+    qp_, a_, b_, g_ = columns(n)
+    qd = f[..., qp_] * sd
+    if robot.has_drives:
+        tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., drive_column(n)] * sd + f[..., g_]
+               + robot.coulomb * coulomb_sign(robot, qd))
+    else:
+        tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+    return tau, qd
+
+
 class PathTables(NamedTuple):
     """Per-route tables on G nodes uniform in s. A pytree: pass it to jitted functions as an argument."""
 
@@ -318,15 +333,12 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
-    qp_, a_, b_, g_ = columns(n)
     dtype = index_m.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
     length = tables.length
     sd_scale = length / tf
     sdd_scale = sd_scale / tf
 
-    drives = robot.has_drives
-    c_ = drive_column(n)
     if tile < 1:
         raise ValueError(f"path_summary: tile must be >= 1, got {tile}")
     if tile > 1:  # [steps, tile] scan inputs; the extra samples repeat the last one with weight 0
@@ -347,14 +359,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             u_i, term_i = u_i[:, None], jax.tree_util.tree_map(lambda a: a[:, None], term_i)
         sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m_t)
         f = interpolate(tables, length * sig)
-        sd = (sd_scale_t * dsig)[..., None]
-        sdd = (sdd_scale_t * ddsig)[..., None]
-        qd = f[..., qp_] * sd
-        if drives:
-            tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., c_] * sd + f[..., g_]
-                   + robot.coulomb * coulomb_sign(robot, qd))
-        else:
-            tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+        tau, qd = row_torques(robot, f, (sd_scale_t * dsig)[..., None], (sdd_scale_t * ddsig)[..., None])
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
         tau, qd = both[..., :n], both[..., n:]
         tau_abs, qd_abs = jnp.abs(tau), jnp.abs(qd)
@@ -556,8 +561,6 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     m_b, tf_b = in_blocks(block, m_flat, tf_flat)
     n_blocks = m_b.shape[0]
     n = tables.q.shape[1]
-    qp_, a_, b_, g_ = columns(n)
-    c_ = drive_column(n)
     drives = robot.has_drives
     dtype = m_b.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
@@ -599,14 +602,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
             return tau_qd(_two_rows(tables.coeffs, view.j, view.j_lo, view.t), sd, sdd)
 
         def gather(_):  # the gather kernel's row-major arithmetic (the same bits as the window branch)
-            f = interpolate(tables, length * sig)
-            sd_, sdd_ = sd[..., None], sdd[..., None]
-            qd = f[..., qp_] * sd_
-            if drives:
-                tau = (f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., c_] * sd_ + f[..., g_]
-                       + robot.coulomb * coulomb_sign(robot, qd))
-            else:
-                tau = f[..., a_] * sdd_ + f[..., b_] * (sd_ * sd_) + f[..., g_]
+            tau, qd = row_torques(robot, interpolate(tables, length * sig), sd[..., None], sdd[..., None])
             if spare:
                 return jnp.moveaxis(jnp.concatenate([tau, qd], axis=-1), -1, 0)
             return tuple(tau[..., k] for k in range(n)), tuple(qd[..., k] for k in range(n))
