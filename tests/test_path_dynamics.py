@@ -186,10 +186,13 @@ def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tabl
     ordered = jnp.sort(m)
     passes = -(-count // WINDOW_PASS)
     size = -(-count // (passes * block)) * block  # _by_passes's pass length
-    fits = [all(bool(_window_fits(jnp.floor((terms.sigma0[k] + part * terms.sigma1[k]) * n_int)
-                                  .astype(jnp.int32)[:part.shape[0] // block * block].reshape(-1, block))[1])
-                for part in (ordered[:size], ordered[size:])) for k in range(N_FAST)]
-    assert any(fits) and not all(fits), "the sorted population's steps do not take both branches"
+    def step_fits(part):  # [N_FAST]: every block of this pass within two rows, sample by sample
+        part = part[:part.shape[0] // block * block]
+        j = jnp.floor((terms.sigma0[:, None] + part * terms.sigma1[:, None]) * n_int).astype(jnp.int32)
+        return jax.vmap(lambda jk: _window_fits(jk.reshape(-1, block))[1])(j)
+
+    fits = np.asarray(step_fits(ordered[:size]) & step_fits(ordered[size:]))
+    assert fits.any() and not fits.all(), "the sorted population's steps do not take both branches"
     want = path_summary(tables[1], robot, m, tf, samples=N_FAST)
     _summaries_equal(path_summary(tables[1], robot, m, tf, samples=N_FAST, kernel="sorted"), want)
     traced = lambda kernel, b: str(jax.make_jaxpr(lambda x, y: path_summary(  # traced only: no compile
