@@ -26,9 +26,10 @@ Four more sections (each can be switched off):
   kernels   the path evaluator's "gather" kernel against its default "auto" (sorted: the population sorted by
             index_m before it is split over the devices, the window kernel on each device's slice, results put
             back in order) on random populations of
-            ``--kernel-populations`` (10,000 and 100,000), checked identical bit for bit, and "auto" with the
-            energy alone among the integrals (``totals=("energy",)``, what a search of the energy asks for; the
-            same bits for what it computes) (skipped by --quick)
+            ``--kernel-populations`` (10,000 and 100,000), checked to agree (totals and ratios within
+            SORTED_RTOL relative, the rest equal; the largest relative difference printed), and "auto" with
+            the energy alone among the integrals (``totals=("energy",)``, what a search of the energy asks for;
+            the same bits for what it computes) (skipped by --quick)
 
   roofline  this machine's measured float64 FMA peak and table-read (gather) bandwidth (experiments/_roofline.py),
             measured before and after the throughput runs (the best of the two: other processes only slow a
@@ -410,8 +411,8 @@ def kernels_section(args, log) -> dict:
     """The path evaluator's kernels on the same random populations (float64, all local devices): "gather"
     (a table row per trajectory and sample) and "auto", the population evaluator's default ("sorted" for a
     population of at least SORTED_MIN: sorted by index_m before it is split over the devices, the window
-    kernel on each device's slice, results put back). Their values are checked equal bit for bit before
-    timing."""
+    kernel's anchored step on each device's slice, results put back). Their values are checked to agree
+    (SORTED_RTOL) before timing."""
     robot = builtin_robot("thesis")
     route = closed_form_path(robot, thesis_route(ROUTE))
     tables = path_tables.build_tables(robot, route)
@@ -427,10 +428,20 @@ def kernels_section(args, log) -> dict:
             outs[kernel] = jax.block_until_ready(fn(m, tf))
             first, steady, reps = timed(lambda: jax.block_until_ready(fn(m, tf)), args.min_time, args.max_reps)
             row[kernel] = entry(pop, pop, steady, first, reps, args.samples, extrapolated=False)
-        row["identical"] = all(np.array_equal(np.asarray(a), np.asarray(b)) for a, b in
-                               zip(outs["gather"], outs["auto"]) if a is not None)
-        if not row["identical"]:
-            raise SystemExit(f"bench_throughput: the path kernels differ at population {pop}")
+        row["max_rel_diff"], agree = 0.0, True
+        for a, b in zip(outs["gather"], outs["auto"]):
+            if a is None:
+                continue
+            a, b = np.asarray(a), np.asarray(b)
+            if a.dtype.kind == "f":
+                rel = float(np.max(np.abs(b - a) / np.maximum(np.abs(a), np.finfo(a.dtype).tiny)))
+                row["max_rel_diff"] = max(row["max_rel_diff"], rel)
+                agree &= rel <= SORTED_RTOL
+            else:
+                agree &= bool(np.array_equal(a, b))
+        if not agree:
+            raise SystemExit(f"bench_throughput: the path kernels differ at population {pop} "
+                             f"(largest relative difference {row['max_rel_diff']:.1e})")
         row["auto/gather"] = row["auto"]["traj_per_s"] / row["gather"]["traj_per_s"]
         # what a search of the energy asks for: the energy alone among the integrals (path_summary's totals)
         fn = make_population_evaluator(robot, None, samples=args.samples, evaluator="path", tables=tables,
@@ -442,7 +453,8 @@ def kernels_section(args, log) -> dict:
         first, steady, reps = timed(lambda: jax.block_until_ready(fn(m, tf)), args.min_time, args.max_reps)
         row["auto_energy"] = entry(pop, pop, steady, first, reps, args.samples, extrapolated=False)
         log(f"  path kernels P={pop:>7}: gather {row['gather']['traj_per_s']:10.1f} traj/s, auto (sorted) "
-            f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, identical bits; auto with "
+            f"{row['auto']['traj_per_s']:10.1f} traj/s, x{row['auto/gather']:.2f}, agree to "
+            f"{row['max_rel_diff']:.1e}; auto with "
             f"the energy alone {row['auto_energy']['traj_per_s']:10.1f} traj/s (the same bits)")
         rows.append(row)
     return {"route": ROUTE, "devices": len(jax.local_devices()), "sorted_min": path_tables.SORTED_MIN,
@@ -462,6 +474,9 @@ def trajectory_states(robot, route, m, tf, n):
 rnea_states = jax.jit(jax.vmap(rnea, in_axes=(None, 0, 0, 0)))  # (robot, q [B, 6], qd, qdd) -> tau [B, 6]
 
 
+# The sorted kernel's anchored step against the gather kernel (path_tables._window_pass: the cubic of a
+# block's lowest interval continued over the next; measured 3e-14 on route 2's 4,097-node tables)
+SORTED_RTOL = 1e-12
 MJX_AGREEMENT_REL = 1e-9  # torques of the same rigid-body model: both float64, differences are rounding
 
 

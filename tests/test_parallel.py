@@ -106,7 +106,7 @@ _TWO_DEVICES = textwrap.dedent("""
     import trajax.evaluators.population as population
     from trajax.evaluators.path_tables import SORTED_MIN
     sorts, sort = [], population._sort_by_index_m
-    population._sort_by_index_m = lambda *a: sorts.append(1) or sort(*a)
+    population._sort_by_index_m = lambda *a, **k: sorts.append(1) or sort(*a, **k)
     rng = np.random.default_rng(3)
     m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
     out = population.make_population_evaluator(builtin_robot(), path3, samples=101, evaluator="path")(
@@ -161,15 +161,15 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
                           samples=101) for k in range(2)]
     assert dense["energy"] == [float(x).hex() for h in halves for x in np.asarray(h.energy)]
     assert dense["feasible"] == [bool(x) for h in halves for x in np.asarray(h.feasible)]
-    # the population sorted before it is split over the two devices: the gather kernel's values on one device,
-    # in the caller's order
+    # the population sorted before it is split over the two devices (between blocks): the values of the
+    # sorted kernel on one device ("auto" at SORTED_MIN), in the caller's order
     import hashlib
 
     from trajax.evaluators.path_tables import SORTED_MIN, path_summary
 
     rng = np.random.default_rng(3)
     m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
-    want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=101)
+    want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=101, kernel="auto")
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
     assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
 

@@ -169,32 +169,63 @@ def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
         path_summary(tables[2], robot, grid, tf, samples=N_FAST, kernel="scalar")
 
 
-def test_sorted_kernel_equals_the_gather_kernel_in_the_callers_order(robot, tables):
-    """kernel="sorted" (sort by index_m, the window kernel in passes of at most WINDOW_PASS, results put
-    back) gives the gather kernel's values bit for bit and in the caller's order, on a random population
-    longer than one pass whose sorted blocks take the window branch at some steps and fall back to the gather
-    at others (checked: most of it dense in a narrow index_m range, the rest sparse over the whole range);
-    "auto" picks it from SORTED_MIN trajectories."""
+SORTED_RTOL = 1e-12  # the sorted kernel against the gather kernel (measured: 3e-14 on route 2 at 4,097 nodes)
+
+
+def _summaries_close(got, want, rtol=SORTED_RTOL):
+    for field in want._fields:
+        x, y = getattr(got, field), getattr(want, field)
+        if y is None:
+            assert x is None, field
+        elif np.asarray(y).dtype.kind == "f":
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=0, err_msg=field)
+        else:
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+
+
+def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, tables):
+    """kernel="sorted" (sort by index_m, blocks of sorted_block(B) neighbours in passes of at most WINDOW_PASS,
+    the anchored step, results put back) on a random population longer than one pass whose steps take the
+    anchored branch at some samples and the per-block fallback at others (checked: most of it dense in a
+    narrow index_m range, the rest sparse over the whole range): in the caller's order, its totals and ratios
+    within SORTED_RTOL of the gather kernel's, the same feasibility, ok and joints; a block's values are its
+    own (the population's dense blocks alone, whose steps never fall back, give the same bits); blocks of one
+    trajectory (one table row per block at every sample) give the gather kernel's bits; "auto" picks it from
+    SORTED_MIN trajectories. (One population shape: two compiled programs.)"""
     from trajax.evaluators.path_tables import SORTED_MIN, WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
     count = WINDOW_PASS + 300
     m, tf = _pairs(5, count)
-    m = m.at[:count - 200].set(1.7 + 0.01 * (m[:count - 200] - 35 / 24))
+    rng = np.random.default_rng(5)
+    m = jnp.asarray(np.concatenate([rng.uniform(1.5, 2.0, count - 40), rng.uniform(2.02, 2.18, 40)]))[
+        rng.permutation(count)]  # blocks of a quarter of a row in [1.5, 2], several rows wide above
     block = sorted_block(count)
     terms = octic_terms(N_FAST)
     n_int = tables[1].coeffs.shape[0]
-    ordered = jnp.sort(m)
-    passes = -(-count // WINDOW_PASS)
-    size = -(-count // (passes * block)) * block  # _by_passes's pass length
-    def step_fits(part):  # [N_FAST]: every block of this pass within two rows, sample by sample
-        part = part[:part.shape[0] // block * block]
-        j = jnp.floor((terms.sigma0[:, None] + part * terms.sigma1[:, None]) * n_int).astype(jnp.int32)
-        return jax.vmap(lambda jk: _window_fits(jk.reshape(-1, block))[1])(j)
+    order = np.argsort(np.asarray(m), kind="stable")
+    ordered = m[order]
 
-    fits = np.asarray(step_fits(ordered[:size]) & step_fits(ordered[size:]))
+    def steps_fit(part):  # [N_FAST]: every block of this part within two rows, sample by sample
+        j = jnp.floor((terms.sigma0[:, None] + part * terms.sigma1[:, None]) * n_int).astype(jnp.int32)
+        return np.asarray(jax.vmap(lambda jk: _window_fits(jk.reshape(-1, block))[1])(j))
+
+    whole = count // block * block
+    fits = steps_fit(ordered[:whole])
     assert fits.any() and not fits.all(), "the sorted population's steps do not take both branches"
+    got = path_summary(tables[1], robot, m, tf, samples=N_FAST, kernel="sorted")
     want = path_summary(tables[1], robot, m, tf, samples=N_FAST)
-    _summaries_equal(path_summary(tables[1], robot, m, tf, samples=N_FAST, kernel="sorted"), want)
+    _summaries_close(got, want)
+    # the dense part's blocks alone: the same bits, though every one of its steps takes the anchored branch
+    dense = np.flatnonzero(np.asarray(ordered) <= 2.0)
+    lo, hi = -(-dense[0] // block) * block, dense[-1] // block * block
+    assert hi - lo > WINDOW_PASS // 2 and steps_fit(ordered[lo:hi]).all()
+    # (padded to the population's shape by copies of its last trajectory: blocks of one trajectory, whose
+    # values are the gather kernel's bit for bit)
+    part = np.concatenate([order[lo:hi], np.repeat(order[hi - 1], count - (hi - lo))])
+    alone = path_summary(tables[1], robot, m[part], tf[part], samples=N_FAST, kernel="sorted")
+    at = lambda summary, rows: jax.tree_util.tree_map(lambda a: a[rows], summary)
+    _summaries_equal(at(alone, np.arange(hi - lo)), at(got, part[:hi - lo]))
+    _summaries_equal(at(alone, np.arange(hi - lo, count)), at(want, part[hi - lo:]))
     traced = lambda kernel, b: str(jax.make_jaxpr(lambda x, y: path_summary(  # traced only: no compile
         tables[1], robot, x, y, samples=N_FAST, kernel=kernel))(jnp.full(b, 1.8), jnp.ones(b)))
     assert " sort[" in traced("auto", SORTED_MIN) and " sort[" not in traced("auto", SORTED_MIN - 1)

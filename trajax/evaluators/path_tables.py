@@ -287,10 +287,10 @@ def tile_for(population: int) -> int:
     return 16 if population <= 256 else 1
 
 
-@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals", "slices"), compiler_options=FUSION)
+@xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals", "block"), compiler_options=FUSION)
 def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic", kernel: str = "gather", tile: int = 1,
-                 totals: tuple[str, ...] = TOTALS, slices: int = 1) -> Summary:
+                 totals: tuple[str, ...] = TOTALS, block: int = 0) -> Summary:
     """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
@@ -302,17 +302,18 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
 
     kernel: "gather" (any population), "window" (``_window_summary``: the same values, several times faster
     when index_m is sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
-    the population sorted by index_m, the window kernel on it, the results put back in the caller's order; the
-    same values, faster for large unsorted populations) or "auto" ("sorted" where slices times the batch is
-    at least SORTED_MIN trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
+    the population sorted by index_m, the window kernel's anchored step on blocks of ``block`` neighbours
+    (0: ``sorted_block(B)``), the results put back in the caller's order; faster for large unsorted
+    populations, its values within ~1e-13 relative of the others' and its own for a given population and
+    block, whatever the device count) or "auto" ("sorted" where the batch is at least SORTED_MIN
+    trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
     (``tile_for`` picks 16 or 1: the same bits as each other, tests/test_path_dynamics.py; other tiles can
-    move the last bit of the work and the electrical energy, where XLA fuses their sums otherwise). slices
-    ("sorted", "auto"): the batch is one of ``slices`` consecutive slices of a population sorted by index_m
-    (the population evaluator's share per device of a population it sorted before splitting it), so its
-    neighbours are ``slices`` times closer than a random batch's of its size: blocks of ``sorted_block(slices
-    * B)``. Only the speed depends on it.
+    move the last bit of the work and the electrical energy, where XLA fuses their sums otherwise). block
+    ("sorted", "auto"): the trajectories per block, 0 for ``sorted_block(B)``; the population evaluator gives
+    each device a slice of whole blocks of a population it sorted before splitting it, with the block of the
+    whole population, so that every block is the one device's.
 
     totals: the integrals to compute, of ``TOTALS`` ("energy", "work", "energy_electrical"); the others are
     None in the Summary and not part of ``ok`` (``make_summary``: a reachable path, finite peaks, finite kept
@@ -324,12 +325,12 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     totals = check_totals(totals)
     index_m, tf = _as_population(tables, index_m, tf)
     if kernel == "auto":
-        kernel = "sorted" if slices * index_m.size >= SORTED_MIN else "gather"
+        kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
     if kernel == "window":
         return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals)
     if kernel == "sorted":
         return _sorted_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals,
-                               slices=slices)
+                               block=block)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
@@ -389,12 +390,12 @@ KERNELS = ("gather", "window", "sorted", "auto")
 # worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
 # block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows). Measured on route 1, two host
 # devices, random (index_m, tf), 20,000 per device: blocks of 32 95,000 traj/s, of 64 48,000, the gather
-# kernel 15,600. SORTED_MIN: the smallest population sorted by "auto" (``slices`` times a batch), where the
+# kernel 15,600 (with the two-row step). SORTED_MIN: the smallest population sorted by "auto", where the
 # blocks reach 8 (below, blocks of 4 are no faster than the gather kernel). Measured on the AMD host of
 # 2026-12-22 (route 2, two host devices, random (index_m, tf), the population evaluator, which sorts before it
 # splits; trajectories/s sorted against gathered): 4,000 24,300 / 25,100, 6,000 40,900 / 27,000, 8,000
-# 38,700 / 24,000, 10,000 63,600 / 27,300, 20,000 72,100 / 23,000. (Sorting each device's random share
-# instead, as "auto" did then: 8,000 26,500, 10,000 37,100, 20,000 62,900.)
+# 38,700 / 24,000, 10,000 63,600 / 27,300, 20,000 72,100 / 23,000 (with the two-row step; sorting each
+# device's random share instead, as "auto" did then: 8,000 26,500, 10,000 37,100, 20,000 62,900).
 SORTED_MIN = 5000
 
 
@@ -435,8 +436,10 @@ class _WindowView(NamedTuple):
     j: jnp.ndarray  # [nb, b] int32, each trajectory's interval (``interpolate``'s)
     t: jnp.ndarray  # [nb, b] its local coordinate in [0, 1)
     j_lo: jnp.ndarray  # [nb] int32, each block's lowest interval
+    t_lo: jnp.ndarray  # [nb, b] the local coordinate against the block's lowest interval (= t where j = j_lo)
     fits: jnp.ndarray  # () every block within two intervals
     split: jnp.ndarray  # [nb] the blocks that span two (or more) intervals
+    wide: jnp.ndarray  # [nb] the blocks that span more than two intervals
 
 
 def _window_view(tables: PathTables, sig) -> _WindowView:
@@ -446,7 +449,8 @@ def _window_view(tables: PathTables, sig) -> _WindowView:
     t = x - j
     j = j.astype(jnp.int32)
     j_lo, fits = _window_fits(j)
-    return _WindowView(j, t, j_lo, fits, jnp.max(j, axis=1) != j_lo)
+    span = jnp.max(j, axis=1) - j_lo
+    return _WindowView(j, t, j_lo, x - j_lo[:, None].astype(x.dtype), fits, span != 0, span >= _WINDOW_ROWS)
 
 
 def _two_rows(coeffs, j, j_lo, t):
@@ -466,8 +470,9 @@ def _two_rows(coeffs, j, j_lo, t):
 
 
 def _one_row(coeffs, j_lo, t):
-    """``_two_rows`` for blocks within one interval, row j_lo: no select (the row ``_two_rows`` picks for
-    them, the same bits)."""
+    """The cubic of row j_lo [nb] (read once per block, broadcast over it, no select) at t [nb, b]: for blocks
+    within one interval at their local coordinate, ``_two_rows``'s values bit for bit (the row it picks for
+    them); at ``t_lo``, the anchored step of sorted random populations (``_window_pass``)."""
     width = coeffs.shape[1] // 4
     row = coeffs.at[j_lo].get(mode="promise_in_bounds")
 
@@ -507,53 +512,70 @@ def sort_order(index_m):
 
 
 def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
-                    totals: tuple[str, ...] = TOTALS, slices: int = 1) -> Summary:
-    """``path_summary`` of any population through the window kernel: sorted by index_m (stable), evaluated in
-    blocks of ``sorted_block(slices * B)``, and every output put back in the caller's order. Each trajectory's
-    values are the gather kernel's bit for bit (the window kernel's are), so the order only changes the speed."""
+                    totals: tuple[str, ...] = TOTALS, block: int = 0) -> Summary:
+    """``path_summary`` of any population through the window kernel's anchored step: sorted by index_m
+    (stable), evaluated in blocks of ``block`` consecutive trajectories of that order (0: ``sorted_block(B)``),
+    and every output put back in the caller's order. A trajectory's values depend on its block (the anchored
+    step, ``_window_pass``), so on the population and the block size, never on the device count (the
+    population evaluator splits a sorted population between blocks)."""
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
     order, inverse = sort_order(m_flat)
     out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
-                          block=sorted_block(slices * m_flat.shape[0]), totals=totals,
-                          one_row=False)  # sparse blocks: the one-row branch would seldom run
+                          block=block or sorted_block(m_flat.shape[0]), totals=totals, anchored=True)
     back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])
     return Summary(*(back(a) for a in out))
 
 
 def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
                     block: int = WINDOW_BLOCK, totals: tuple[str, ...] = TOTALS,
-                    one_row: bool = True) -> Summary:
-    """``_window_pass`` over a sorted batch of any length (``_by_passes``); one_row: ``_window_pass``'s."""
+                    anchored: bool = False) -> Summary:
+    """``_window_pass`` over a sorted batch of any length (``_by_passes``); anchored: ``_window_pass``'s."""
     shape = index_m.shape
     run = lambda m, t: _window_pass(tables, robot, m, t, samples=samples, profile=profile, block=block,
-                                    totals=totals, one_row=one_row)
+                                    totals=totals, anchored=anchored)
     out = _by_passes(run, (index_m.reshape(-1), tf.reshape(-1)), block)
     return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
 
 
 def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
-                 block: int, totals: tuple[str, ...] = TOTALS, one_row: bool = True) -> Summary:
+                 block: int, totals: tuple[str, ...] = TOTALS, anchored: bool = False) -> Summary:
     """``path_summary`` for a population whose index_m [B] are sorted (a sweep's or an exhaustive search's
     grid): same samples, trapezoid rule and per-sample formulas, another memory layout.
 
     Trajectories are cut into blocks of ``block`` neighbours (the batch padded by repeating its last one).
     At one sample u_i, s = L (sigma0(u_i) + m sigma1(u_i)) is linear in m, so the trajectories of a block lie
-    within a few table intervals: when every block's rows j_lo, j_lo + 1 cover all of its trajectories, the
-    step reads those two rows per block (broadcast over the block, one select per coefficient) instead of
-    gathering one 16 n-number row per trajectory, which is what bounds the gather kernel on a CPU. Otherwise
-    (an unsorted or sparse population) that step gathers a row per trajectory: the answer never depends on the
-    order, only the speed does. one_row (a dense grid: every kernel but "sorted"): a step where at most
-    ``spare`` blocks span two rows reads one row per block with no select (the row the two-row step would pick
-    for every trajectory of such a block) and evaluates the blocks that span two again as the two-row step
-    does, in a compacted batch of ``spare`` (blocks of 64 on route 1's exhaustive grid at step 1e-6 span at
-    most 0.03 rows; at most 2 of a pass's 64 span two at any sample): 1.16x the two-row step's speed for 0.5 s
-    more compile (route 1, 4,096 trajectories, one device), the same bits. The block axis is contiguous. With
-    one_row, tau and qd are one joint-major array [2 n, nb, b] per step, materialised by an optimisation
-    barrier as in the gather kernel; without it (the two-row step of sorted random populations) they are one
-    array [nb, b] per joint, each the output of the step's conditional, so that each is computed once by a
-    loop of its own (1.3x faster there than one stacked array, the same bits). totals: as
-    ``path_summary``'s.
+    within a few table intervals, and a step reads a row or two per block (broadcast over the block) instead
+    of gathering one 16 n-number row per trajectory, which is what bounds the gather kernel on a CPU. The
+    block axis is contiguous. totals: as ``path_summary``'s.
+
+    Without ``anchored`` (the "window" kernel: sweeps, exhaustive searches, exact methods): when every block's
+    rows j_lo, j_lo + 1 cover all of its trajectories, the step picks each trajectory's coefficients from the
+    two rows by one select each, the gather kernel's values bit for bit; otherwise (an unsorted or sparse
+    population) that step gathers a row per trajectory: the answer never depends on the order, only the speed
+    does. A step where at most ``spare`` blocks span two rows reads one row per block with no select (the row
+    the two-row step would pick for every trajectory of such a block) and evaluates the blocks that span two
+    again as the two-row step does, in a compacted batch of ``spare`` (blocks of 64 on route 1's exhaustive
+    grid at step 1e-6 span at most 0.03 rows; at most 2 of a pass's 64 span two at any sample): 1.16x the
+    two-row step's speed for 0.5 s more compile (route 1, 4,096 trajectories, one device), the same bits. tau
+    and qd are one joint-major array [2 n, nb, b] per step, materialised by an optimisation barrier as in the
+    gather kernel.
+
+    anchored (the "sorted" kernel: large random populations, sorted): a block within two intervals at a
+    sample evaluates all of its trajectories with the cubic of its lowest interval j_lo, read once and
+    broadcast, at t = x - j_lo in [0, 2): in [0, 1) the gather kernel's value bit for bit (its row and local
+    coordinate), in [1, 2) that cubic continued over the next interval instead of the next interval's own, so
+    no select. Its error bound there is the Hermite remainder |f^(4)| h^4 t^2 (t - 1)^2 / 4!, at most 1/6 of
+    |f^(4)| h^4 against 1/384 within the interval: on route 2's 4,097-node tables the energy, work and peaks
+    stay within 1e-13 relative of the gather kernel's (measured: 3e-14 on 5,000 random trajectories). A block
+    that spans more than two intervals at a sample takes the gather kernel's values there (a step where some
+    block does computes both and picks per block), so a trajectory's values depend on its block alone: on the
+    population and the block size, not on the passes, the other blocks or the device count. The 96
+    per-trajectory selects of the two-row step were over a third of its time: route 2, one device, 5,000 of
+    a sorted random 10,000 (a device's share), blocks of 16: 129-139 -> 81-88 ms. tau and qd are one array
+    [nb, b] per joint, each the output of the step's conditional, so that each is computed once by a loop of
+    its own (1.3x faster there than one stacked array).
+
     """
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
@@ -568,7 +590,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     sd_scale = length / tf_b
     sdd_scale = sd_scale / tf_b
 
-    spare = -(-n_blocks // SPARE_PER) if one_row else 0
+    spare = 0 if anchored else -(-n_blocks // SPARE_PER)
 
     def tau_qd(f, sd, sdd):
         """(tau, qd), tuples of n arrays [nb, b]: tau (drive torque with drives) and qd from f(k), table
@@ -598,14 +620,18 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
             fix = tau_qd(_two_rows(tables.coeffs, view.j[idx], view.j_lo[idx], view.t[idx]), sd[idx], sdd[idx])
             return out.at[:, idx].set(jnp.stack(sum(fix, ())), unique_indices=False)
 
-        def window(_):
-            return tau_qd(_two_rows(tables.coeffs, view.j, view.j_lo, view.t), sd, sdd)
+        def anchor(_):  # every block within two rows: the cubic of its lowest row, continued over the next
+            return tau_qd(_one_row(tables.coeffs, view.j_lo, view.t_lo), sd, sdd)
 
         def gather(_):  # the gather kernel's row-major arithmetic (the same bits as the window branch)
             tau, qd = row_torques(robot, interpolate(tables, length * sig), sd[..., None], sdd[..., None])
             if spare:
                 return jnp.moveaxis(jnp.concatenate([tau, qd], axis=-1), -1, 0)
             return tuple(tau[..., k] for k in range(n)), tuple(qd[..., k] for k in range(n))
+
+        def mixed(_):  # some block spans more than two rows: those blocks' values from the gather, per block
+            wide = view.wide[:, None]
+            return jax.tree_util.tree_map(lambda a, g: jnp.where(wide, g, a), anchor(_), gather(_))
 
         if spare:  # one array [2 n, nb, b], materialised by an optimisation barrier
             both = jax.lax.cond(view.fits & (jnp.sum(view.split) <= spare), single, gather, None)
@@ -616,7 +642,7 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
             # a loop of its own, and the accumulators below read them. (A stacked [2 n, nb, b] output was one
             # loop over a concatenation: 1.3x slower on sorted random populations; the one-row branch above
             # is 1.6x slower with one array per joint.)
-            tau, qd = jax.lax.cond(view.fits, window, gather, None)
+            tau, qd = jax.lax.cond(view.fits, anchor, mixed, None)
         if acc:
             integrand = _sample_powers(robot, tau, qd, joint_axis=0)
             acc = {k: acc[k] + w_i * integrand[k] for k in acc}

@@ -17,7 +17,9 @@ from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
 from trajax.evaluators.direct import batch_summary
-from trajax.evaluators.path_tables import SORTED_MIN, PathTables, build_tables, path_summary, sort_order
+from trajax.batching import pad_rows
+from trajax.evaluators.path_tables import (SORTED_MIN, PathTables, build_tables, path_summary, sort_order,
+                                          sorted_block)
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
 from trajax.xla_options import ELEMENTAL, FUSION
 
@@ -37,7 +39,8 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a population of at least SORTED_MIN
     trajectories, else "gather"; over several devices the population is sorted before it is split,
     ``_sorted_before_split``), "gather", "sorted", or "window" for sorted populations (sweeps
-    and exhaustive searches); every kernel gives the same values bit for bit, only the speed differs; tile:
+    and exhaustive searches); "gather" and "window" give the same values bit for bit, "sorted" values within
+    ~1e-13 relative of theirs (``path_summary``), the same on any device count; tile:
     the gather kernel's samples per step (``tile_for`` of the whole population; ``path_summary``'s);
     totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
     not computed); the direct evaluator computes every field whatever it says.
@@ -51,7 +54,7 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
         sharded = shard_batched(fn, compiler_options=FUSION)
         if kernel in ("auto", "sorted") and len(sharded.devices) > 1:
             return _sorted_before_split(sharded, kernel, functools.partial(
-                path_summary, tables, robot, kernel="sorted", slices=len(sharded.devices), **keywords))
+                path_summary, tables, robot, kernel="sorted", **keywords))
         return sharded
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
@@ -62,35 +65,41 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
 def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> ShardedFunction:
     """The path evaluator's "sorted" kernel over several devices (and "auto" for a population of at least
     SORTED_MIN; smaller ones go to ``plain``, the gather kernel on each device's share): the population is
-    sorted by index_m before it is split, so that each device gets a slice of neighbours, ``slices`` = devices
-    times denser than a random share (``path_summary``'s blocks of ``sorted_block(slices * B)``), and the
-    results are put back in the caller's order. The sort and its inverse only permute: each trajectory's
-    values are the gather kernel's bit for bit, as with one device. On this project's 2-core host (route 2,
-    two host devices, random (index_m, tf)): 10,000 trajectories 37,100 -> 63,600 trajectories/s, 20,000
-    62,900 -> 72,100 (``SORTED_MIN``)."""
-    presorted = shard_batched(sorted_fn, compiler_options=FUSION)
+    sorted by index_m before it is split, so that each device gets a slice of neighbours, devices times
+    denser than a random share, and the results are put back in the caller's order. The sorted population is
+    cut into the blocks one device would make (``sorted_block`` of the whole population, the last one padded
+    by repeating the last trajectory) and split between blocks, so that every block, and so every trajectory's
+    values (the anchored step's, ``path_tables._window_pass``), is the one device's bit for bit. On this
+    project's 2-core host (route 2, two host devices, random (index_m, tf)): 10,000 trajectories 37,100 ->
+    63,600 trajectories/s, 20,000 62,900 -> 72,100 (``SORTED_MIN``), with the two-row step."""
+    devices = len(plain.devices)
+    presorted = functools.lru_cache(maxsize=None)(
+        lambda block: shard_batched(functools.partial(sorted_fn, block=block), compiler_options=FUSION))
 
     def run(index_m, tf):
         index_m, tf = jnp.asarray(index_m), jnp.asarray(tf)
         batch = int(index_m.shape[0])
         if batch == 0 or (kernel == "auto" and batch < SORTED_MIN):
             return plain(index_m, tf)
-        index_m, tf, inverse = _sort_by_index_m(index_m, tf)
-        return _take(presorted(index_m, tf), inverse)
+        block = sorted_block(batch)
+        size = -(-batch // (devices * block)) * devices * block
+        index_m, tf, inverse = _sort_by_index_m(index_m, tf, size=size)
+        return _take(presorted(block)(index_m, tf), inverse)
 
     return ShardedFunction(plain.fn, plain.replicated, plain.devices, run, FUSION)
 
 
-@jax.jit
-def _sort_by_index_m(index_m, tf):
-    """(index_m, tf) [B] sorted by index_m (stable), and the inverse permutation [B]."""
+@functools.partial(jax.jit, static_argnames=("size",))
+def _sort_by_index_m(index_m, tf, *, size: int):
+    """(index_m, tf) [B] sorted by index_m (stable) and padded to [size] by repeating the last, and the
+    inverse permutation [B]."""
     order, inverse = sort_order(index_m)
-    return index_m[order], tf[order], inverse
+    return pad_rows(index_m[order], size), pad_rows(tf[order], size), inverse
 
 
 @jax.jit
 def _take(tree, index):
-    """Every array of a pytree [B, ...] at rows ``index`` [B]."""
+    """Every array of a pytree [size, ...] at rows ``index`` [B]."""
     return jax.tree_util.tree_map(lambda a: a[index], tree)
 
 
