@@ -27,7 +27,8 @@ Four more sections (each can be switched off):
             index_m before it is split over the devices, the window kernel on each device's slice, results put
             back in order) on random populations of
             ``--kernel-populations`` (10,000 and 100,000), checked to agree (totals and ratios within
-            SORTED_RTOL relative, the rest equal; the largest relative difference printed), and "auto" with
+            SORTED_RTOL relative, the work relative to the energy, the rest equal; the largest relative
+            difference printed), and "auto" with
             the energy alone among the integrals (``totals=("energy",)``, what a search of the energy asks for;
             the same bits for what it computes) (skipped by --quick)
 
@@ -429,12 +430,15 @@ def kernels_section(args, log) -> dict:
             first, steady, reps = timed(lambda: jax.block_until_ready(fn(m, tf)), args.min_time, args.max_reps)
             row[kernel] = entry(pop, pop, steady, first, reps, args.samples, extrapolated=False)
         row["max_rel_diff"], agree = 0.0, True
-        for a, b in zip(outs["gather"], outs["auto"]):
+        energy = np.asarray(outs["gather"].energy)
+        for field, a, b in zip(outs["gather"]._fields, outs["gather"], outs["auto"]):
             if a is None:
                 continue
             a, b = np.asarray(a), np.asarray(b)
             if a.dtype.kind == "f":
-                rel = float(np.max(np.abs(b - a) / np.maximum(np.abs(a), np.finfo(a.dtype).tiny)))
+                # the work against the energy (route 2 is closed: its work is ~1e-14 J of rounding)
+                scale = np.abs(energy) if field == "work" else np.abs(a)
+                rel = float(np.max(np.abs(b - a) / np.maximum(scale, np.finfo(a.dtype).tiny)))
                 row["max_rel_diff"] = max(row["max_rel_diff"], rel)
                 agree &= rel <= SORTED_RTOL
             else:
@@ -475,7 +479,7 @@ rnea_states = jax.jit(jax.vmap(rnea, in_axes=(None, 0, 0, 0)))  # (robot, q [B, 
 
 
 # The sorted kernel's anchored step against the gather kernel (path_tables._window_pass: the cubic of a
-# block's lowest interval continued over the next; measured 3e-14 on route 2's 4,097-node tables)
+# block's lowest interval continued over the next; measured at most 1.6e-13 on route 2, 4,097-node tables)
 SORTED_RTOL = 1e-12
 MJX_AGREEMENT_REL = 1e-9  # torques of the same rigid-body model: both float64, differences are rounding
 

@@ -169,7 +169,7 @@ def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
         path_summary(tables[2], robot, grid, tf, samples=N_FAST, kernel="scalar")
 
 
-SORTED_RTOL = 1e-12  # the sorted kernel against the gather kernel (measured: 3e-14 on route 2 at 4,097 nodes)
+SORTED_RTOL = 1e-12  # the sorted kernel against the gather kernel (measured: at most 1.6e-13 on route 2, 4,097 nodes)
 
 
 def _summaries_close(got, want, rtol=SORTED_RTOL):

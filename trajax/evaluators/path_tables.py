@@ -304,7 +304,7 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     when index_m is sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
     the population sorted by index_m, the window kernel's anchored step on blocks of ``block`` neighbours
     (0: ``sorted_block(B)``), the results put back in the caller's order; faster for large unsorted
-    populations, its values within ~1e-13 relative of the others' and its own for a given population and
+    populations, its values within ~2e-13 relative of the others' and its own for a given population and
     block, whatever the device count) or "auto" ("sorted" where the batch is at least SORTED_MIN
     trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
@@ -567,7 +567,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     coordinate), in [1, 2) that cubic continued over the next interval instead of the next interval's own, so
     no select. Its error bound there is the Hermite remainder |f^(4)| h^4 t^2 (t - 1)^2 / 4!, at most 1/6 of
     |f^(4)| h^4 against 1/384 within the interval: on route 2's 4,097-node tables the energy, work and peaks
-    stay within 1e-13 relative of the gather kernel's (measured: 3e-14 on 5,000 random trajectories). A block
+    stay within 2e-13 relative of the gather kernel's (measured on 10,000 random trajectories: the energy
+    2.2e-14, the electrical energy 4.9e-14, the max torque ratio 1.6e-13, the work 2.2e-14 of the energy). A block
     that spans more than two intervals at a sample takes the gather kernel's values there (a step where some
     block does computes both and picks per block), so a trajectory's values depend on its block alone: on the
     population and the block size, not on the passes, the other blocks or the device count. The 96
