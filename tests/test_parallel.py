@@ -25,7 +25,8 @@ from trajax.evaluators.sharding import padded_size, shard_batched
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBPROCESS_TIMEOUT_S = 420
-DENSE_HALF = 512  # trajectories per device of the dense-grid kernel's check (two blocks)
+DENSE_HALF = 2048  # trajectories per device of the dense-grid kernel's check (tests/test_dense_grid.py's COUNT)
+N_SHARED = 201  # samples of the dense-grid and sorted checks: their one-device programs are other tests' too
 SUMMARY_FIELDS = ("energy", "work", "max_torque_ratio", "max_speed_ratio", "max_torque_joint", "feasible", "ok")
 
 
@@ -98,7 +99,7 @@ _TWO_DEVICES = textwrap.dedent("""
     from trajax.evaluators.population import make_grid_evaluator
     path3 = closed_form_path(builtin_robot(), thesis_route(3))
     m = 1.6 + 1e-6 * np.arange(2 * DENSE_HALF); tf = np.full(2 * DENSE_HALF, 0.7)
-    out = make_grid_evaluator(builtin_robot(), path3, samples=101)(jnp.asarray(m), jnp.asarray(tf))
+    out = make_grid_evaluator(builtin_robot(), path3, samples=N_SHARED)(jnp.asarray(m), jnp.asarray(tf))
     print("DENSE " + json.dumps({"energy": [float(x).hex() for x in np.asarray(out.energy)],
                                  "feasible": np.asarray(out.feasible).tolist()}))
     # the population evaluator's default on a random population of SORTED_MIN: sorted before it is split
@@ -109,14 +110,15 @@ _TWO_DEVICES = textwrap.dedent("""
     population._sort_by_index_m = lambda *a, **k: sorts.append(1) or sort(*a, **k)
     rng = np.random.default_rng(3)
     m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
-    out = population.make_population_evaluator(builtin_robot(), path3, samples=101, evaluator="path")(
+    out = population.make_population_evaluator(builtin_robot(), path3, samples=N_SHARED, evaluator="path")(
         jnp.asarray(m), jnp.asarray(tf))
     assert sorts == [1], sorts
     print("SORTED " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
                                   for f in SUMMARY_FIELDS}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
-""").replace("DENSE_HALF", str(DENSE_HALF)).replace("SUMMARY_FIELDS", repr(SUMMARY_FIELDS))
+""").replace("DENSE_HALF", str(DENSE_HALF)).replace("SUMMARY_FIELDS", repr(SUMMARY_FIELDS)).replace(
+    "N_SHARED", str(N_SHARED))
 
 
 def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
@@ -158,7 +160,7 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
     tables = build_tables(robot, closed_form_path(robot, thesis_route(3)))
     m = jnp.asarray(1.6 + 1e-6 * np.arange(2 * DENSE_HALF))
     halves = [grid_energy(tables, robot, m[k * DENSE_HALF:(k + 1) * DENSE_HALF], jnp.full(DENSE_HALF, 0.7),
-                          samples=101) for k in range(2)]
+                          samples=N_SHARED) for k in range(2)]
     assert dense["energy"] == [float(x).hex() for h in halves for x in np.asarray(h.energy)]
     assert dense["feasible"] == [bool(x) for h in halves for x in np.asarray(h.feasible)]
     # the population sorted before it is split over the two devices (between blocks): the values of the
@@ -169,7 +171,7 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
 
     rng = np.random.default_rng(3)
     m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
-    want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=101, kernel="auto")
+    want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=N_SHARED, kernel="auto")
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
     assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
 

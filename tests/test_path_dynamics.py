@@ -194,7 +194,8 @@ def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, ta
     SORTED_MIN trajectories. (One population shape: two compiled programs.)"""
     from trajax.evaluators.path_tables import SORTED_MIN, WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
-    count = WINDOW_PASS + 300
+    count = SORTED_MIN  # longer than one pass; "auto"'s program of this shape is tests/test_parallel.py's too
+    assert count > WINDOW_PASS
     m, tf = _pairs(5, count)
     rng = np.random.default_rng(5)
     m = jnp.asarray(np.concatenate([rng.uniform(1.5, 2.0, count - 40), rng.uniform(2.02, 2.18, 40)]))[
