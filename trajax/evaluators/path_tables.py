@@ -576,7 +576,6 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     a sorted random 10,000 (a device's share), blocks of 16: 129-139 -> 81-88 ms. tau and qd are one array
     [nb, b] per joint, each the output of the step's conditional, so that each is computed once by a loop of
     its own (1.3x faster there than one stacked array).
-
     """
     shape = index_m.shape
     m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
