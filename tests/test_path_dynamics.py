@@ -186,12 +186,12 @@ def _summaries_close(got, want, rtol=SORTED_RTOL):
 def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, tables):
     """kernel="sorted" (sort by index_m, blocks of sorted_block(B) neighbours in passes of at most WINDOW_PASS,
     the anchored step, results put back) on a random population longer than one pass whose steps take the
-    anchored branch at some samples and the per-block fallback at others (checked: most of it dense in a
-    narrow index_m range, the rest sparse over the whole range): in the caller's order, its totals and ratios
-    within SORTED_RTOL of the gather kernel's, the same feasibility, ok and joints; a block's values are its
-    own (the population's dense blocks alone, whose steps never fall back, give the same bits); blocks of one
-    trajectory (one table row per block at every sample) give the gather kernel's bits; "auto" picks it from
-    SORTED_MIN trajectories. (One population shape: two compiled programs.)"""
+    anchored branch at some samples and the per-block fallback at others (checked: all but 40 of it in
+    index_m [1.5, 2], blocks of a fraction of a row, the 40 in [2.02, 2.18]): in the caller's order, its
+    totals and ratios within SORTED_RTOL of the gather kernel's, the same feasibility, ok and joints; a
+    block's values are its own (the population's dense blocks alone, whose steps never fall back, give the
+    same bits); blocks of one trajectory (one table row per block at every sample) give the gather kernel's
+    bits; "auto" picks it from SORTED_MIN trajectories. (One population shape: two compiled programs.)"""
     from trajax.evaluators.path_tables import SORTED_MIN, WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
     count = SORTED_MIN  # longer than one pass; "auto"'s program of this shape is tests/test_parallel.py's too
