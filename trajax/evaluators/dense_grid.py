@@ -48,7 +48,7 @@ import jax
 import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
-from trajax.evaluators.path_tables import PathTables, _sample_powers, _scan_inputs, interpolate
+from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
 from trajax.evaluators.path_tables import _time_bounds, in_blocks, path_summary, row_torques, tf_min
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
@@ -250,11 +250,10 @@ def _gather_tau_qd(tables: PathTables, robot: Robot, term_i, m, tf):
     term_i its profile terms, for trajectories index_m m and tf [...] (s); materialised by an optimisation
     barrier as there."""
     n = robot.n_joints
-    s0, s1, d0, d1, dd0, dd1 = term_i
-    f = interpolate(tables, tables.length * (s0 + m * s1))
+    sig, dsig, ddsig = _profile_at("octic", term_i, None, m)
+    f = interpolate(tables, tables.length * sig)
     sd_scale = tables.length / tf
-    tau, qd = row_torques(robot, f, (sd_scale * (d0 + m * d1))[..., None],
-                          ((sd_scale / tf) * (dd0 + m * dd1))[..., None])
+    tau, qd = row_torques(robot, f, (sd_scale * dsig)[..., None], ((sd_scale / tf) * ddsig)[..., None])
     both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
     return both[..., :n], both[..., n:]
 
