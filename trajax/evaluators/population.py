@@ -13,11 +13,11 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
+from trajax.batching import pad_rows
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
 from trajax.evaluators.direct import batch_summary
-from trajax.batching import pad_rows
 from trajax.evaluators.path_tables import (SORTED_MIN, PathTables, build_tables, path_summary, sort_order,
                                           sorted_block)
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
@@ -71,7 +71,8 @@ def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> Shar
     by repeating the last trajectory) and split between blocks, so that every block, and so every trajectory's
     values (the anchored step's, ``path_tables._window_pass``), is the one device's bit for bit. On this
     project's 2-core host (route 2, two host devices, random (index_m, tf)): 10,000 trajectories 37,100 ->
-    63,600 trajectories/s, 20,000 62,900 -> 72,100 (``SORTED_MIN``), with the two-row step."""
+    63,600 trajectories/s, 20,000 62,900 -> 72,100 (``SORTED_MIN``), with the two-row step; 10,000 at
+    76,000-80,800 with the anchored one."""
     devices = len(plain.devices)
     presorted = functools.lru_cache(maxsize=None)(
         lambda block: shard_batched(functools.partial(sorted_fn, block=block), compiler_options=FUSION))
