@@ -76,7 +76,7 @@ def test_work_energy_kinetic_part_midway(paths):
 
 
 def test_batched_equals_one_at_a_time(paths, direct_summary):
-    """The vmapped population call (padded to the shared batch shape) against single-trajectory calls."""
+    """The population call (padded to the shared batch shape) against single-trajectory calls."""
     index_m = np.array([1.46, 1.7, 1.9, 2.18])
     tf = np.array([0.5, 0.8, 1.0, 1.4])
     batch = direct_summary(ROBOT, paths[2], index_m, tf, samples=N_REFERENCE)
@@ -84,6 +84,27 @@ def test_batched_equals_one_at_a_time(paths, direct_summary):
         one = evaluate_jit(ROBOT, paths[2], jnp.asarray(index_m[k]), jnp.asarray(tf[k]), samples=N_REFERENCE).summary
         for name in one._fields:
             np.testing.assert_allclose(getattr(batch, name)[k], getattr(one, name), rtol=1e-13, atol=1e-12)
+
+
+def test_a_trajectorys_batched_values_are_its_own(paths, direct_summary):
+    """``batch_summary`` maps the population one trajectory at a time: a trajectory's values, bit for bit, do not
+    depend on the population's size, its order or its neighbours (a population of one, which XLA would
+    inline as a loop of one trip, included). A vmap over the population fails this at size 3."""
+    from trajax.evaluators.direct import batch_summary
+
+    rng = np.random.default_rng(11)
+    index_m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
+    whole = direct_summary(ROBOT, paths[2], index_m, tf, samples=N_FAST)  # the shared program of 16
+    order = rng.permutation(16)
+    shuffled = direct_summary(ROBOT, paths[2], index_m[order], tf[order], samples=N_FAST)
+    pick = np.array([9, 2, 13])
+    three = batch_summary(ROBOT, paths[2], jnp.asarray(index_m[pick]), jnp.asarray(tf[pick]), samples=N_FAST)
+    one = batch_summary(ROBOT, paths[2], jnp.asarray(index_m[5:6]), jnp.asarray(tf[5:6]), samples=N_FAST)
+    for name in whole._fields:
+        w = np.asarray(getattr(whole, name))
+        assert np.array_equal(np.asarray(getattr(shuffled, name)), w[order]), name
+        assert np.array_equal(np.asarray(getattr(three, name)), w[pick]), name
+        assert np.array_equal(np.asarray(getattr(one, name)), w[5:6]), name
 
 
 def test_two_compiled_halves_equal_evaluate_in_one_program():

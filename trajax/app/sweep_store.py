@@ -24,19 +24,22 @@ from trajax.sweep import RESULT_FIELDS
 
 # Direct evaluator: about samples * 6 joints * 8 bytes * 32 live [N, 6]-sized arrays per trajectory (IK, its
 # two forward-mode derivatives, rates, RNEA intermediates, torques): measured 1.5 kB per sample in float64
-# (route 1, 1001 samples, 2081 trajectories: 3.5 GB peak RSS). The effective chunk is capped so that one
-# chunk's intermediates stay under DIRECT_MEMORY_BYTES.
+# (route 1, 1001 samples, 2081 trajectories: 3.5 GB peak RSS) when its batch was a vmap over the population.
+# The effective chunk is capped to what DIRECT_MEMORY_BYTES would hold of such a batch. The batch now maps the
+# population one trajectory at a time (``trajax.evaluators.direct.batch_summary``) and holds one trajectory's
+# intermediates whatever the chunk; the cap stays, as the bound of a chunk (the unit a sweep saves and resumes)
+# at about a second of work (1300 trajectories at 1001 samples: 0.8 s on this project's 2-core host).
 DIRECT_BYTES_PER_SAMPLE = 6 * 8 * 32
 DIRECT_MEMORY_BYTES = 2 * 10**9
 
 
 def effective_chunk(chunk: int, n_points: int, samples: int, evaluator: str, itemsize: int = 8,
                     n_processes: int = 1) -> int:
-    """Trajectories per compiled call: ``chunk``, capped by memory and by the grid.
+    """Trajectories per compiled call: ``chunk``, capped for the direct evaluator and by the grid.
 
-    For the direct evaluator one trajectory holds about samples * 6 * itemsize * 32 bytes of intermediates
-    (samples * 1536 B in float64: ~1.5 MB at 1001 samples), so the chunk is capped to keep one call under
-    ``DIRECT_MEMORY_BYTES`` = 2 GB (1300 trajectories at 1001 samples in float64, 2601 in float32). It is never larger than one
+    For the direct evaluator the chunk is capped at ``DIRECT_MEMORY_BYTES`` = 2 GB over samples * 6 * itemsize *
+    32 bytes per trajectory (samples * 1536 B in float64: 1300 trajectories at 1001 samples in float64, 2601
+    in float32; what a vmapped batch held, see above). It is never larger than one
     process's share of the grid, ceil(n_points / n_processes), so that a small grid is not padded to 65536.
     """
     c = int(chunk)

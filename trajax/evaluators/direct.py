@@ -8,7 +8,7 @@ Where the robot has drives (``trajax.drives``) the torques are the drive torques
 + b qd + f sign(qd): the limits, eq. 5.2 and the work use them; the bus power gives E_elec.
 
 ``evaluate`` returns one trajectory in full; ``summarize`` only the scalars, and ``batch_summary`` is
-``jit(vmap(summarize))`` over a population of (shape, tf) pairs. ``joint_states`` is the kinematic half
+``jit(lax.map(summarize))`` over a population of (shape, tf) pairs. ``joint_states`` is the kinematic half
 (the joint path's states along one trajectory), and ``evaluate_jit`` runs it and the dynamics as stored
 programs.
 """
@@ -24,6 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
+from trajax.batching import pad_rows
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
@@ -168,6 +169,21 @@ def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLE
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
 def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                   profile: str = "octic") -> Summary:
-    """Summaries of a population: shape [B], tf [B] -> Summary of [B] arrays. One compiled call."""
+    """Summaries of a population: shape [B], tf [B] -> Summary of [B] arrays. One compiled call.
+
+    The population is mapped one trajectory at a time (``lax.map``), each vectorised over its own samples:
+    every trajectory runs the same loop body whatever B is, so on one device its values do not depend on the
+    population's size or on its neighbours (a population of one runs as two), and the memory holds one trajectory's intermediates, not B of
+    them. A ``vmap`` over the population put [B, N, ...] intermediates through memory: on this project's
+    2-core host (route 2, N = 1001, two host devices) it ran at 1,088 trajectories/s against 1,684 for the
+    map at B = 100 and 725 against 1,630 at B = 10,000. Over several devices (``shard_batched``) XLA compiles
+    this program through its SPMD pipeline, which optimises it otherwise: values then differ from one
+    device's in their last bits (measured at B = 1,000 on route 2: 21 % of the energies and 12 % of the max
+    torque ratios, by at most 6e-16 relative; speeds, joints and flags equal; the vmap did so too, for one
+    energy in 1,000), unlike the path evaluator's, which are the same bits on any device count."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
-    return jax.vmap(fn, in_axes=(None, None, 0, 0))(robot, path, shape, tf)
+    count = shape.shape[0]
+    if count == 1:  # XLA inlines a loop of one trip and optimises it otherwise: two trips, the second dropped
+        out = jax.lax.map(lambda xs: fn(robot, path, *xs), (pad_rows(shape, 2), pad_rows(tf, 2)))
+        return jax.tree_util.tree_map(lambda a: a[:1], out)
+    return jax.lax.map(lambda xs: fn(robot, path, *xs), (shape, tf))
