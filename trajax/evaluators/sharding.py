@@ -4,9 +4,12 @@
 [B, ...] into the same function run data-parallel over all local devices: the batch is padded to a multiple
 of the device count D by repeating its last element, split into D equal blocks with ``jax.shard_map``, each
 device runs ``fn`` on its [B / D, ...] block, and the padding is dropped from the outputs. Every element is
-computed by the same per-element program whatever D is, so one and several devices give bitwise-identical
-results (no cross-device reduction, no randomness). With one device the helper calls ``fn`` itself: no
-padding, no copy, no extra compile.
+computed by the same per-element program whatever D is (no cross-device reduction, no randomness), so one
+and several devices give bitwise-identical results where XLA compiles that program alike on both: the path
+evaluator's kernels and the dense-grid kernels (tested on two host devices). XLA compiles a several-device
+program through its SPMD pipeline, which may optimise the per-element program otherwise: the direct
+evaluator's values (``batch_summary``) differ from one device's in their last bits (at most 6e-16
+relative, measured). With one device the helper calls ``fn`` itself: no padding, no copy, no extra compile.
 
 Every batched evaluation goes through this helper: the GA's population (``trajax.evaluators.population``) and each chunk
 of a sweep (``trajax.app.sweep_store``). Across hosts, work is split by the callers (``trajax.app.distributed``); this
