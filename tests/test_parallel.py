@@ -27,6 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 SUBPROCESS_TIMEOUT_S = 420
 DENSE_HALF = 2048  # trajectories per device of the dense-grid kernel's check (tests/test_dense_grid.py's COUNT)
 N_SHARED = 201  # samples of the dense-grid and sorted checks: their one-device programs are other tests' too
+DIRECT_SAMPLES = 201  # the direct evaluator's check: tests/test_evaluate.py's program (16 trajectories, N_FAST)
 SUMMARY_FIELDS = ("energy", "work", "max_torque_ratio", "max_speed_ratio", "max_torque_joint", "feasible", "ok")
 
 
@@ -115,13 +116,20 @@ _TWO_DEVICES = textwrap.dedent("""
     assert sorts == [1], sorts
     print("SORTED " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
                                   for f in SUMMARY_FIELDS}))
+    # the direct evaluator over the two devices (tests/test_evaluate.py's population of 16, N_FAST samples)
+    path2 = closed_form_path(builtin_robot(), thesis_route(2))
+    rng = np.random.default_rng(11)
+    m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
+    out = population.make_population_evaluator(builtin_robot(), path2, samples=DIRECT_SAMPLES,
+                                               evaluator="direct")(jnp.asarray(m), jnp.asarray(tf))
+    print("DIRECT " + json.dumps({f: np.asarray(getattr(out, f)).tolist() for f in SUMMARY_FIELDS}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
-""").replace("DENSE_HALF", str(DENSE_HALF)).replace("SUMMARY_FIELDS", repr(SUMMARY_FIELDS)).replace(
-    "N_SHARED", str(N_SHARED))
+""").replace("DENSE_HALF", str(DENSE_HALF)).replace("DIRECT_SAMPLES", str(DIRECT_SAMPLES)).replace(
+    "SUMMARY_FIELDS", repr(SUMMARY_FIELDS)).replace("N_SHARED", str(N_SHARED))
 
 
-def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
+def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, direct_summary):
     config, want = one_device
     out = tmp_path / "out2"
     proc = subprocess.run([sys.executable, "-c", _TWO_DEVICES, str(config), str(out)], capture_output=True,
@@ -174,6 +182,20 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path):
     want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=N_SHARED, kernel="auto")
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
     assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
+    # the direct evaluator: XLA's SPMD pipeline compiles its two-device program otherwise
+    # (trajax.evaluators.sharding), so its values may differ from one device's in their last bits, never
+    # more; the flags and joints are equal
+    rng = np.random.default_rng(11)
+    m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
+    one = direct_summary(robot, closed_form_path(robot, thesis_route(2)), m, tf, samples=DIRECT_SAMPLES)
+    two = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("DIRECT "))[7:])
+    for f in SUMMARY_FIELDS:
+        a, b = np.asarray(getattr(one, f)), np.asarray(two[f])
+        if a.dtype.kind == "f":
+            scale = np.asarray(one.energy) if f == "work" else np.abs(a)  # route 2 is closed: its work is ~0
+            assert np.all(np.abs(b - a) <= 2e-15 * scale), f
+        else:
+            assert np.array_equal(a, b), f
 
 
 def _free_port() -> int:
