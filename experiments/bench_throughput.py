@@ -6,7 +6,8 @@ Built-in robot, thesis route 2 (it crosses the wrist singularity), N = 1001 samp
 --quick), random (index_m, tf) populations of sizes 1, 10, 100, 1000, 10000 (1 and 4 with --quick):
 
   serial   one jitted single-trajectory ``summarize`` per individual in a Python loop (block_until_ready each)
-  vmap     one jitted call for the whole population (``trajax.evaluators.direct.batch_summary``)
+  vmap     one jitted call for the whole population on one device (``trajax.evaluators.direct.batch_summary``:
+           a map over its trajectories since 2026-12-24, a vmap before; the column keeps its name)
   sharded  the same through ``trajax.evaluators.sharding.shard_batched`` over all local devices (on a CPU the script
            asks XLA for one host device per core, ``--host-devices``; with one device it is the vmap call)
   path     the population evaluator the GA, sweeps and exhaustive search use by default: the route's
@@ -18,8 +19,8 @@ Compile time is excluded from the throughput (every shape is warmed up once) and
 first call's time minus the steady time. Each number is the best of a few repetitions (the minimum is the
 least disturbed by other processes on a shared machine). Serial and peer are timed on at most
 ``--serial-max`` / ``--peer-max`` individuals and their per-trajectory rate is extrapolated to the larger
-populations (flagged ``extrapolated``); a batched call that would not fit in memory is run in equal
-sub-batches through one compiled function (flagged ``sub_batches``).
+populations (flagged ``extrapolated``); a batched call that would not have fitted in memory as a vmap is run
+in equal sub-batches through one compiled function (flagged ``sub_batches``).
 
 Four more sections (each can be switched off):
 
