@@ -8,8 +8,9 @@ Built-in robot, thesis route 2 (it crosses the wrist singularity), N = 1001 samp
   serial   one jitted single-trajectory ``summarize`` per individual in a Python loop (block_until_ready each)
   vmap     one jitted call for the whole population on one device (``trajax.evaluators.direct.batch_summary``:
            a map over its trajectories since 2026-12-24, a vmap before; the column keeps its name)
-  sharded  the same through ``trajax.evaluators.sharding.shard_batched`` over all local devices (on a CPU the script
-           asks XLA for one host device per core, ``--host-devices``; with one device it is the vmap call)
+  sharded  the same through ``trajax.evaluators.sharding.shard_batched`` over all local devices as the population
+           evaluator shards it (``spmd=False``: each device's block by the one-device program; on a CPU the
+           script asks XLA for one host device per core, ``--host-devices``; with one device it is the vmap call)
   path     the population evaluator the GA, sweeps and exhaustive search use by default: the route's
            path-dynamics tables (built once, timed separately) interpolated at every sample, sharded
   peer     NumPy closed-form IK + ``np.gradient`` rates + ``pin.rnea`` per sample (experiments/_pin_chain.py),
@@ -219,7 +220,7 @@ def bench_precision(args, dtype_name: str, log) -> dict:
     route = closed_form_path(builtin_robot("thesis"), thesis_route(ROUTE)).astype(dtype)  # the joint path
     n = args.samples
     batched = functools.partial(batch_summary, robot, route, samples=n)
-    sharded = shard_batched(batched)
+    sharded = shard_batched(batched, spmd=False)  # as make_population_evaluator shards the direct evaluator
     n_dev = len(jax.local_devices())
     per_traj_bytes = BYTES_PER_SAMPLE_F64 * n * np.dtype(dtype).itemsize / 8
     max_batch = max(n_dev, int(args.memory_fraction * mem_available() / per_traj_bytes) // n_dev * n_dev)

@@ -83,6 +83,9 @@ _TWO_DEVICES = textwrap.dedent("""
     got = shard_batched(f, jnp.asarray(3.0))(x, y)
     want = f(jnp.asarray(3.0), x, y)
     assert got[0].shape == (7,) and np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
+    # spmd=False: each device's block by the one-device program, the same padding and order
+    got = shard_batched(f, jnp.asarray(3.0), spmd=False)(x, y)
+    assert got[0].shape == (7,) and np.array_equal(got[0], want[0]) and np.array_equal(got[1], want[1])
     # the GA inside its compiled while loop, its population sharded over the two devices
     import json
     from trajax.optimisers.ga import GAConfig
@@ -120,9 +123,14 @@ _TWO_DEVICES = textwrap.dedent("""
     path2 = closed_form_path(builtin_robot(), thesis_route(2))
     rng = np.random.default_rng(11)
     m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
-    out = population.make_population_evaluator(builtin_robot(), path2, samples=DIRECT_SAMPLES,
-                                               evaluator="direct")(jnp.asarray(m), jnp.asarray(tf))
-    print("DIRECT " + json.dumps({f: np.asarray(getattr(out, f)).tolist() for f in SUMMARY_FIELDS}))
+    direct = population.make_population_evaluator(builtin_robot(), path2, samples=DIRECT_SAMPLES,
+                                                  evaluator="direct")
+    out = direct(jnp.asarray(m), jnp.asarray(tf))  # each device's half by the one-device program
+    print("DIRECT " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
+                                  for f in SUMMARY_FIELDS}))
+    out = jax.jit(direct)(jnp.asarray(m), jnp.asarray(tf))  # traced by a caller's program: on one device
+    print("TRACED " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
+                                  for f in SUMMARY_FIELDS}))
     from trajax.run import main
     sys.exit(main([sys.argv[1], "--out", sys.argv[2]]))
 """).replace("DENSE_HALF", str(DENSE_HALF)).replace("DIRECT_SAMPLES", str(DIRECT_SAMPLES)).replace(
@@ -182,20 +190,14 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, 
     want = path_summary(tables, robot, jnp.asarray(m), jnp.asarray(tf), samples=N_SHARED, kernel="auto")
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
     assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
-    # the direct evaluator: XLA's SPMD pipeline compiles its two-device program otherwise
-    # (trajax.evaluators.sharding), so its values may differ from one device's in their last bits, never
-    # more; the flags and joints are equal
+    # the direct evaluator, whose two devices run the one-device program on their halves (XLA's SPMD pipeline
+    # would compile it otherwise, trajax.evaluators.sharding), called and traced: one device's bits
     rng = np.random.default_rng(11)
     m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
     one = direct_summary(robot, closed_form_path(robot, thesis_route(2)), m, tf, samples=DIRECT_SAMPLES)
-    two = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("DIRECT "))[7:])
-    for f in SUMMARY_FIELDS:
-        a, b = np.asarray(getattr(one, f)), np.asarray(two[f])
-        if a.dtype.kind == "f":
-            scale = np.asarray(one.energy) if f == "work" else np.abs(a)  # route 2 is closed: its work is ~0
-            assert np.all(np.abs(b - a) <= 2e-15 * scale), f
-        else:
-            assert np.array_equal(a, b), f
+    want = {f: hashlib.sha256(np.asarray(getattr(one, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
+    for tag in ("DIRECT ", "TRACED "):
+        assert json.loads(next(line for line in proc.stdout.splitlines() if line.startswith(tag))[7:]) == want, tag
 
 
 def _free_port() -> int:

@@ -176,12 +176,12 @@ def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPL
     population's size or on its neighbours (a population of one runs as two), and the memory holds one
     trajectory's intermediates, not B of them. A ``vmap`` over the population put [B, N, ...] intermediates
     through memory: on this project's 2-core host (route 2, N = 1001, two host devices) it ran at 1,088
-    trajectories/s against 1,684 for the map at B = 100 and 725 against 1,630 at B = 10,000. Over several
-    devices (``shard_batched``) XLA compiles this program through its SPMD pipeline, which optimises it
-    otherwise: values then differ from one device's in their last bits (measured at B = 1,000 on route 2:
-    21 % of the energies and 12 % of the max torque ratios, by at most 6e-16 relative; speeds, joints and
-    flags equal; the vmap did so too, for one energy in 1,000), unlike the path evaluator's, which are the
-    same bits on any device count."""
+    trajectories/s against 1,684 for the map at B = 100 and 725 against 1,630 at B = 10,000. Through
+    ``jax.shard_map`` over several devices XLA would compile this program through its SPMD pipeline, which
+    optimises it otherwise (measured at B = 1,000 on route 2: 21 % of the energies and 12 % of the max torque
+    ratios differed from one device's, by at most 6e-16 relative; the vmap too, one energy in 1,000), so the
+    population evaluator runs each device's block with this program (``shard_batched(..., spmd=False)``):
+    the same bits on any device count."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     count = shape.shape[0]
     if count == 1:  # XLA inlines a loop of one trip and optimises it otherwise: two trips, the second dropped

@@ -58,8 +58,9 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
         return sharded
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
-    # the options of the single-device program (batch_summary's) for the sharded one too
-    return shard_batched(fn, compiler_options=ELEMENTAL)
+    # the options of the single-device program (batch_summary's) for the sharded one too; each device runs
+    # that program on its block (XLA's SPMD pipeline would compile the IK and RNEA otherwise: other last bits)
+    return shard_batched(fn, compiler_options=ELEMENTAL, spmd=False)
 
 
 def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> ShardedFunction:

@@ -8,8 +8,11 @@ computed by the same per-element program whatever D is (no cross-device reductio
 and several devices give bitwise-identical results where XLA compiles that program alike on both: the path
 evaluator's kernels and the dense-grid kernels (tested on two host devices). XLA compiles a several-device
 program through its SPMD pipeline, which may optimise the per-element program otherwise: the direct
-evaluator's values (``batch_summary``) differ from one device's in their last bits (at most 6e-16
-relative, measured). With one device the helper calls ``fn`` itself: no padding, no copy, no extra compile.
+evaluator's (``batch_summary``) then differs from one device's in its last bits (at most 6e-16 relative,
+measured). Such a function is sharded with ``spmd=False``: each device's block runs the one-device program,
+dispatched from a thread per device (the same bits as one device, both cores busy); traced inside a
+caller's program (a GA's compiled loop), where one program must hold the whole call, it runs on one device.
+With one device the helper calls ``fn`` itself: no padding, no copy, no extra compile.
 
 Every batched evaluation goes through this helper: the GA's population (``trajax.evaluators.population``) and each chunk
 of a sweep (``trajax.app.sweep_store``). Across hosts, work is split by the callers (``trajax.app.distributed``); this
@@ -21,6 +24,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import inspect
+from concurrent.futures import ThreadPoolExecutor
 from typing import Callable, Sequence
 
 import jax
@@ -78,15 +82,56 @@ def _isolated(fn: Callable, replicated: tuple) -> Callable:
     time (they only fence the optimiser)."""
     def call(*batched):
         args = (*replicated, *batched)
-        if any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(args)):
+        if _traced(args):
             return _barrier(fn(*_barrier(args)))
         return fn(*args)
 
     return call
 
 
+def _traced(tree) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
+
+
+def _per_device(fn: Callable, replicated: tuple, devices: list) -> Callable:
+    """``shard_batched(..., spmd=False)``'s call: the batch padded to a multiple of D as the sharded call pads
+    it, each device's contiguous block run by the one-device program on that device from a thread of its own
+    (the executions release the GIL, so the devices run at once), and the blocks concatenated on the first
+    device (through the host). The one-device program compiles once per device and padded block size.
+    Traced (inside a caller's jit): ``_isolated``, the one-device program on the whole batch."""
+    isolated = _isolated(fn, replicated)
+    placed: dict = {}  # device index -> the replicated arguments on that device (put once)
+    pools: list = []  # the threads of devices 1..D-1, started at the first call
+
+    def run(*batched):
+        if _traced((replicated, batched)):
+            return isolated(*batched)
+        batch = int(np.shape(batched[0])[0])
+        if batch == 0:
+            return fn(*replicated, *batched)
+        n = len(devices)
+        size = padded_size(batch, n)
+        share = size // n
+        rows = [pad_rows(np.asarray(x), size) for x in batched]  # on the host: slices are views
+
+        def block(k: int):
+            if k not in placed:
+                placed[k] = jax.device_put(replicated, devices[k])
+            part = jax.device_put([x[k * share:(k + 1) * share] for x in rows], devices[k])
+            return jax.device_get(fn(*placed[k], *part))
+
+        if not pools:
+            pools.append(ThreadPoolExecutor(max_workers=n - 1, thread_name_prefix="trajax-device"))
+        others = [pools[0].submit(block, k) for k in range(1, n)]
+        blocks = [block(0)] + [f.result() for f in others]
+        out = jax.tree_util.tree_map(lambda *a: np.concatenate(a)[:batch], *blocks)
+        return jax.device_put(out, devices[0])
+
+    return run
+
+
 def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | None = None,
-                  compiler_options: dict | None = None) -> Callable:
+                  compiler_options: dict | None = None, spmd: bool = True) -> Callable:
     """``g(*batched) = fn(*replicated, *batched)`` data-parallel over ``devices`` (default: all local devices).
 
     batched: arrays [B, ...] (B >= 1; B = 0 calls ``fn`` directly); outputs: a pytree of [B, ...] arrays.
@@ -98,7 +143,9 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
     ``fn`` must be a per-element map along axis 0 (a ``vmap``), which makes the result independent of the
     device count bit for bit. With a single device the result is ``fn`` itself (or ``partial(fn,
     *replicated)``): no padding, no copy, no extra compile. With D devices it compiles once per padded batch
-    size, a multiple of D; ``compiler_options`` are that program's (``trajax.xla_options``).
+    size, a multiple of D; ``compiler_options`` are that program's (``trajax.xla_options``). spmd=False: the
+    same padding and split, each block run by the one-device program (``_per_device``), for a function whose
+    SPMD program XLA would optimise otherwise (the direct evaluator).
     """
     if isinstance(fn, functools.partial) and fn.args:
         replicated = tuple(fn.args) + tuple(replicated)
@@ -107,6 +154,9 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
     n = len(devices)
     if n <= 1:
         return ShardedFunction(fn, replicated, tuple(devices), _isolated(fn, replicated), compiler_options)
+    if not spmd:
+        return ShardedFunction(fn, replicated, tuple(devices), _per_device(fn, replicated, devices),
+                               compiler_options)
     n_rep = len(replicated)
     mesh = Mesh(np.array(devices), (BATCH_AXIS,))
     in_specs = (PartitionSpec(),) * n_rep + (PartitionSpec(BATCH_AXIS),)
