@@ -128,7 +128,7 @@ _TWO_DEVICES = textwrap.dedent("""
     out = direct(jnp.asarray(m), jnp.asarray(tf))  # each device's half by the one-device program
     print("DIRECT " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
                                   for f in SUMMARY_FIELDS}))
-    out = jax.jit(direct)(jnp.asarray(m), jnp.asarray(tf))  # traced by a caller's program: on one device
+    out = jax.jit(direct)(jnp.asarray(m), jnp.asarray(tf))  # traced by a caller's program: the vmap, one device
     print("TRACED " + json.dumps({f: hashlib.sha256(np.asarray(getattr(out, f)).tobytes()).hexdigest()
                                   for f in SUMMARY_FIELDS}))
     from trajax.run import main
@@ -191,13 +191,22 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, 
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("SORTED "))[7:])
     assert got == {f: hashlib.sha256(np.asarray(getattr(want, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
     # the direct evaluator, whose two devices run the one-device program on their halves (XLA's SPMD pipeline
-    # would compile it otherwise, trajax.evaluators.sharding), called and traced: one device's bits
+    # would compile it otherwise, trajax.evaluators.sharding): one device's bits, called and traced
     rng = np.random.default_rng(11)
     m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
     one = direct_summary(robot, closed_form_path(robot, thesis_route(2)), m, tf, samples=DIRECT_SAMPLES)
     want = {f: hashlib.sha256(np.asarray(getattr(one, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
-    for tag in ("DIRECT ", "TRACED "):
-        assert json.loads(next(line for line in proc.stdout.splitlines() if line.startswith(tag))[7:]) == want, tag
+    got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("DIRECT "))[7:])
+    assert got == want
+    # traced: the vmap (direct.vmapped_summary) on one device, as one device's traced call inlines it
+    from trajax.evaluators.population import make_population_evaluator
+
+    direct = make_population_evaluator(robot, closed_form_path(robot, thesis_route(2)), samples=DIRECT_SAMPLES,
+                                       evaluator="direct")
+    one = jax.jit(direct)(jnp.asarray(m), jnp.asarray(tf))
+    want = {f: hashlib.sha256(np.asarray(getattr(one, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
+    got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("TRACED "))[7:])
+    assert got == want
 
 
 def _free_port() -> int:

@@ -181,10 +181,22 @@ def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPL
     optimises it otherwise (measured at B = 1,000 on route 2: 21 % of the energies and 12 % of the max torque
     ratios differed from one device's, by at most 6e-16 relative; the vmap too, one energy in 1,000), so the
     population evaluator runs each device's block with this program (``shard_batched(..., spmd=False)``):
-    the same bits on any device count."""
+    the same bits on any device count. A caller's compiled loop inlines ``vmapped_summary`` instead."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     count = shape.shape[0]
     if count == 1:  # XLA inlines a loop of one trip and optimises it otherwise: two trips, the second dropped
         out = jax.lax.map(lambda xs: fn(robot, path, *xs), (pad_rows(shape, 2), pad_rows(tf, 2)))
         return jax.tree_util.tree_map(lambda a: a[:1], out)
     return jax.lax.map(lambda xs: fn(robot, path, *xs), (shape, tf))
+
+
+@xla_jit(static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
+def vmapped_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
+                    profile: str = "octic") -> Summary:
+    """``batch_summary``'s values as one ``vmap`` over the population: the program a caller's compiled loop
+    inlines (``make_population_evaluator``'s ``traced_fn``: a GA's generations). Inside a loop its [B, N, ...]
+    intermediates are allocated once for all iterations, and it runs faster than the map: 1,148 against 882
+    trajectories/s (route 3, N = 1001, 20 iterations of 100 trajectories, one device); called on its own, it
+    runs at 818 against 881 (100) and 780 against 873 (1,000). Its last bits depend on B."""
+    fn = functools.partial(summarize, samples=samples, profile=profile)
+    return jax.vmap(fn, in_axes=(None, None, 0, 0))(robot, path, shape, tf)

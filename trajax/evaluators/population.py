@@ -17,7 +17,7 @@ from trajax.batching import pad_rows
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
 from trajax.evaluators.dense_grid import GRID_KERNELS, GridEnergy, GridRatio
-from trajax.evaluators.direct import batch_summary
+from trajax.evaluators.direct import batch_summary, vmapped_summary
 from trajax.evaluators.path_tables import (SORTED_MIN, PathTables, build_tables, path_summary, sort_order,
                                           sorted_block)
 from trajax.evaluators.sharding import ShardedFunction, shard_batched
@@ -47,6 +47,7 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     """
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
+        traced = functools.partial(vmapped_summary, samples=samples, profile=profile)
     elif evaluator == "path":
         tables = build_tables(robot, path) if tables is None else tables
         keywords = {"samples": samples, "profile": profile, "tile": tile, "totals": totals}
@@ -59,8 +60,9 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     else:
         raise TrajaxError(f"unknown evaluator {evaluator!r} (expected 'direct' or 'path')", field="evaluator")
     # the options of the single-device program (batch_summary's) for the sharded one too; each device runs
-    # that program on its block (XLA's SPMD pipeline would compile the IK and RNEA otherwise: other last bits)
-    return shard_batched(fn, compiler_options=ELEMENTAL, spmd=False)
+    # that program on its block (XLA's SPMD pipeline would compile the IK and RNEA otherwise: other last bits);
+    # a caller's compiled loop (a GA) inlines the vmap instead, on one device
+    return shard_batched(fn, compiler_options=ELEMENTAL, spmd=False, traced_fn=traced)
 
 
 def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> ShardedFunction:

@@ -73,17 +73,20 @@ class ShardedFunction:
         return self._run(*batched)
 
 
-def _isolated(fn: Callable, replicated: tuple) -> Callable:
+def _isolated(fn: Callable, replicated: tuple, traced_fn: Callable | None = None) -> Callable:
     """One device: ``fn(*replicated, *batched)``. Called with concrete arrays this is ``fn`` itself (its own
-    jit compiles it as a unit). Traced inside a caller's jit (the GA's while loop) ``fn`` would be inlined and
-    XLA would optimise it together with its surroundings (a broadcast tf, loop invariants), changing the last
-    bits; optimisation barriers around its inputs and outputs keep the per-element program the one that the
-    sharded path compiles, so one and several devices agree bit for bit there too. Barriers are free at run
-    time (they only fence the optimiser)."""
+    jit compiles it as a unit). Traced inside a caller's jit (the GA's while loop) ``fn`` (or ``traced_fn``,
+    the same quantities by another program, where one is given) would be inlined and XLA would optimise it
+    together with its surroundings (a broadcast tf, loop invariants), changing the last bits; optimisation
+    barriers around its inputs and outputs keep the per-element program the one that the sharded path
+    compiles, so one and several devices agree bit for bit there too. Barriers are free at run time (they
+    only fence the optimiser)."""
+    inline = fn if traced_fn is None else traced_fn
+
     def call(*batched):
         args = (*replicated, *batched)
         if _traced(args):
-            return _barrier(fn(*_barrier(args)))
+            return _barrier(inline(*_barrier(args)))
         return fn(*args)
 
     return call
@@ -93,13 +96,13 @@ def _traced(tree) -> bool:
     return any(isinstance(x, jax.core.Tracer) for x in jax.tree_util.tree_leaves(tree))
 
 
-def _per_device(fn: Callable, replicated: tuple, devices: list) -> Callable:
+def _per_device(fn: Callable, replicated: tuple, devices: list, traced_fn: Callable | None = None) -> Callable:
     """``shard_batched(..., spmd=False)``'s call: the batch padded to a multiple of D as the sharded call pads
     it, each device's contiguous block run by the one-device program on that device from a thread of its own
     (the executions release the GIL, so the devices run at once), and the blocks concatenated on the first
     device (through the host). The one-device program compiles once per device and padded block size.
     Traced (inside a caller's jit): ``_isolated``, the one-device program on the whole batch."""
-    isolated = _isolated(fn, replicated)
+    isolated = _isolated(fn, replicated, traced_fn)
     placed: dict = {}  # device index -> the replicated arguments on that device (put once)
     pools: list = []  # the threads of devices 1..D-1, started at the first call
 
@@ -131,7 +134,8 @@ def _per_device(fn: Callable, replicated: tuple, devices: list) -> Callable:
 
 
 def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | None = None,
-                  compiler_options: dict | None = None, spmd: bool = True) -> Callable:
+                  compiler_options: dict | None = None, spmd: bool = True,
+                  traced_fn: Callable | None = None) -> Callable:
     """``g(*batched) = fn(*replicated, *batched)`` data-parallel over ``devices`` (default: all local devices).
 
     batched: arrays [B, ...] (B >= 1; B = 0 calls ``fn`` directly); outputs: a pytree of [B, ...] arrays.
@@ -145,7 +149,10 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
     *replicated)``): no padding, no copy, no extra compile. With D devices it compiles once per padded batch
     size, a multiple of D; ``compiler_options`` are that program's (``trajax.xla_options``). spmd=False: the
     same padding and split, each block run by the one-device program (``_per_device``), for a function whose
-    SPMD program XLA would optimise otherwise (the direct evaluator).
+    SPMD program XLA would optimise otherwise (the direct evaluator). traced_fn (with spmd=False or one device):
+    what a traced call inlines instead of ``fn``, as ``traced_fn(*replicated, *batched)`` (the same quantities
+    by another program, their last bits its own: the direct evaluator's vmap, faster than its map inside a
+    caller's loop).
     """
     if isinstance(fn, functools.partial) and fn.args:
         replicated = tuple(fn.args) + tuple(replicated)
@@ -153,9 +160,10 @@ def shard_batched(fn: Callable, *replicated, devices: Sequence[jax.Device] | Non
     devices = list(jax.local_devices() if devices is None else devices)
     n = len(devices)
     if n <= 1:
-        return ShardedFunction(fn, replicated, tuple(devices), _isolated(fn, replicated), compiler_options)
+        return ShardedFunction(fn, replicated, tuple(devices), _isolated(fn, replicated, traced_fn),
+                               compiler_options)
     if not spmd:
-        return ShardedFunction(fn, replicated, tuple(devices), _per_device(fn, replicated, devices),
+        return ShardedFunction(fn, replicated, tuple(devices), _per_device(fn, replicated, devices, traced_fn),
                                compiler_options)
     n_rep = len(replicated)
     mesh = Mesh(np.array(devices), (BATCH_AXIS,))
