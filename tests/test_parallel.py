@@ -194,15 +194,15 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, 
     # would compile it otherwise, trajax.evaluators.sharding): one device's bits, called and traced
     rng = np.random.default_rng(11)
     m, tf = rng.uniform(35 / 24, 35 / 16, 16), rng.uniform(0.4, 1.5, 16)
-    one = direct_summary(robot, closed_form_path(robot, thesis_route(2)), m, tf, samples=DIRECT_SAMPLES)
+    path2 = closed_form_path(robot, thesis_route(2))
+    one = direct_summary(robot, path2, m, tf, samples=DIRECT_SAMPLES)
     want = {f: hashlib.sha256(np.asarray(getattr(one, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("DIRECT "))[7:])
     assert got == want
     # traced: the vmap (direct.vmapped_summary) on one device, as one device's traced call inlines it
     from trajax.evaluators.population import make_population_evaluator
 
-    direct = make_population_evaluator(robot, closed_form_path(robot, thesis_route(2)), samples=DIRECT_SAMPLES,
-                                       evaluator="direct")
+    direct = make_population_evaluator(robot, path2, samples=DIRECT_SAMPLES, evaluator="direct")
     one = jax.jit(direct)(jnp.asarray(m), jnp.asarray(tf))
     want = {f: hashlib.sha256(np.asarray(getattr(one, f)).tobytes()).hexdigest() for f in SUMMARY_FIELDS}
     got = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("TRACED "))[7:])

@@ -184,10 +184,9 @@ def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPL
     the same bits on any device count. A caller's compiled loop inlines ``vmapped_summary`` instead."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     count = shape.shape[0]
-    if count == 1:  # XLA inlines a loop of one trip and optimises it otherwise: two trips, the second dropped
-        out = jax.lax.map(lambda xs: fn(robot, path, *xs), (pad_rows(shape, 2), pad_rows(tf, 2)))
-        return jax.tree_util.tree_map(lambda a: a[:1], out)
-    return jax.lax.map(lambda xs: fn(robot, path, *xs), (shape, tf))
+    trips = max(count, 2)  # XLA inlines a loop of one trip and optimises it otherwise: one runs as two
+    out = jax.lax.map(lambda xs: fn(robot, path, *xs), (pad_rows(shape, trips), pad_rows(tf, trips)))
+    return out if trips == count else jax.tree_util.tree_map(lambda a: a[:count], out)
 
 
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=ELEMENTAL)
