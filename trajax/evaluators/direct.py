@@ -84,7 +84,7 @@ def _time_samples(length, shape, tf, *, samples: int, profile: str):
 
 
 @persistent_jit(compiler_options=ONE_SHOT)
-def _states_at(path, t, sd, sdd, pts) -> JointStates:
+def states_at(path, t, sd, sdd, pts) -> JointStates:
     """``_chain`` as a program of its own, on the points of ``path_points``."""
     return _chain(path, t, sd, sdd, pts)
 
@@ -98,7 +98,7 @@ def joint_states(path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: st
     qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 (eq. 2.28) with the tool's positions."""
     t, s, sd, sdd = _time_samples(path.length, shape, tf, samples=samples, profile=profile)
     pts = path_points(path, s)
-    return _states_at(path, t, sd, sdd, pts._replace(dddq=None))
+    return states_at(path, t, sd, sdd, pts._replace(dddq=None))
 
 
 def _finish(robot: Robot, st, tau, tf) -> EvalResult:
@@ -159,7 +159,13 @@ def evaluate_jit(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLE
     one. A Python or numpy scalar shape or tf is passed as an array of the robot's dtype, so that every caller
     shares these programs (the values are the same either way)."""
     shape, tf = _as_array(shape, robot), _as_array(tf, robot)
-    st = joint_states(path, shape, tf, samples=samples, profile=profile)
+    return evaluate_states(robot, joint_states(path, shape, tf, samples=samples, profile=profile), tf)
+
+
+def evaluate_states(robot: Robot, st: JointStates, tf) -> EvalResult:
+    """The dynamics half of ``evaluate_jit`` on joint states ``st`` at N samples uniform in [0, tf] (from any
+    time scaling): RNEA at every sample, then the drive terms (a small third program where the robot has
+    drives, so that the rigid-body program is shared), eq. 5.2, E_elec and the limits."""
     if not robot.has_drives:
         return _evaluate_dynamics(robot, st, tf)
     rigid = _evaluate_dynamics(dataclasses.replace(robot, has_drives=False), st, tf)

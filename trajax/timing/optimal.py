@@ -1,0 +1,395 @@
+"""The best timing of a fixed joint path over every time scaling, by convex optimisation (Verscheure,
+Demeulenaere, Swevers, De Schutter, Diehl, IEEE TAC 54(10), 2009; viscous friction by sequential convex
+programming as in Debrouwere et al., IEEE TRO 2013).
+
+Notation: s in [0, L] the path parameter, q(s) the joint path, q' = dq/ds. Along the path the inverse
+dynamics factor exactly (``trajax.evaluators.path_tables``):
+  tau(s) = A(s) s_ddot + B(s) s_dot^2 + G(s)                                   (rigid body)
+  tau_d(s) = A_d s_ddot + B_d s_dot^2 + C s_dot + G + f sign(q')               (drives: A_d = A + N^2 J_m q',
+                                                                               B_d = B + N^2 J_m q'', C = b_v q')
+since s_dot >= 0 (sign(q' s_dot) = sign(q')). With b(s) = s_dot^2 and a(s) = s_ddot, b' = 2 a, the torques are
+affine in (a, b) but for the viscous term C sqrt(b).
+
+Discretisation: K intervals of width h = L / K, nodes s_k = k h. b is a variable at the nodes, a is constant
+on each interval (so b is linear in s there, b_{k+1} = b_k + 2 h a_k, and the time scaling is exact:
+``trajax.timing.scaling.GridScaling``). Torques are collocated at both ends and the midpoint of every
+interval (the path tables at 2 K + 1 points: exact there, not interpolated); speed limits at the nodes and
+midpoints. Integrals over an interval use Simpson's rule in s. Second-order cones give the time:
+  c_k^2 <= b_k (c_k <= s_dot_k),  d_k (c_k + c_{k+1}) >= 1,  T = sum_k 2 h d_k  (interval time 2h/(c_k+c_{k+1})).
+
+Objectives:
+  * least time T;
+  * least thesis energy (eq. 5.2) sum_i int |tau_i qd_i| dt = sum_i int |tau_i q'_i| ds at T <= duration: linear
+    in epigraph variables (a linear program plus the time cones);
+  * least bus energy of the drive model (``trajax.drives``) for a motion that ends by ``duration``: per interval
+    E_k = int tau_d . q' ds + int sum_i R_i (tau_d,i / (N_i k_t,i))^2 dt, the copper loss a quadratic-over-linear
+    cone (tau^2 / (c_k + c_{k+1})), and the bus's regeneration max(E_k, eta E_k) (convex, increasing) by two
+    linear rows per interval. The motion may end before ``duration`` (slow motion costs holding current): its
+    own duration is reported.
+Viscous friction (b_v > 0) makes the problem convex-concave: C sqrt(b) with C > 0 in a "<=" row is concave,
+and is replaced by its tangent at the previous iterate (an upper bound, so each iterate is feasible for the
+true constraints); with C < 0 it is convex and is bounded by C c with c <= sqrt(b) (a cone). The iteration
+stops when the objective changes by less than ``scp_tol`` relative; its answer is a local optimum and says so
+(``global_optimum`` False).
+
+Optional smoothness: a bound on the path jerk |a_{k+1} - a_k| / h <= ``path_jerk_max`` (linear; from and to
+a_{-1} = a_K = 0 at the ends, as the octic starts and ends without acceleration).
+
+The solver is Clarabel (interior point). Every answer carries a check of its optimality conditions recomputed
+from the primal and dual vectors (``trajax.timing.conic.kkt_residuals``). An infeasible problem (a duration
+below the least time, limits no timing meets) is an answer with ``feasible`` False and, for a duration too
+short, the least time.
+
+Units: path units (m on a Cartesian line), s, N m, J.
+"""
+
+from __future__ import annotations
+
+import time as _time
+from typing import NamedTuple
+
+import jax.numpy as jnp
+import numpy as np
+import scipy.sparse as sp
+
+from trajax.drives import coulomb_sign
+from trajax.errors import RouteError, TrajaxError
+from trajax.evaluators.path_tables import build_tables, columns, drive_column
+from trajax.robot import Robot
+from trajax.timing.conic import KKT, Affine, ConeProgram, kkt_residuals
+from trajax.timing.scaling import GridScaling
+
+OBJECTIVES = ("time", "thesis", "electrical")
+DEFAULT_INTERVALS = 1000
+SOLVED = ("Solved", "AlmostSolved")
+INFEASIBLE = ("PrimalInfeasible", "AlmostPrimalInfeasible")
+
+
+class TimingError(TrajaxError):
+    """The conic solver failed (neither an answer nor a certificate of infeasibility)."""
+
+
+class PathDynamics(NamedTuple):
+    """The path's dynamics at P = 2 K + 1 points uniform in s (numpy). Per point [P, n]: q' (qp), A, B, G
+    (the drive-torque columns with drives), C = b_v q' (zeros without drives), the Coulomb term f sign(q')
+    (zeros without drives); speed_bound [P] = min_i (qd_max_i / |q'_i|)^2 (inf where no joint moves)."""
+
+    s: np.ndarray
+    qp: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    G: np.ndarray
+    C: np.ndarray
+    coulomb: np.ndarray
+    speed_bound: np.ndarray
+    length: float
+
+
+def path_dynamics(robot: Robot, path, intervals: int) -> PathDynamics:
+    """The coefficients of ``PathDynamics`` from the path tables at 2 K + 1 nodes (their node values: the
+    joint path to third order and the RNEA at each point, no interpolation)."""
+    if intervals < 2:
+        raise ValueError(f"intervals must be >= 2, got {intervals}")
+    tables = build_tables(robot, path, grid=2 * intervals + 1)
+    if not bool(tables.reachable):
+        raise RouteError("the joint path is not reachable along the whole route")
+    nodes = np.asarray(tables.nodes)
+    n = robot.n_joints
+    qp, A, B, G = (nodes[:, sl] for sl in columns(n))
+    if not np.all(np.isfinite(nodes[:, :4 * n])):
+        raise RouteError("the path dynamics are not finite along the route")
+    if robot.has_drives:
+        C = nodes[:, drive_column(n)]
+        coul = np.asarray(robot.coulomb) * np.asarray(coulomb_sign(robot, jnp.asarray(qp)))
+    else:
+        C = np.zeros_like(qp)
+        coul = np.zeros_like(qp)
+    qd_max = np.asarray(robot.qd_max)
+    with np.errstate(divide="ignore"):
+        speed = np.min((qd_max / np.abs(qp)) ** 2, axis=1)
+    return PathDynamics(np.asarray(tables.s), qp, A, B, G, C, coul, speed, float(tables.length))
+
+
+class OptimalTiming(NamedTuple):
+    """The answer of ``optimal_timing``.
+
+    feasible: a timing meets every limit (and ends by the duration); scaling: the GridScaling (None when
+    infeasible); objective: "time", "thesis" or "electrical"; value: the cone program's objective (s or J);
+    duration: the motion's own duration T_m (s; <= the duration asked for); min_time: the least time (s) where
+    it was computed (always for "time", and for an energy problem whose duration is too short); status:
+    Clarabel's; kkt: the optimality residuals recomputed from the solution (of the last program);
+    global_optimum: False after sequential convex programming (viscous friction), whose answer is a local
+    optimum; lower_bound: then the optimum of the convex relaxation (no timing does better), else None;
+    iterations: cone programs solved; setup_s, solve_s: the time to build the programs (including the path
+    tables) and to solve them; intervals: K."""
+
+    feasible: bool
+    scaling: GridScaling | None
+    objective: str
+    value: float
+    duration: float
+    min_time: float | None
+    status: str
+    kkt: KKT | None
+    global_optimum: bool
+    lower_bound: float | None
+    iterations: int
+    setup_s: float
+    solve_s: float
+    intervals: int
+
+
+class _Vars(NamedTuple):
+    b: slice
+    c: slice
+    d: slice
+    cm: slice | None
+    e: slice | None
+    w: slice | None
+    z: slice | None
+    K: int
+    n: int
+    h: float
+
+
+def _points(K: int, which: int):
+    """Point indices 2k + which [K] of the interval ends (0, 2) and midpoints (1)."""
+    return 2 * np.arange(K) + which
+
+
+# weights of b_k and b_{k+1} at an interval's left end, midpoint and right end (b is linear in s there)
+_B_WEIGHTS = ((1.0, 0.0), (0.5, 0.5), (0.0, 1.0))
+_SIMPSON = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
+LIMIT_POINTS = (0, 2)
+ENERGY_POINTS = (0, 1, 2)
+ENERGY_WEIGHTS = _SIMPSON
+
+
+def _torque(prog: ConeProgram, v: _Vars, pd: PathDynamics, which: int, weight, beta, *, mode: str) -> Affine:
+    """weight * tau_d at the interval points ``which`` (0 left, 1 mid, 2 right) as K n rows (row k n + i).
+    weight [P, n] or a scalar. The viscous term C sqrt(b) (weight C per row) is written by ``mode``:
+      "upper": an upper bound of the true row: its concave part (C > 0) is the tangent at beta [P], its
+               convex part (C < 0) is C c with c <= sqrt(b) (for "<=" rows: a conservative constraint);
+      "tangent": the tangent at beta for both signs (inside an objective);
+      "relax": C c with 0 <= c <= sqrt(b) for both signs (a relaxation: its optimum bounds the true one
+               from below, since c = sqrt(b) reproduces every true row)."""
+    K, n = v.K, v.n
+    j = _points(K, which)
+    w = np.broadcast_to(np.asarray(weight, float), pd.A.shape)[j]  # [K, n]
+    rows = np.arange(K * n)
+    kk = np.repeat(np.arange(K), n)
+    wl, wr = _B_WEIGHTS[which]
+    A, B = (w * pd.A[j]).ravel(), (w * pd.B[j]).ravel()
+    # a_k = (b_{k+1} - b_k) / (2 h): the acceleration is no variable of its own
+    r = [rows, rows]
+    c = [v.b.start + kk, v.b.start + kk + 1]
+    x = [wl * B - A / (2.0 * v.h), wr * B + A / (2.0 * v.h)]
+    const = (w * (pd.G[j] + pd.coulomb[j])).ravel()
+    Cw = (w * pd.C[j]).ravel()
+    if np.any(Cw != 0.0):
+        sd = {0: v.c.start + kk, 1: v.cm.start + kk, 2: v.c.start + kk + 1}[which]
+        lin = {"upper": np.maximum(Cw, 0.0), "tangent": Cw, "relax": np.zeros_like(Cw)}[mode]
+        via_c = Cw - lin
+        # C sqrt(b) <= C (sqrt(beta) + (b - beta) / (2 sqrt(beta))) for C >= 0
+        root = np.sqrt(np.repeat(beta[j], n))
+        r += [rows, rows, rows]
+        c += [v.b.start + kk, v.b.start + kk + 1, sd]
+        x += [lin * wl / (2.0 * root), lin * wr / (2.0 * root), via_c]
+        const = const + lin * root / 2.0
+    F = sp.csr_matrix((np.concatenate(x), (np.concatenate(r), np.concatenate(c))), shape=(K * n, prog.n))
+    return Affine(F, const)
+
+
+def _per_interval(expr: Affine, K: int, n: int) -> Affine:
+    """Sum of the n joint rows of each interval: K n rows -> K rows."""
+    S = sp.kron(sp.identity(K, format="csr"), np.ones((1, n)), format="csr")
+    return Affine(S @ expr.F, S @ expr.g)
+
+
+def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, sd_start: float,
+             sd_end: float, path_jerk_max, viscous: bool, relax: bool = False):
+    """The cone program of one sequential convex programming iteration (linearised at beta [P]), or with
+    ``relax`` the convex relaxation of the viscous terms (``_torque``'s "relax")."""
+    limit_mode = "relax" if relax else "upper"
+    K = (pd.s.shape[0] - 1) // 2
+    n = pd.A.shape[1]
+    h = pd.length / K
+    prog = ConeProgram()
+    b, c, d = prog.var("b", K + 1), prog.var("c", K + 1), prog.var("d", K)
+    cm = prog.var("cm", K) if viscous else None
+    e = prog.var("e", len(ENERGY_POINTS) * K * n) if objective == "thesis" else None
+    w = prog.var("w", K) if objective == "electrical" else None
+    z = prog.var("z", K) if objective == "electrical" else None
+    v = _Vars(b, c, d, cm, e, w, z, K, n, h)
+    X = prog.x
+    bk, bk1 = X(b, slice(0, K)), X(b, slice(1, K + 1))
+    acc = (bk1 - bk).scale(1.0 / (2.0 * h))  # a_k [K]
+    # the ends
+    prog.eq(X(b, [0]) - sd_start**2)
+    prog.eq(X(b, [K]) - sd_end**2)
+    # c = s_dot is known at the ends: fixing it there keeps the degenerate cone c_0^2 <= b_0 = 0 of a rest
+    # out of the solver's tolerance (c_0 ~ 1e-4 would shorten the first interval's time by ~1e-3)
+    prog.eq(X(c, [0]) - sd_start)
+    prog.eq(X(c, [K]) - sd_end)
+    # time: c_k^2 <= b_k, d_k (c_k + c_{k+1}) >= 1
+    one_k1, one_k = prog.const(np.ones(K + 1)), prog.const(np.ones(K))
+    prog.rotated(X(b), one_k1, X(c))
+    csum = X(c, slice(0, K)) + X(c, slice(1, K + 1))
+    prog.rotated(X(d), csum, one_k)
+    time_total = (2.0 * h) * X(d).total()
+    if viscous:  # s_dot at the midpoints: cm_k^2 <= (b_k + b_{k+1}) / 2
+        prog.rotated(0.5 * (bk + bk1), one_k, X(cm))
+    if relax:
+        prog.ge(X(c))
+        prog.ge(X(cm))
+    # speed limits at the nodes and midpoints
+    node_bound = pd.speed_bound[_points(K, 0).tolist() + [2 * K]]
+    fin = np.isfinite(node_bound)
+    if fin.any():
+        prog.le(X(b, np.flatnonzero(fin)), node_bound[fin])
+    mid_bound = pd.speed_bound[_points(K, 1)]
+    fin = np.isfinite(mid_bound)
+    if fin.any():
+        prog.le((0.5 * (bk + bk1))[np.flatnonzero(fin)], mid_bound[fin])
+    # torque limits at both ends and the midpoint of every interval
+    tau_max = np.tile(np.asarray(robot.tau_max, float), K)
+    for which in LIMIT_POINTS:
+        for sign in (1.0, -1.0):
+            prog.le(_torque(prog, v, pd, which, sign, beta, mode=limit_mode), tau_max)
+    if path_jerk_max is not None:
+        jh = path_jerk_max * h
+        for expr in (acc[1:] - acc[:-1], acc[[0]], acc[[K - 1]]):
+            prog.le(expr, jh)
+            prog.le(-expr, jh)
+    # objective
+    if objective == "time":
+        prog.minimise(time_total)
+    else:
+        prog.le(time_total, duration)
+        if objective == "thesis":
+            parts = []
+            for slot, which in enumerate(ENERGY_POINTS):
+                ew = X(e, slice(slot * K * n, (slot + 1) * K * n))
+                for sign in (1.0, -1.0):
+                    prog.le(_torque(prog, v, pd, which, sign * pd.qp, beta, mode=limit_mode) - ew)
+                parts.append((h * ENERGY_WEIGHTS[slot]) * ew.total())
+            prog.minimise(sum(parts[1:], parts[0]))
+        else:
+            eta = float(robot.regen_efficiency) if robot.regen_efficiency is not None else 0.0
+            mech = None
+            cones = []
+            rcu = _copper_weight(robot)  # [n] R / (N k_t)^2
+            for which in range(3):
+                term = _per_interval(_torque(prog, v, pd, which, h * _SIMPSON[which] * pd.qp, beta,
+                                             mode=limit_mode), K, n)
+                mech = term if mech is None else mech + term
+                if np.any(rcu > 0.0):
+                    tau = _torque(prog, v, pd, which, 1.0, beta, mode="tangent" if not relax else "relax")
+                    scale = np.sqrt(2.0 * h * _SIMPSON[which] * rcu)
+                    for i in np.flatnonzero(rcu > 0.0):
+                        cones.append(scale[i] * tau[np.arange(K) * n + i])
+            energy = mech
+            if cones:
+                prog.rotated(X(w), csum, *cones)
+                energy = mech + X(w)
+            else:
+                prog.eq(X(w))
+            prog.ge(X(z) - energy)
+            prog.ge(X(z) - eta * energy)
+            prog.minimise(X(z).total())
+    return prog, v
+
+
+def _copper_weight(robot: Robot) -> np.ndarray:
+    if not robot.has_drives:
+        return np.zeros(robot.n_joints)
+    return np.asarray(robot.resistance / (robot.gear_ratio * robot.torque_constant) ** 2, float)
+
+
+def _point_b(bnodes: np.ndarray) -> np.ndarray:
+    """b at the 2 K + 1 points from b at the K + 1 nodes (linear in s on each interval)."""
+    out = np.empty(2 * bnodes.shape[0] - 1)
+    out[0::2] = bnodes
+    out[1::2] = 0.5 * (bnodes[:-1] + bnodes[1:])
+    return out
+
+
+def optimal_timing(robot: Robot, path, objective: str = "time", duration: float | None = None, *,
+                   intervals: int = DEFAULT_INTERVALS, sd_start: float = 0.0, sd_end: float = 0.0,
+                   path_jerk_max: float | None = None, scp_iterations: int = 30, scp_tol: float = 1e-6,
+                   tol: float = 1e-8, dynamics: PathDynamics | None = None) -> OptimalTiming:
+    """The best time scaling of ``path`` for ``objective``:
+
+    * "time": the least travel time under the robot's torque (drive torque) and speed limits;
+    * "thesis": the least eq. 5.2 energy sum_i int |tau_i qd_i| dt for a motion of duration <= ``duration`` s;
+    * "electrical": the least bus energy E_elec of the drive model for a motion that ends by ``duration`` s.
+
+    intervals: K grid intervals in s; sd_start, sd_end: the path speeds s_dot at the ends (path units / s;
+    0: rest to rest); path_jerk_max: an optional bound on |d s_ddot / ds| (1/s^2); scp_iterations, scp_tol:
+    the sequential convex programming's cap and relative stopping change (viscous friction only); tol: the
+    solver's gap and feasibility tolerance. ``dynamics``: the path's ``path_dynamics`` at K intervals, where the
+    caller has them already. Raises TimingError if the solver fails; an infeasible problem is an answer
+    (``feasible`` False)."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if objective != "time" and (duration is None or not duration > 0.0):
+        raise ValueError(f"an energy objective needs a duration > 0, got {duration!r}")
+    if not (sd_start >= 0.0 and sd_end >= 0.0):
+        raise ValueError(f"the end path speeds must be >= 0, got {sd_start!r} and {sd_end!r}")
+    if path_jerk_max is not None and not path_jerk_max > 0.0:
+        raise ValueError(f"path_jerk_max must be > 0, got {path_jerk_max!r}")
+    t0 = _time.perf_counter()
+    pd = dynamics if dynamics is not None else path_dynamics(robot, path, intervals)
+    K = (pd.s.shape[0] - 1) // 2
+    clock = {"setup": _time.perf_counter() - t0, "solve": 0.0, "count": 0}
+    viscous = bool(np.any(pd.C != 0.0))
+
+    def run(dyn, beta, *, visc=viscous, relax=False):
+        t1 = _time.perf_counter()
+        prog, v = _program(robot, dyn, objective, duration, beta, sd_start=sd_start, sd_end=sd_end,
+                           path_jerk_max=path_jerk_max, viscous=visc, relax=relax)
+        t2 = _time.perf_counter()
+        sol, data = prog.solve(tol=tol)
+        clock["setup"] += t2 - t1
+        clock["solve"] += _time.perf_counter() - t2
+        clock["count"] += 1
+        return sol, data, v
+
+    beta = np.ones(2 * K + 1)
+    if viscous:  # the first linearisation point: the same problem without the viscous term
+        sol, _, v = run(pd._replace(C=np.zeros_like(pd.C)), beta, visc=False)
+        if sol.status in SOLVED:
+            beta = _point_b(np.maximum(sol.x[v.b], 0.0))
+    previous = None
+    for _ in range(scp_iterations if viscous else 1):
+        sol, data, v = run(pd, np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12)))
+        if sol.status not in SOLVED:
+            break
+        beta = _point_b(np.maximum(sol.x[v.b], 0.0))
+        if previous is not None and abs(sol.objective - previous) <= scp_tol * max(abs(previous), 1e-12):
+            break
+        previous = sol.objective
+    common = dict(objective=objective, global_optimum=not viscous, intervals=K)
+    if sol.status in INFEASIBLE:
+        min_time = None
+        if objective != "time":
+            fastest = optimal_timing(robot, path, "time", intervals=K, sd_start=sd_start, sd_end=sd_end,
+                                     path_jerk_max=path_jerk_max, scp_iterations=scp_iterations,
+                                     scp_tol=scp_tol, tol=tol, dynamics=pd)
+            min_time = fastest.value if fastest.feasible else None
+        return OptimalTiming(False, None, value=float("nan"), duration=float("nan"), min_time=min_time,
+                             status=sol.status, kkt=None, lower_bound=None, iterations=clock["count"],
+                             setup_s=clock["setup"], solve_s=clock["solve"], **common)
+    if sol.status not in SOLVED:
+        raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} iterations")
+    kkt = kkt_residuals(sol, data)
+    lower = None
+    if viscous:
+        relaxed, _, _ = run(pd, beta, relax=True)
+        lower = float(relaxed.objective) if relaxed.status in SOLVED else None
+    scaling = GridScaling(jnp.asarray(pd.s[0::2]), jnp.asarray(np.maximum(sol.x[v.b], 0.0)))
+    value = float(sol.objective)
+    return OptimalTiming(True, scaling, value=value, duration=float(scaling.duration),
+                         min_time=value if objective == "time" else None, status=sol.status, kkt=kkt,
+                         lower_bound=lower, iterations=clock["count"], setup_s=clock["setup"],
+                         solve_s=clock["solve"], **common)
