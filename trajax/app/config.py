@@ -55,19 +55,26 @@ tf = 1.0
 kind = "evaluate"
 """
 
-TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish")
+TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish", "optimal")
 KINDS = ("evaluate", "energy", "time", "exhaustive", "sweep")
 # The optional tables each kind reads; any other one present is an error (written once for every kind).
-KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish"), "time": ("ga", "polish"), "exhaustive": (),
+KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish", "optimal"), "time": ("ga", "polish", "optimal"),
+               "exhaustive": (),
                "sweep": ("sweep",)}
 # The [objective] keys of each kind besides ``kind``.
-KIND_KEYS = {"evaluate": (), "energy": ("method", "certify", "energy"),
-             "time": ("method", "tf_lo", "tol_tf", "tol_r", "max_steps", "tf_max_cap", "generations", "certify"),
+KIND_KEYS = {"evaluate": (), "energy": ("method", "certify", "energy", "best_timing"),
+             "time": ("method", "tf_lo", "tol_tf", "tol_r", "max_steps", "tf_max_cap", "generations", "certify",
+                      "best_timing"),
              "exhaustive": ("target", "step", "chunk"), "sweep": ()}
 # Kinds that search the octic profile's index_m (the one profile with a searchable shape).
 OCTIC_KINDS = ("energy", "time", "exhaustive", "sweep")
 # The name of each profile's shape parameter in [trajectory] (None: the profile has none).
-SHAPE_NAMES = {"octic": "index_m", "trapezoid": "cruise_ratio", "quintic": None, "cubic": None}
+SHAPE_NAMES = {"octic": "index_m", "trapezoid": "cruise_ratio", "quintic": None, "cubic": None, "optimal": None}
+# The free-form optimal timing of trajax.timing: the best time scaling of the path, found by a cone program.
+OPTIMAL = "optimal"
+OPTIMAL_KINDS = ("energy", "time")
+# [optimal] intervals: the grid in s of the cone program (its size grows linearly; 10^5 intervals take minutes)
+MAX_INTERVALS = 100_000
 DEFAULT_CRUISE_RATIO = 1.5
 
 
@@ -236,9 +243,10 @@ class EvaluateSpec(NamedTuple):
 class EnergySpec(NamedTuple):
     """kind = "energy": minimum energy at [trajectory] tf."""
 
-    method: str  # "ga" or "exact"
+    method: str  # "ga" or "exact" ("optimal": profile = "optimal")
     certify: bool
     energy: str = "thesis"  # what is minimised: "thesis" (eq. 5.2) or "electrical" (E_elec, trajax.drives)
+    best_timing: bool = True  # an octic answer also reports the best timing of its path (trajax.timing)
 
     def to_json(self) -> dict:
         return {"kind": "energy", **self._asdict()}
@@ -256,9 +264,21 @@ class TimeSpec(NamedTuple):
     tf_max_cap: float  # s
     generations: int  # GA generations per bisection step
     certify: bool
+    best_timing: bool = True  # an octic answer also reports the least time of its path (trajax.timing)
 
     def to_json(self) -> dict:
         return {"kind": "time", **self._asdict()}
+
+
+class OptimalTimeSpec(NamedTuple):
+    """kind = "time" with profile = "optimal": the least time of the path, one cone program (no bracket)."""
+
+    method: str = "optimal"
+    certify: bool = False
+    best_timing: bool = False
+
+    def to_json(self) -> dict:
+        return {"kind": "time", "method": self.method}
 
 
 class ExhaustiveSpec(NamedTuple):
@@ -353,6 +373,7 @@ class RunConfig:
     robot_warnings: tuple = ()  # one line each (placeholder inertias, unlimited joints, ...)
     moves: tuple | None = None  # [[moves]]: the cycle's MoveSpecs (trajax.app.cycle_config); route is None
     cycle: Any = None  # [[moves]]: the CycleSpec
+    optimal: OptimalSpec | None = None  # energy, time: [optimal] (the best timing's cone program)
 
     def resolved(self) -> dict:
         """Every setting of this run, defaults filled in (written to result.json so that a run can be redone)."""
@@ -368,6 +389,8 @@ class RunConfig:
             out["ga"] = self.ga.to_json(self.kind)
         if self.polish is not None:
             out["polish"] = self.polish.to_json()
+        if self.optimal is not None:
+            out["optimal"] = self.optimal.to_json()
         return out
 
 
@@ -443,7 +466,7 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
         if kind == "energy" and cycle_time is None:
             raise ConfigError("trajectory.cycle_time: missing (required for kind = \"energy\" over [[moves]]: "
                               "the cycle's motion time, dwells excluded)")
-    profile = t.string("profile", "octic", PROFILES)
+    profile = t.string("profile", "octic", PROFILES + (OPTIMAL,))
     samples = t.number("samples", 1001, integer=True, ge=3)
     precision = t.string("precision", "float64", ("float64", "float32"))
     evaluator = t.string("evaluator", "default", ("default", "direct", "path"))
@@ -462,6 +485,8 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     elif profile == "trapezoid":
         shape = t.number("cruise_ratio", DEFAULT_CRUISE_RATIO, gt=1.0, le=2.0)
     t.finish(("index_m", "cruise_ratio") if shape_name is None else ())
+    if profile == OPTIMAL:
+        return _optimal_trajectory(t, kind, cycle, samples, tf, precision, evaluator)
     # Which of shape and tf each kind needs, and which it chooses itself (written once for every kind).
     if kind in OCTIC_KINDS and profile != "octic":
         raise ConfigError(f"trajectory.profile: kind = \"{kind}\" searches the octic profile's index_m, "
@@ -480,6 +505,49 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     if kind == "sweep" and tf is not None:
         raise ConfigError("trajectory.tf: not used by kind = \"sweep\" (the grid is [sweep] tf)")
     return TrajectorySpec(profile, samples, shape, tf, precision, evaluator)
+
+
+def _optimal_trajectory(t: Table, kind: str, cycle: bool, samples, tf, precision, evaluator) -> TrajectorySpec:
+    """profile = "optimal": the best time scaling of the path (trajax.timing) for kind = "energy" (at tf) or
+    "time"; no shape parameter, and the direct evaluator checks the answer at ``samples`` times."""
+    if kind not in OPTIMAL_KINDS:
+        raise ConfigError(f"trajectory.profile: \"optimal\" is the best timing of the path for kind = \"energy\" "
+                          f"or \"time\", not kind = \"{kind}\"")
+    if cycle:
+        raise ConfigError("trajectory.profile: a cycle of [[moves]] uses the octic profile, got 'optimal'")
+    if evaluator != "default":
+        raise ConfigError("trajectory.evaluator: not used by profile = \"optimal\" (its answer is a cone "
+                          "program's, checked by the direct evaluator)")
+    if precision != "float64":
+        raise ConfigError("trajectory.precision: profile = \"optimal\" runs in float64 (the cone program is "
+                          "solved on the CPU in double precision)")
+    if kind == "energy" and tf is None:
+        raise ConfigError("trajectory.tf: missing (required for kind = \"energy\": the motion ends by tf)")
+    if kind == "time" and tf is not None:
+        raise ConfigError("trajectory.tf: not used by kind = \"time\" with profile = \"optimal\" (the least "
+                          "time is solved for, without a bracket)")
+    return TrajectorySpec(OPTIMAL, samples, None, tf, precision, evaluator)
+
+
+class OptimalSpec(NamedTuple):
+    """[optimal]: the cone program of the best timing (profile = "optimal", and the comparison every octic
+    energy or time answer reports)."""
+
+    intervals: int  # K grid intervals in the path parameter
+    path_jerk_max: float | None  # bound on |d s_ddot / ds| (1/s^2); None: no smoothness bound
+    scp_iterations: int  # sequential convex programming's cap (viscous friction only)
+
+    def to_json(self) -> dict:
+        return self._asdict()
+
+
+def _optimal(data) -> OptimalSpec:
+    t = Table(data, "optimal")
+    intervals = t.number("intervals", 1000, integer=True, ge=2, le=MAX_INTERVALS)
+    jerk = t.number("path_jerk_max", None, allow_none=True, gt=0.0)
+    scp = t.number("scp_iterations", 30, integer=True, ge=1, le=1000)
+    t.finish()
+    return OptimalSpec(intervals, jerk, scp)
 
 
 def _time(t: Table, tf: float | None) -> TimeSpec:
@@ -503,13 +571,16 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
         raise ConfigError(f"objective.tf_max_cap: must be >= {where_hi}, got {tf_max_cap}")
     generations = t.number("generations", 20, integer=True, ge=1)
     certify = t.boolean("certify", False)
-    return TimeSpec(method, tf_hi, tf_lo, tol_tf, tol_r, max_steps, tf_max_cap, generations, certify)
+    best = t.boolean("best_timing", True)
+    return TimeSpec(method, tf_hi, tf_lo, tol_tf, tol_r, max_steps, tf_max_cap, generations, certify, best)
 
 
 def _objective(t: Table, kind: str, traj: TrajectorySpec) -> ObjectiveSpec:
+    if traj.profile == OPTIMAL:
+        return _optimal_objective(t, kind)
     if kind == "energy":
         spec = EnergySpec(t.string("method", "ga", ("ga", "exact")), t.boolean("certify", False),
-                          t.string("energy", "thesis", ("thesis", "electrical")))
+                          t.string("energy", "thesis", ("thesis", "electrical")), t.boolean("best_timing", True))
     elif kind == "time":
         spec = _time(t, traj.tf)
     elif kind == "exhaustive":
@@ -524,6 +595,20 @@ def _objective(t: Table, kind: str, traj: TrajectorySpec) -> ObjectiveSpec:
             if users:
                 raise ConfigError(f"objective.{key}: not used by kind = \"{kind}\" (a key of kind = "
                                   f"{' / '.join(repr(u) for u in users)})")
+    t.finish([k for keys in KIND_KEYS.values() for k in keys])
+    return spec
+
+
+def _optimal_objective(t: Table, kind: str) -> ObjectiveSpec:
+    """[objective] of profile = "optimal": the energy model for kind = "energy"; the octic searches' keys are
+    refused (the cone program is not a search)."""
+    for key in KIND_KEYS[kind]:
+        if key != "energy":
+            t.reject(key, f"not used by profile = \"optimal\" (a key of the octic search)")
+    if kind == "energy":
+        spec = EnergySpec("optimal", False, t.string("energy", "thesis", ("thesis", "electrical")), False)
+    else:
+        spec = OptimalTimeSpec()
     t.finish([k for keys in KIND_KEYS.values() for k in keys])
     return spec
 
@@ -643,7 +728,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
     base_dir = base_dir or Path.cwd()
     objective = Table(data.get("objective"), "objective")
     kind = objective.string("kind", "evaluate", KINDS)
-    for table in ("ga", "sweep", "polish"):
+    for table in ("ga", "sweep", "polish", "optimal"):
         if data.get(table) is not None and table not in KIND_TABLES[kind]:
             raise ConfigError(f"{table}: this table is not used by kind = \"{kind}\"")
 
@@ -675,13 +760,19 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
     spec = _objective(objective, kind, traj)
     if kind == "sweep":
         spec = parse_sweep(data.get("sweep"), force=force)
-    ga = polish = None
-    if kind in ("energy", "time"):
+    ga = polish = optimal = None
+    if kind in OPTIMAL_KINDS:
+        optimal = _optimal(data.get("optimal"))
+    if traj.profile == OPTIMAL:
+        for table in ("ga", "polish"):
+            if data.get(table) is not None:
+                raise ConfigError(f"{table}: this table is not used by profile = \"optimal\" (no GA: a cone program)")
+    elif kind in ("energy", "time"):
         ga = _ga(data.get("ga"), kind, spec.generations if kind == "time" else None)
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot,
                      route=route, trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
-                     robot_warnings=tuple(warnings))
+                     robot_warnings=tuple(warnings), optimal=optimal)
 
 
 def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot_model, robot, warnings):
@@ -690,6 +781,8 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
 
     if data.get("route") is not None:
         raise ConfigError("route: give either [route] (one move) or [[moves]] (a cycle), not both")
+    if data.get("optimal") is not None:
+        raise ConfigError("optimal: this table is not used by a cycle of [[moves]] (its moves are octic)")
     moves = parse_moves(data["moves"], robot.n_joints, kind)
     traj = _trajectory(data.get("trajectory"), kind, cycle=True)
     cyc = parse_cycle_objective(objective, data.get("sweep"), kind)

@@ -12,9 +12,10 @@ affine in (a, b) but for the viscous term C sqrt(b).
 
 Discretisation: K intervals of width h = L / K, nodes s_k = k h. b is a variable at the nodes, a is constant
 on each interval (so b is linear in s there, b_{k+1} = b_k + 2 h a_k, and the time scaling is exact:
-``trajax.timing.scaling.GridScaling``). Torques are collocated at both ends and the midpoint of every
-interval (the path tables at 2 K + 1 points: exact there, not interpolated); speed limits at the nodes and
-midpoints. Integrals over an interval use Simpson's rule in s. Second-order cones give the time:
+``trajax.timing.scaling.GridScaling``). The path tables are evaluated at 2 K + 1 points (the nodes and the
+interval midpoints: exact there, not interpolated). Torque limits hold at both ends of every interval (the
+acceleration jumps at a node), speed limits at the nodes and midpoints, each with a relative margin of
+``LIMIT_MARGIN``. Integrals over an interval use Simpson's rule in s (ends and midpoint). Second-order cones give the time:
   c_k^2 <= b_k (c_k <= s_dot_k),  d_k (c_k + c_{k+1}) >= 1,  T = sum_k 2 h d_k  (interval time 2h/(c_k+c_{k+1})).
 
 Objectives:
@@ -161,6 +162,10 @@ def _points(K: int, which: int):
 _B_WEIGHTS = ((1.0, 0.0), (0.5, 0.5), (0.0, 1.0))
 _SIMPSON = (1.0 / 6.0, 4.0 / 6.0, 1.0 / 6.0)
 LIMIT_POINTS = (0, 2)
+# The limits are imposed at the collocation points with this relative margin, so that the trajectory sampled
+# between them (where the program does not constrain it) meets them too: measured excess without it <= 5e-6
+# (viscous friction, K = 200), ~1e-9 on the rigid thesis routes.
+LIMIT_MARGIN = 1e-5
 ENERGY_POINTS = (0, 1, 2)
 ENERGY_WEIGHTS = _SIMPSON
 
@@ -243,16 +248,17 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
         prog.ge(X(c))
         prog.ge(X(cm))
     # speed limits at the nodes and midpoints
-    node_bound = pd.speed_bound[_points(K, 0).tolist() + [2 * K]]
+    speed_bound = pd.speed_bound * (1.0 - LIMIT_MARGIN) ** 2
+    node_bound = speed_bound[_points(K, 0).tolist() + [2 * K]]
     fin = np.isfinite(node_bound)
     if fin.any():
         prog.le(X(b, np.flatnonzero(fin)), node_bound[fin])
-    mid_bound = pd.speed_bound[_points(K, 1)]
+    mid_bound = speed_bound[_points(K, 1)]
     fin = np.isfinite(mid_bound)
     if fin.any():
         prog.le((0.5 * (bk + bk1))[np.flatnonzero(fin)], mid_bound[fin])
     # torque limits at both ends and the midpoint of every interval
-    tau_max = np.tile(np.asarray(robot.tau_max, float), K)
+    tau_max = np.tile(np.asarray(robot.tau_max, float), K) * (1.0 - LIMIT_MARGIN)
     for which in LIMIT_POINTS:
         for sign in (1.0, -1.0):
             prog.le(_torque(prog, v, pd, which, sign, beta, mode=limit_mode), tau_max)

@@ -34,12 +34,20 @@ _MODULES = {
     "exhaustive": "trajax.app.modes.exhaustive",
     "sweep": "trajax.app.modes.sweep",
     "cycle": "trajax.app.modes.cycle",  # any kind over [[moves]]
+    "optimal": "trajax.app.modes.optimal",  # energy or time with profile = "optimal"
 }
 
 
 def get_mode(kind: str):
     """The module implementing ``kind``."""
     return importlib.import_module(_MODULES[kind])
+
+
+def mode_name(cfg) -> str:
+    """Which module runs ``cfg``: "cycle" over [[moves]], "optimal" for profile = "optimal", else the kind."""
+    if getattr(cfg, "moves", None):
+        return "cycle"
+    return "optimal" if cfg.trajectory.profile == "optimal" else cfg.kind
 
 
 def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = None):
@@ -52,7 +60,7 @@ def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = 
     files = OutputDir(out)
     try:
         try:
-            result = get_mode("cycle" if getattr(cfg, "moves", None) else cfg.kind).run(cfg, files, opts)
+            result = get_mode(mode_name(cfg)).run(cfg, files, opts)
         except InfeasibleMove as exc:  # an answer found before any search: the path leaves a joint's limits
             result = InfeasibleMoveRun(cfg, exc.limits)
             print(f"trajax {cfg.kind}: {cfg.name}: INFEASIBLE: {exc.limits['note']}")

@@ -23,6 +23,7 @@ from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, note,
                                      print_table, search_clock, write_answer)
+from trajax.app.modes.optimal import best_timing_report
 from trajax.app.outputs import OutputDir
 from trajax.app.progress import Progress
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
@@ -94,6 +95,7 @@ class OptimiseRun:
     exact: dict | None = None
     certificate: dict | None = None
     note: str | None = None
+    best_timing: dict | None = None  # the best timing of the same path (trajax.timing), beside the octic
 
     def to_json(self) -> dict:
         cfg, a = self.cfg, self.answer
@@ -143,6 +145,8 @@ class OptimiseRun:
             d["certificate"] = self.certificate
         if self.note is not None:
             d["note"] = self.note
+        if self.best_timing is not None:
+            d["best_timing"] = self.best_timing
         d.update(self.timing.to_json())
         return d
 
@@ -215,7 +219,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
         what = {"polish": "polished", "least-violating": "least-violating"}.get(result.answer_source, "")
         report = write_answer(files, cfg, robot, jpath, answer,
                               title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation)
-        result = dataclasses.replace(result, answer=result.answer.with_breakdown(report))
+        result = dataclasses.replace(result, answer=result.answer.with_breakdown(report),
+                                     best_timing=best_timing_report(cfg, robot, jpath, result.answer))
     return result
 
 

@@ -1,0 +1,127 @@
+"""The command line with profile = "optimal" (the best timing of the path, trajax.timing) and the comparison
+every octic energy or time answer reports: outputs, the answer sampled and checked, infeasible durations as
+answers, and one-line errors (exit 2) that write nothing."""
+
+import json
+
+import numpy as np
+import pytest
+
+from trajax.run import main
+
+K = 400  # the grid of tests/test_timing.py: one path-tables program of 2 K + 1 nodes for both files
+
+OPTIMAL = """
+[robot]
+model = "thesis"
+[route]
+start = [0.4, 0.0, 0.5]
+end = [0.15, 0.0, 0.5]
+[trajectory]
+profile = "optimal"
+samples = 201
+{tf}
+[objective]
+kind = "{kind}"
+[optimal]
+intervals = {intervals}
+{extra}
+"""
+
+
+def _run(tmp_path, text, name="opt"):
+    cfg = tmp_path / f"{name}.toml"
+    cfg.write_text(text)
+    out = tmp_path / name
+    code = main([str(cfg), "--out", str(out), "--no-animation"])
+    return code, out
+
+
+def test_least_energy_run_writes_every_output(tmp_path, capsys):
+    code, out = _run(tmp_path, OPTIMAL.format(tf="tf = 1.0", kind="energy", intervals=K, extra=""))
+    assert code == 0
+    names = {p.name for p in out.iterdir()}
+    assert {"result.json", "trajectory.csv", "torques_speeds.png", "power.png", "path_speed.png"} <= names
+    r = json.loads((out / "result.json").read_text())
+    assert r["feasible"] and r["method"] == "cone program (Clarabel)" and r["energy_model"] == "thesis"
+    assert r["duration_s"] == pytest.approx(1.0, rel=1e-4)
+    prog = r["program"]
+    assert prog["global_optimum"] and prog["intervals"] == K and max(prog["kkt"].values()) < 1e-6
+    # the reported energy is the sampled trajectory's; the program's beside it, with their difference
+    assert r["energy_J"] == pytest.approx(prog["value"] + prog["sampled_minus_program"], rel=1e-12)
+    assert abs(prog["sampled_minus_program_relative"]) < 2e-2  # 201 samples across a bang-bang start
+    assert r["max_torque_ratio"] <= 1.0 and r["max_speed_ratio"] <= 1.0
+    octic = r["best_octic"]
+    assert octic["value"] > r["energy_J"] and octic["above_best_percent"] > 5.0
+    assert r["config"]["optimal"]["intervals"] == K
+    csv = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    assert csv.shape[0] == 201
+    text = capsys.readouterr().out
+    assert "above the best timing of this path" in text
+
+
+def test_least_time_run(tmp_path):
+    code, out = _run(tmp_path, OPTIMAL.format(tf="", kind="time", intervals=K, extra=""))
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    assert r["feasible"] and r["tf_min"] == pytest.approx(r["program"]["value"], rel=1e-5)
+    assert r["max_torque_ratio"] > 0.99  # a limit binds
+    assert r["best_octic"]["value"] > r["tf_min"]
+
+
+def test_too_short_a_duration_is_an_infeasible_answer(tmp_path, capsys):
+    code, out = _run(tmp_path, OPTIMAL.format(tf="tf = 0.1", kind="energy", intervals=K, extra=""))
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    assert r["feasible"] is False and r["program"]["min_time_s"] == pytest.approx(0.2348, rel=1e-3)
+    assert "below the least time" in r["note"]
+    assert {p.name for p in out.iterdir()} == {"result.json"}
+    assert "INFEASIBLE" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("tf, kind, intervals, extra, message", [
+    ("tf = 1.0", "energy", 1, "", "optimal.intervals: must be >= 2"),
+    ("tf = 1.0", "energy", K, "path_jerk_max = -1.0", "optimal.path_jerk_max: must be > 0"),
+    ("tf = 1.0", "energy", K, "[ga]\npopulation = 20", "ga: this table is not used by profile = \"optimal\""),
+    ("tf = 1.0", "evaluate", K, "", "optimal: this table is not used by kind = \"evaluate\""),
+    ("", "energy", K, "", "trajectory.tf: missing"),
+    ("tf = 1.0", "time", K, "", "trajectory.tf: not used by kind = \"time\" with profile = \"optimal\""),
+    ("tf = 1.0", "energy\"\nmethod = \"exact", K, "", "objective.method: not used by profile = \"optimal\""),
+])
+def test_bad_optimal_configs_exit_2_with_one_line(tmp_path, capsys, tf, kind, intervals, extra, message):
+    code, out = _run(tmp_path, OPTIMAL.format(tf=tf, kind=kind, intervals=intervals, extra=extra))
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and not out.exists()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_an_octic_answer_reports_the_best_timing_of_its_path(tmp_path, capsys):
+    """kind = "energy" with the octic GA: result.json's best_timing (the least energy at the answer's tf and
+    the least time) lies below the octic, and the console says how far."""
+    text = f"""
+[route]
+start = [0.4, 0.0, 0.5]
+end = [0.15, 0.0, 0.5]
+[trajectory]
+samples = 201
+tf = 1.0
+[objective]
+kind = "energy"
+[ga]
+population = 20
+max_generations = 10
+[polish]
+steps = 0
+[optimal]
+intervals = {K}
+"""
+    code, out = _run(tmp_path, text, "octic")
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    best = r["best_timing"]
+    assert best["energy_J"] < r["energy_J"] and best["octic_above_percent"] > 5.0
+    assert best["min_time_s"] == pytest.approx(0.2348, rel=1e-3) and best["intervals"] == K
+    assert "above the best timing of this path" in capsys.readouterr().out
+    off = text.replace('kind = "energy"', 'kind = "energy"\nbest_timing = false')
+    code, out = _run(tmp_path, off, "octic_off")
+    assert code == 0 and "best_timing" not in json.loads((out / "result.json").read_text())
