@@ -205,6 +205,74 @@ def _torque(prog: ConeProgram, v: _Vars, pd: PathDynamics, which: int, weight, b
     return Affine(F, const)
 
 
+def _limit_lines(pd: PathDynamics, v: _Vars, bound):
+    """The rigid (viscosity-free) torque-limit rows alpha b_k + beta b_{k+1} <= gamma of ``_torque`` at the
+    points LIMIT_POINTS and both signs, as [K, R] arrays (R = 2 len(LIMIT_POINTS) n, in the order the program
+    builds them: point, sign, joint)."""
+    K, n, h = v.K, v.n, v.h
+    alphas, betas, gammas = [], [], []
+    for which in LIMIT_POINTS:
+        j = _points(K, which)
+        wl, wr = _B_WEIGHTS[which]
+        A, B, G = pd.A[j], pd.B[j], pd.G[j] + pd.coulomb[j]
+        for sign in (1.0, -1.0):
+            alphas.append(sign * (wl * B - A / (2.0 * h)))
+            betas.append(sign * (wr * B + A / (2.0 * h)))
+            gammas.append(bound.reshape(K, n) - sign * G)
+    return np.hstack(alphas), np.hstack(betas), np.hstack(gammas)
+
+
+def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 1e-7) -> np.ndarray:
+    """Which torque-limit rows (``_limit_lines``) can bind: a row that is tight at no vertex of its interval's
+    feasible polygon in (b_k, b_{k+1}) is implied by the others and is left out of the program (typically 2-4
+    of the 4 n rows of an interval remain, which makes the program several times smaller). The polygon is
+    bounded by every row, b >= 0 and the speed limits (node and midpoint; a large box where a limit is
+    infinite); its vertices are the feasible intersections of pairs of its lines, vectorised over the
+    intervals. An interval whose polygon is empty keeps every row (the program is then infeasible, and says
+    so). Returns a mask [K, R]."""
+    K = v.K
+    alpha, beta, gamma = _limit_lines(pd, v, bound)
+    R = alpha.shape[1]
+    node, mid = speed_bound[0::2], speed_bound[1::2]
+    finite = np.concatenate([node[np.isfinite(node)], mid[np.isfinite(mid)]])
+    big = 1e3 * (finite.max() if finite.size else 1.0) + 1.0
+    node = np.where(np.isfinite(node), node, big)
+    mid = np.where(np.isfinite(mid), mid, big)
+    u0, u1 = node[:-1, None], node[1:, None]
+    # a row that holds at the four corners of the speed box [0, u_k] x [0, u_{k+1}] holds on the polygon inside
+    # it: only the others are candidates, packed into M columns (the rest padded with copies of -x <= 0)
+    corners = [alpha * cx + beta * cy for cx, cy in ((0.0, 0.0), (u0, 0.0), (0.0, u1), (u0, u1))]
+    tol_box = 1e-9 * (1.0 + np.maximum(u0, u1)) * np.hypot(alpha, beta)
+    cand = np.any([c > gamma - tol_box for c in corners], axis=0)  # [K, R]
+    order = np.argsort(~cand, axis=1, kind="stable")
+    M = max(int(cand.sum(axis=1).max()), 1)
+    cols = order[:, :M]
+    valid = np.take_along_axis(cand, cols, axis=1)
+    pick = lambda a, pad: np.where(valid, np.take_along_axis(a, cols, axis=1), pad)
+    box = 1.0 + np.maximum(np.maximum(node[:-1], node[1:]), 2.0 * mid)  # the polygon's size: tolerances scale
+    one, zero = np.ones((K, 1)), np.zeros((K, 1))
+    # the polygon's other sides: -x <= 0, -y <= 0, x <= u_k, y <= u_{k+1}, (x + y) / 2 <= u_mid
+    A = np.hstack([pick(alpha, -1.0), -one, zero, one, zero, 0.5 * one])
+    B = np.hstack([pick(beta, 0.0), zero, -one, zero, one, 0.5 * one])
+    C = np.hstack([pick(gamma, 0.0), zero, zero, u0, u1, mid[:, None]])
+    scale = np.maximum(np.hypot(A, B), 1e-300)
+    A, B, C = A / scale, B / scale, C / scale  # unit normals: residuals are distances
+    i, j = np.triu_indices(A.shape[1], 1)
+    det = A[:, i] * B[:, j] - A[:, j] * B[:, i]
+    ok = np.abs(det) > 1e-12
+    safe = np.where(ok, det, 1.0)
+    x = (C[:, i] * B[:, j] - C[:, j] * B[:, i]) / safe
+    y = (A[:, i] * C[:, j] - A[:, j] * C[:, i]) / safe
+    tol = rtol * box
+    resid = A[:, :, None] * x[:, None, :] + B[:, :, None] * y[:, None, :] - C[:, :, None]
+    vertex = ok & np.all(resid <= tol[:, None, None], axis=1)
+    tight = np.any((np.abs(resid[:, :M]) <= 10.0 * tol[:, None, None]) & vertex[:, None, :], axis=2) & valid
+    keep = np.zeros((K, R), bool)
+    np.put_along_axis(keep, cols, tight, axis=1)
+    keep[~np.any(vertex, axis=1)] = True
+    return keep
+
+
 def _per_interval(expr: Affine, K: int, n: int) -> Affine:
     """Sum of the n joint rows of each interval: K n rows -> K rows."""
     S = sp.kron(sp.identity(K, format="csr"), np.ones((1, n)), format="csr")
@@ -257,11 +325,18 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
     fin = np.isfinite(mid_bound)
     if fin.any():
         prog.le((0.5 * (bk + bk1))[np.flatnonzero(fin)], mid_bound[fin])
-    # torque limits at both ends and the midpoint of every interval
+    # torque limits at both ends of every interval
     tau_max = np.tile(np.asarray(robot.tau_max, float), K) * (1.0 - LIMIT_MARGIN)
-    for which in LIMIT_POINTS:
-        for sign in (1.0, -1.0):
-            prog.le(_torque(prog, v, pd, which, sign, beta, mode=limit_mode), tau_max)
+    rows = [_torque(prog, v, pd, which, sign, beta, mode=limit_mode) for which in LIMIT_POINTS
+            for sign in (1.0, -1.0)]
+    bounds = [tau_max] * len(rows)
+    if not viscous:  # each row involves (b_k, b_{k+1}) only: keep those that bound the interval's polygon
+        keep = _binding_rows(pd, v, tau_max, speed_bound)
+        masks = [keep[:, r * n:(r + 1) * n].reshape(-1) for r in range(len(rows))]
+        rows = [r[np.flatnonzero(m)] for r, m in zip(rows, masks)]
+        bounds = [bnd[m] for bnd, m in zip(bounds, masks)]
+    for r, bound in zip(rows, bounds):
+        prog.le(r, bound)
     if path_jerk_max is not None:
         jh = path_jerk_max * h
         for expr in (acc[1:] - acc[:-1], acc[[0]], acc[[K - 1]]):
@@ -393,9 +468,12 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     if viscous:
         relaxed, _, _ = run(pd, beta, relax=True)
         lower = float(relaxed.objective) if relaxed.status in SOLVED else None
-    scaling = GridScaling(jnp.asarray(pd.s[0::2]), jnp.asarray(np.maximum(sol.x[v.b], 0.0)))
+    s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
+    sd = np.sqrt(b_nodes)
+    duration = float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:])))  # GridScaling.duration, in numpy
+    scaling = GridScaling(jnp.asarray(s_nodes), jnp.asarray(b_nodes))
     value = float(sol.objective)
-    return OptimalTiming(True, scaling, value=value, duration=float(scaling.duration),
+    return OptimalTiming(True, scaling, value=value, duration=duration,
                          min_time=value if objective == "time" else None, status=sol.status, kkt=kkt,
                          lower_bound=lower, iterations=clock["count"], setup_s=clock["setup"],
                          solve_s=clock["solve"], **common)

@@ -1,0 +1,157 @@
+"""The best timing of a path (trajax.timing, Clarabel cone programs) against TOPP-RA on the same joint path and
+grid: the least time of both, their solve times side by side, and the least-energy timing's set-up and solve
+time and the octic's gap to it.
+
+Cases: thesis routes 1-3 (closed-form IK), the UR5 line of experiments/ur5_line_energy.toml (numerical IK)
+and a 7-joint Panda joint move. The joint path is trajax's; TOPP-RA gets it as a cubic spline through the path
+tables' 2 K + 1 nodes (``toppra.SplineInterpolator``), Pinocchio's RNEA for its torque constraint, and the
+same K + 1 grid points. Each solve is timed ``--repeats`` times (best kept) after one warm-up, on the path
+dynamics already built (their build, a compiled JAX program, is reported apart as ``tables_s``).
+
+Writes experiments/out/bench_timing.json (machine, versions, command, rows) and prints a Markdown table.
+Usage: python experiments/bench_timing.py [--intervals 1000] [--repeats 3] [--cases route1 ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+jax.config.update("jax_enable_x64", True)
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _machine import cpu_model  # noqa: E402
+
+OUT = Path(__file__).parent / "out"
+HERE = Path(__file__).parent
+
+
+def _cases():
+    from trajax.app.config import load_config
+    from trajax.app.modes.common import joint_path_of
+    from trajax.joint_path import closed_form_path, joint_line_path
+    from trajax.robot import builtin_robot
+    from trajax.route import thesis_route
+
+    thesis = builtin_robot("thesis")
+    out = {f"route{n}": (thesis, lambda n=n: closed_form_path(thesis, thesis_route(n)), 1.0) for n in (1, 2, 3)}
+    cfg = load_config(HERE / "ur5_line_energy.toml")
+    out["ur5_line"] = (cfg.robot, lambda: joint_path_of(cfg), 1.0)
+    panda = builtin_robot("panda")
+    q0 = np.deg2rad([0, -30, 0, -120, 0, 90, 45])
+    q1 = np.deg2rad([60, 10, -20, -80, 30, 120, 0])
+    out["panda_joint"] = (panda, lambda: joint_line_path(panda, q0, q1), 2.0)
+    return out
+
+
+def toppra_time(robot, s_nodes, q_nodes, gridpoints: int):
+    """TOPP-RA's least time: (duration s, set-up s, solve s)."""
+    import pinocchio as pin
+    import toppra
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    from trajax.pinocchio_model import build_model
+
+    t0 = time.perf_counter()
+    model = build_model(robot)
+    data = model.createData()
+    offset = np.asarray(robot.theta_offset, float)
+    inv_dyn = lambda q, qd, qdd: pin.rnea(model, data, np.asarray(q) + offset, np.asarray(qd), np.asarray(qdd))
+    tau_max, qd_max = np.asarray(robot.tau_max), np.asarray(robot.qd_max)
+    n = robot.n_joints
+    torque = constraint.JointTorqueConstraint(inv_dyn, np.stack([-tau_max, tau_max], axis=1), np.zeros(n),
+                                              discretization_scheme=constraint.DiscretizationType.Interpolation)
+    speed = constraint.JointVelocityConstraint(np.stack([-qd_max, qd_max], axis=1))
+    spline = toppra.SplineInterpolator(s_nodes, q_nodes)
+    grid = np.linspace(0.0, float(s_nodes[-1]), gridpoints)
+    instance = algo.TOPPRA([speed, torque], spline, gridpoints=grid, parametrizer="ParametrizeConstAccel")
+    t1 = time.perf_counter()
+    traj = instance.compute_trajectory(0.0, 0.0)
+    t2 = time.perf_counter()
+    return float(traj.duration), t1 - t0, t2 - t1
+
+
+def _best(fn, repeats: int):
+    fn()  # warm-up
+    runs = [fn() for _ in range(repeats)]
+    return min(runs, key=lambda r: r[-1])
+
+
+def main() -> None:
+    from trajax.evaluators.path_tables import build_tables
+    from trajax.exact import exact_min_energy, exact_min_time
+    from trajax.evaluators.path_tables import PathEvaluator
+    from trajax.timing import Trajectory, evaluate_trajectory, optimal_timing, path_dynamics
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--intervals", type=int, default=1000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--samples", type=int, default=1001, help="samples of the resampled check")
+    parser.add_argument("--cases", nargs="+", default=None)
+    args = parser.parse_args()
+    K = args.intervals
+    cases = _cases()
+    rows = []
+    for name in args.cases or list(cases):
+        robot, make_path, duration = cases[name]
+        path = make_path()
+        t0 = time.perf_counter()
+        pd = path_dynamics(robot, path, K)
+        tables_s = time.perf_counter() - t0
+        tables = build_tables(robot, path, grid=2 * K + 1)
+        topp, topp_setup, topp_solve = _best(lambda: toppra_time(robot, np.asarray(tables.s),
+                                                                 np.asarray(tables.q), K + 1), args.repeats)
+
+        def ours(objective, T=None):
+            t = time.perf_counter()
+            a = optimal_timing(robot, path, objective, T, intervals=K, dynamics=pd)
+            return a, a.setup_s, a.solve_s, time.perf_counter() - t
+
+        fastest, setup, solve, wall = _best(lambda: ours("time"), args.repeats)
+        energy, e_setup, e_solve, e_wall = _best(lambda: ours("thesis", duration), args.repeats)
+        sampled = evaluate_trajectory(robot, Trajectory(path, energy.scaling), samples=args.samples).summary
+        ev = PathEvaluator(build_tables(robot, path), robot, args.samples, "octic")
+        octic_e = exact_min_energy(ev, duration, bits=16)
+        octic_t = exact_min_time(ev, bits=16)
+        row = dict(case=name, joints=robot.n_joints, intervals=K, tables_s=tables_s,
+                   toppra_time_s=topp, toppra_setup_s=topp_setup, toppra_solve_s=topp_solve,
+                   min_time_s=fastest.duration, time_rel_diff=fastest.duration / topp - 1.0,
+                   time_setup_s=setup, time_solve_s=solve, time_wall_s=wall, solve_ratio=wall / (topp_setup + topp_solve),
+                   energy_duration_s=duration, energy_J=energy.value, energy_sampled_J=float(sampled.energy),
+                   energy_setup_s=e_setup, energy_solve_s=e_solve, energy_wall_s=e_wall,
+                   octic_energy_J=octic_e.value, octic_energy_above=octic_e.value / energy.value - 1.0,
+                   octic_min_time_s=octic_t.value, octic_time_above=octic_t.value / fastest.duration - 1.0,
+                   kkt_max=max(max(fastest.kkt), max(energy.kkt)))
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    import clarabel
+    import toppra
+
+    doc = {"machine": f"{cpu_model()}, {platform.machine()}, {jax.devices()[0].platform}",
+           "versions": {"python": platform.python_version(), "jax": jax.__version__, "clarabel": clarabel.__version__,
+                        "toppra": getattr(toppra, "__version__", "?"), "numpy": np.__version__},
+           "command": "python " + " ".join(sys.argv), "rows": rows}
+    OUT.mkdir(parents=True, exist_ok=True)
+    (OUT / "bench_timing.json").write_text(json.dumps(doc, indent=1))
+    print(f"\n{doc['machine']}; " + ", ".join(f"{k} {v}" for k, v in doc["versions"].items()))
+    print("| case | K | least time (s) | TOPP-RA (s) | rel. diff | ours: set-up + solve (s) | TOPP-RA (s) | ratio "
+          "| least energy at T (J) | solve (s) | octic above | octic min time above |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['case']} | {r['intervals']} | {r['min_time_s']:.6f} | {r['toppra_time_s']:.6f} | "
+              f"{r['time_rel_diff']:+.1e} | {r['time_wall_s']:.3f} | {r['toppra_setup_s'] + r['toppra_solve_s']:.3f} | "
+              f"{r['solve_ratio']:.1f}x | {r['energy_J']:.4f} (T = {r['energy_duration_s']:g}) | "
+              f"{r['energy_wall_s']:.3f} | {100 * r['octic_energy_above']:+.1f} % | "
+              f"{100 * r['octic_time_above']:+.1f} % |")
+
+
+if __name__ == "__main__":
+    main()
