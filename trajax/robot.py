@@ -65,10 +65,10 @@ class Robot:
       gravity [3] m/s^2 in {0}; base_rot [3, 3], base_xyz [3] m ({0} in the world);
       tool_rot [3, 3], tool_xyz [3] m (tool frame in {n});
       alpha, a, d [n] (rad, m, m): the modified-DH table when the robot was loaded from one, else None.
-      Drives (``trajax.drives``; defaults in brackets give the thesis's rigid-body model exactly):
-      gear_ratio [n] N [1], rotor_inertia [n] J_m kg m^2 motor side [0], viscous [n] b N m s/rad joint side
-      [0], coulomb [n] f N m joint side [0], resistance [n] R ohm [0], torque_constant [n] k_t N m/A motor
-      side [1, unused while R = 0], regen_efficiency () eta in [0, 1] [0] (one DC bus for all drives).
+      Drives (``trajax.drives``; the defaults, "= x", give the thesis's rigid-body model exactly):
+      gear_ratio [n] N = 1, rotor_inertia [n] J_m kg m^2 motor side = 0, viscous [n] b N m s/rad joint side
+      = 0, coulomb [n] f N m joint side = 0, resistance [n] R ohm = 0, torque_constant [n] k_t N m/A motor
+      side = 1 (unused while R = 0), regen_efficiency () eta in [0, 1] = 0 (one DC bus for all drives).
     Static: n_joints, ik_family ("puma" when the closed-form IK applies, else "none"), z_axes (every axis is exactly +z: the kinematics and RNEA take their cheaper fast path),
       has_drives (some J_m, b, f or R is non-zero: the evaluators add the drive terms; False keeps the
       thesis's arithmetic bit for bit). name and joint_names are labels: carried in the pytree structure
