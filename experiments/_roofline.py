@@ -18,9 +18,8 @@ Both run on every local device at once (``jax.pmap``; one copy of the data per d
 evaluator does, and report the total over devices. Each timing is the best of a few repetitions. Each
 kernel is compiled with each of XLA CPU's code generators that ``trajax.xla_options`` names (the fusion
 emitters, which the path evaluator uses, and the elemental ones, the default of a process that imported
-trajax) and the best counts: on the AMD host of 2026-12-22 the FMA chains ran 10.6 G FMA/s with the
-elemental emitters and about 40 G with the fusion emitters (two devices), so a ceiling measured with one of
-them alone put the evaluator above "100 %".
+trajax) and the best counts: the FMA chains run several times faster with the fusion emitters than with the
+elemental ones, so a ceiling measured with one of them alone could put the evaluator above "100 %".
 """
 
 from __future__ import annotations

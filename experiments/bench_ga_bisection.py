@@ -1,5 +1,5 @@
 """GA + bisection for minimum time as one compiled program against the Python bisection, and the GA energy
-run, on thesis routes 1-3 (thesis sections 3.1.1, 5.3, 5.4; issue 12's targets).
+run, on thesis routes 1-3 (thesis sections 3.1.1, 5.3, 5.4).
 
     python experiments/bench_ga_bisection.py [--routes 1 2 3] [--samples 1001] [--repeats 3] [--out DIR] [--host-devices N]
 

@@ -1,5 +1,5 @@
 """Sweep throughput: a 200 x 60 index_m x tf grid on thesis route 1 (N = 1001) through the sweep's population
-evaluator, against the same grid trajectory by trajectory (issue 12's sweep target: >= 5x).
+evaluator, against the same grid trajectory by trajectory (the aim: at least 5x).
 
     python experiments/bench_sweep.py [--index-m-num 200] [--tf-num 60] [--single 300] [--out DIR]
                                       [--host-devices N]

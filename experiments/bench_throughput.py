@@ -7,7 +7,7 @@ Built-in robot, thesis route 2 (it crosses the wrist singularity), N = 1001 samp
 
   serial   one jitted single-trajectory ``summarize`` per individual in a Python loop (block_until_ready each)
   vmap     one jitted call for the whole population on one device (``trajax.evaluators.direct.batch_summary``:
-           a map over its trajectories since 2026-12-24, a vmap before; the column keeps its name)
+           a map over its trajectories; the column keeps the name of the vmap it once was)
   sharded  the same through ``trajax.evaluators.sharding.shard_batched`` over all local devices as the population
            evaluator shards it (``spmd=False``: each device's block by the one-device program; on a CPU the
            script asks XLA for one host device per core, ``--host-devices``; with one device it is the vmap call)
@@ -159,7 +159,7 @@ N_JOINTS = 6
 #   power sum_k |tau_k| |qd_k| and rate sum_k tau_k qd_k: 6 FMA each        12
 #   energy += w power, work += w rate                                        2
 #                                                                    total 113
-# (abs and max, 30 per sample, are not counted). The "about 100" is this count rounded.
+# (abs and max, 30 per sample, are not counted). "About 100" per sample is this count rounded.
 PATH_FMA_PER_SAMPLE = 3 + 3 + 3 * 4 * N_JOINTS + 3 + 2 * N_JOINTS + N_JOINTS + 2 * N_JOINTS + 2
 # Bytes per sample of one trajectory: one gathered row of the cubic coefficients, 16 n float64 = 96 doubles.
 PATH_BYTES_PER_SAMPLE = 16 * N_JOINTS * 8

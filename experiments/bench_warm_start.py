@@ -1,6 +1,6 @@
 """Warm starts: where a run of ``python -m trajax.run`` spends its time before the search starts, on its first
-run (a fresh cache folder) and its second (the same folder), for each config (issue 12's target: a second
-run spends <= 3 s before its search starts).
+run (a fresh cache folder) and its second (the same folder), for each config (the aim: a second run spends
+at most 3 s before its search starts).
 
     python experiments/bench_warm_start.py [CONFIG.toml ...] [--repeats 3] [--jax-only] [--json FILE]
 

@@ -1,4 +1,4 @@
-"""Work-cycle study (issue 11): a pick -> lift -> place -> return cycle of rest-to-rest moves on the thesis robot
+"""Work-cycle study: a pick -> lift -> place -> return cycle of rest-to-rest moves on the thesis robot
 (closed-form IK, experiments/cycle_pick_place.toml) and on the UR5 (numerical IK; the same cycle shape about a
 reachable pick pose, kept small because its tables are slower to build).
 

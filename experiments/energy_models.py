@@ -1,4 +1,4 @@
-"""Energy models side by side (issue 10): the thesis's objective (eq. 5.2, sum_i int |tau_i| |qd_i| dt) against
+"""Energy models side by side: the thesis's objective (eq. 5.2, sum_i int |tau_i| |qd_i| dt) against
 the electrical energy at the drives' bus (``trajax.drives``: rotor inertia, friction, copper loss, regeneration).
 
 Cases:

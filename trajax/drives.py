@@ -1,5 +1,5 @@
 """The drive model: gears, rotor inertia, friction, copper losses and a shared DC bus with regeneration
-(issue 10; the thesis's objective eq. 5.2 counts only the joints' mechanical power).
+(the thesis's objective eq. 5.2 counts only the joints' mechanical power).
 
 Per joint i (parameters in ``trajax.robot.Robot``; the defaults N = 1, J_m = b = f = R = 0 give the thesis's
 rigid-body model exactly):

@@ -42,9 +42,8 @@ from trajax.xla_options import ELEMENTAL, FUSION
 
 GENOME_BITS = 20
 # Trajectories per device and compiled call of the enumerations below: a device's working set per sample (the
-# scan's carries and each step's tau and qd, ~30 numbers per trajectory) then stays in a core's L2 (2 MB here),
-# while a step's work still outweighs its fixed cost. Route 1's exhaustive search, two host devices, quiet:
-# 78,000 trajectories/s at 4,096 per device against 45,000 at 32,768 (the earlier default) and 53,000 at 2,048.
+# scan's carries and each step's tau and qd, ~30 numbers per trajectory) then stays in a core's L2 (2 MB on
+# the machines measured), while a step's work still outweighs its fixed cost (docs/performance.md).
 CHUNK_PER_DEVICE = 4096
 
 

@@ -179,7 +179,7 @@ def point(route: Route, s):
     return route.start + direction * s
 
 
-# The thesis's case-study routes (Table 6.1) with the decisions recorded in the project's issues:
+# The thesis's case-study routes (Table 6.1) with this project's decisions (docs/method.md):
 # route 1's missing end z is 0.5 (a horizontal line like routes 2 and 3), the tool points down.
 THESIS_ROUTES = {
     1: ((0.4, 0.0, 0.5), (0.15, 0.0, 0.5)),

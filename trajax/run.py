@@ -12,8 +12,8 @@ __all__ = ["leave", "main"]
 def leave(code: int) -> None:
     """End the process with ``code`` once the run has written its files: the exit handlers run (JAX's and any
     other library's), the standard streams are flushed, and the interpreter's own teardown, which frees every
-    module and compiled program one by one (0.36 s of a run on this project's machine), is left to the
-    operating system."""
+    module and compiled program one by one (a noticeable part of a short run), is left to the operating
+    system."""
     atexit._run_exitfuncs()
     for stream in (sys.stdout, sys.stderr):
         try:

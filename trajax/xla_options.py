@@ -1,12 +1,10 @@
 """XLA compiler options of the library's compiled programs (``jax.jit(..., compiler_options=...)``).
 
 XLA's CPU backend has two code generators for fused loops: its newer MLIR fusion emitters (XLA's default)
-and its elemental emitters. Measured on this project's 2-core CPU with jaxlib 0.10.2 (one host device,
-float64, route 1, N = 1001), the elemental emitters make the path evaluator's gather kernel 2.2x faster (a
-population of 100: 8,300 -> 18,000 trajectories/s), ``tf_min``'s window kernel 1.4x, the direct evaluator
-1.2x, and programs compile in about half the time (the direct evaluator's ``evaluate`` 5.8 -> 2.7 s, the table
-build 9.2 -> 5.3 s); the window kernel on the dense sorted grids of exhaustive searches and sweeps runs 1.5x
-slower with them (38,000 -> 26,000 trajectories/s).
+and its elemental emitters. With jaxlib 0.10 the elemental emitters make the path evaluator's gather kernel,
+``tf_min``'s window kernel and the direct evaluator faster and compile programs in about half the time, while
+the window kernel on the dense sorted grids of exhaustive searches and sweeps runs slower with them (the
+measurements: docs/performance.md); so each program is compiled with the emitters that suit it.
 
 - ``ELEMENTAL``: the direct evaluator's populations, the numerical IK, the GA searches, the polish and the
   exact minimum time.
@@ -53,8 +51,8 @@ _KNOWN = _version() in _MEASURED
 ELEMENTAL: dict = {_OPTION: False} if _KNOWN else {}
 FUSION: dict = {_OPTION: True} if _KNOWN else {}
 # Programs that run once per route or per answer (the table build, one trajectory's states and torques, its
-# energy breakdown): LLVM's optimisation level 0 halves their compile time (the table build 6.4 -> 3.0 s) for
-# a run time that stays in the tens of milliseconds; their values move by rounding only (1e-13 absolute in
+# energy breakdown): LLVM's optimisation level 0 halves their compile time for a run time that stays in the
+# tens of milliseconds; their values move by rounding only (1e-13 absolute in
 # the tables' rows of up to 400).
 ONE_SHOT: dict = {**ELEMENTAL, "xla_backend_optimization_level": 0} if _KNOWN else {}
 ENV_KEEP = "TRAJAX_XLA_DEFAULTS"  # set (to anything but "" or "0"): leave XLA_FLAGS as it is

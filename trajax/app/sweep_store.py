@@ -28,7 +28,7 @@ from trajax.sweep import RESULT_FIELDS
 # The effective chunk is capped to what DIRECT_MEMORY_BYTES would hold of such a batch. The batch now maps the
 # population one trajectory at a time (``trajax.evaluators.direct.batch_summary``) and holds one trajectory's
 # intermediates whatever the chunk; the cap stays, as the bound of a chunk (the unit a sweep saves and resumes)
-# at under a second of work (1300 trajectories at 1001 samples: 0.7-0.8 s on this project's 2-core host).
+# at under a second of work (1300 trajectories at 1001 samples: 0.7-0.8 s on a 2-core CPU).
 DIRECT_BYTES_PER_SAMPLE = 6 * 8 * 32
 DIRECT_MEMORY_BYTES = 2 * 10**9
 

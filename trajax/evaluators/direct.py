@@ -174,14 +174,12 @@ def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPL
     The population is mapped one trajectory at a time (``lax.map``), each vectorised over its own samples:
     every trajectory runs the same loop body whatever B is, so on one device its values do not depend on the
     population's size or on its neighbours (a population of one runs as two), and the memory holds one
-    trajectory's intermediates, not B of them. A ``vmap`` over the population put [B, N, ...] intermediates
-    through memory: on this project's 2-core host (route 2, N = 1001, two host devices) it ran at 1,088
-    trajectories/s against 1,684 for the map at B = 100 and 725 against 1,630 at B = 10,000. Through
-    ``jax.shard_map`` over several devices XLA would compile this program through its SPMD pipeline, which
-    optimises it otherwise (measured at B = 1,000 on route 2: 21 % of the energies and 12 % of the max torque
-    ratios differed from one device's, by at most 6e-16 relative; the vmap too, one energy in 1,000), so the
-    population evaluator runs each device's block with this program (``shard_batched(..., spmd=False)``):
-    the same bits on any device count. A caller's compiled loop inlines ``vmapped_summary`` instead."""
+    trajectory's intermediates, not B of them (a ``vmap`` over the population puts [B, N, ...] intermediates
+    through memory, which is slower on its own: docs/performance.md). Through ``jax.shard_map`` over several
+    devices XLA would compile this program through its SPMD pipeline, which optimises it otherwise (the last
+    bits of some energies and ratios would differ from one device's), so the population evaluator runs each
+    device's block with this program (``shard_batched(..., spmd=False)``): the same bits on any device count.
+    A caller's compiled loop inlines ``vmapped_summary`` instead."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     count = shape.shape[0]
     trips = max(count, 2)  # XLA inlines a loop of one trip and optimises it otherwise: one runs as two
@@ -194,8 +192,7 @@ def vmapped_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAM
                     profile: str = "octic") -> Summary:
     """``batch_summary``'s values as one ``vmap`` over the population: the program a caller's compiled loop
     inlines (``make_population_evaluator``'s ``traced_fn``: a GA's generations). Inside a loop its [B, N, ...]
-    intermediates are allocated once for all iterations, and it runs faster than the map: 1,148 against 882
-    trajectories/s (route 3, N = 1001, 20 iterations of 100 trajectories, one device); called on its own, it
-    runs at 818 against 881 (100) and 780 against 873 (1,000). Its last bits depend on B."""
+    intermediates are allocated once for all iterations, which makes it faster than the map there, though not
+    when called on its own (docs/performance.md). Its last bits depend on B."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     return jax.vmap(fn, in_axes=(None, None, 0, 0))(robot, path, shape, tf)

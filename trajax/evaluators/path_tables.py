@@ -388,14 +388,10 @@ KERNELS = ("gather", "window", "sorted", "auto")
 # Unsorted populations (``kernel="sorted"``): sorted, a random population of B trajectories has neighbours
 # ~0.73 / B apart in index_m, and a block of b spans ~4096 * 0.119 * 0.73 b / B = 356 b / B table rows at the
 # worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
-# block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows). Measured on route 1, two host
-# devices, random (index_m, tf), 20,000 per device: blocks of 32 95,000 traj/s, of 64 48,000, the gather
-# kernel 15,600 (with the two-row step). SORTED_MIN: the smallest population sorted by "auto", where the
-# blocks reach 8 (below, blocks of 4 are no faster than the gather kernel). Measured on the AMD host of
-# 2026-12-22 (route 2, two host devices, random (index_m, tf), the population evaluator, which sorts before it
-# splits; trajectories/s sorted against gathered): 4,000 24,300 / 25,100, 6,000 40,900 / 27,000, 8,000
-# 38,700 / 24,000, 10,000 63,600 / 27,300, 20,000 72,100 / 23,000 (with the two-row step; sorting each
-# device's random share instead, as "auto" did then: 8,000 26,500, 10,000 37,100, 20,000 62,900).
+# block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows): a longer block rarely fits and
+# falls back to the gather. SORTED_MIN: the smallest population sorted by "auto", where the blocks reach 8;
+# blocks of 4 are no faster than the gather kernel, so smaller populations keep it (the measurements behind
+# both thresholds: docs/performance.md).
 SORTED_MIN = 5000
 
 

@@ -72,10 +72,8 @@ def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> Shar
     denser than a random share, and the results are put back in the caller's order. The sorted population is
     cut into the blocks one device would make (``sorted_block`` of the whole population, the last one padded
     by repeating the last trajectory) and split between blocks, so that every block, and so every trajectory's
-    values (the anchored step's, ``path_tables._window_pass``), is the one device's bit for bit. On this
-    project's 2-core host (route 2, two host devices, random (index_m, tf)): 10,000 trajectories 37,100 ->
-    63,600 trajectories/s, 20,000 62,900 -> 72,100 (``SORTED_MIN``), with the two-row step; 10,000 at
-    76,000-80,800 with the anchored one."""
+    values (the anchored step's, ``path_tables._window_pass``), is the one device's bit for bit. A sorted
+    share is denser than a random share, so its blocks are longer and faster (docs/performance.md)."""
     devices = len(plain.devices)
     presorted = functools.lru_cache(maxsize=None)(
         lambda block: shard_batched(functools.partial(sorted_fn, block=block), compiler_options=FUSION))

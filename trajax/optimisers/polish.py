@@ -92,9 +92,8 @@ class _State(NamedTuple):
 
 def _value_and_grad(objective, x):
     """f(x) and df/dm by forward mode: one jvp through the objective's scan carries the derivative along the
-    samples, where reverse mode stores the scan's residuals and runs it backwards (route 1, 50 steps: the
-    energy polish ran 402 -> 16.5 ms and compiled 1.18 -> 0.59 s, the time polish 505 -> 76 ms and 2.15 ->
-    0.88 s; the same answers bit for bit, the derivatives within 1e-14 relative)."""
+    samples, where reverse mode stores the scan's residuals and runs it backwards: forward mode runs and
+    compiles faster for this one-parameter objective, with the same answers (docs/performance.md)."""
     v, g = jax.jvp(objective, (x,), (jnp.ones_like(x),))
     good = jnp.isfinite(v) & jnp.isfinite(g)
     return jnp.where(good, v, jnp.inf), jnp.where(good, g, 0.0), good
