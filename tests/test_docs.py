@@ -10,6 +10,7 @@
     - ``<!-- toml: robot -->``: a robot file (``robot_from_dict``).
 * Every fenced ``python`` block runs. The README's "From Python" block is run and checked by
   tests/test_readme_example.py.
+* The README's expected output of the default run is what the run prints, but for its timings.
 * Every ``python -m trajax.run`` command in a ``bash`` block parses with the command line's own parser and
   names config files that exist.
 * Every config key the parser reads appears in docs/guide.md, and every robot-file key in docs/robots.md. The
@@ -100,6 +101,25 @@ def test_readme_links_resolve():
     assert links, "the README links into docs/"
     missing = [link for link in links if "://" not in link and not (ROOT / link).exists()]
     assert not missing, f"README.md links to missing files: {missing}"
+
+
+# Lines of the README's expected output that vary from run to run (timings) or with --no-animation.
+_VARYING = ("animation.gif:", "evaluation", "wall time", "output")
+
+
+def test_readme_expected_output_of_the_default_run(tmp_path, capsys, monkeypatch):
+    """The tour's first block is what ``python -m trajax.run`` prints, but for its timings."""
+    from trajax.run import main
+
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    tour = text.split("\n## A five-minute tour\n", 1)[1]
+    expected = re.findall(r"```text\n(.*?)```", tour, flags=re.S)[0]
+    monkeypatch.chdir(tmp_path)
+    assert main(["--no-animation"]) == 0
+    printed = {line.strip() for line in capsys.readouterr().out.splitlines()}
+    stale = [line for line in expected.splitlines()
+             if not line.strip().startswith(_VARYING) and line.strip() not in printed]
+    assert not stale, f"README.md's expected output of the default run differs from the run's: {stale}"
 
 
 # --------------------------------------------------------------------------- code blocks
