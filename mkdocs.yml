@@ -47,7 +47,7 @@ nav:
       # - Exports: exports.md
       # - 3-D viewer: viewer.md
       # - Waypoint routes: waypoints.md
-      # - Optimal timing: timing.md
+      - Optimal timing: timing.md
       # - Robustness: robustness.md
   - Background:
       - The method: method.md

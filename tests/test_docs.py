@@ -292,6 +292,26 @@ tf_max_cap = 60.0
 generations = 20
 certify = false
 """,
+    "optimal": _LINE + """
+[trajectory]
+profile = "optimal"
+samples = 1001
+tf = 1.0
+[objective]
+kind = "energy"
+energy = "thesis"
+[optimal]
+intervals = 1000
+path_jerk_max = 2000.0
+scp_iterations = 30
+""",
+    "octic-best-timing": _LINE + """
+[trajectory]
+tf = 1.0
+[objective]
+kind = "energy"
+best_timing = false
+""",
     "exhaustive": _LINE + """
 [trajectory]
 tf = 1.0

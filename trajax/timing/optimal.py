@@ -454,10 +454,13 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     if sol.status in INFEASIBLE:
         min_time = None
         if objective != "time":
-            fastest = optimal_timing(robot, path, "time", intervals=K, sd_start=sd_start, sd_end=sd_end,
-                                     path_jerk_max=path_jerk_max, scp_iterations=scp_iterations,
-                                     scp_tol=scp_tol, tol=tol, dynamics=pd)
-            min_time = fastest.value if fastest.feasible else None
+            try:
+                fastest = optimal_timing(robot, path, "time", intervals=K, sd_start=sd_start, sd_end=sd_end,
+                                         path_jerk_max=path_jerk_max, scp_iterations=scp_iterations,
+                                         scp_tol=scp_tol, tol=tol, dynamics=pd)
+                min_time = fastest.value if fastest.feasible else None
+            except TimingError:  # an infeasible least-time program the solver could not certify: no least time
+                min_time = None
         return OptimalTiming(False, None, value=float("nan"), duration=float("nan"), min_time=min_time,
                              status=sol.status, kkt=None, lower_bound=None, iterations=clock["count"],
                              setup_s=clock["setup"], solve_s=clock["solve"], **common)
