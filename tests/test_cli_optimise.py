@@ -62,7 +62,8 @@ def test_energy_run_writes_every_output(tmp_path):
     assert result["config"]["ga"]["max_generations"] == 200 and result["config"]["polish"]["steps"] == 50
     assert sorted(result["files"]) == sorted(names)
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    assert header[:5] == ["t", "s", "x", "y", "z"] and header[-2:] == ["tau6", "P"] and len(header) == 30
+    assert header[:3] == ["t_s", "s_path", "q_joint1_rad"] and header[-9:-7] == ["tau_joint6_Nm", "P_W"]
+    assert len(header) == 34
 
 
 @pytest.fixture(scope="module")

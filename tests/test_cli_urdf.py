@@ -79,12 +79,14 @@ def run(tmp: Path, text: str, name: str = "c") -> tuple[Path, dict]:
 
 
 def read_csv(out: Path, n: int) -> dict[str, np.ndarray]:
+    """trajectory.csv by column (``tests.test_exports.read_trajectory``: q1, tau1, ... by joint number), its
+    joint columns named after the URDF's joints."""
+    from tests.test_exports import read_trajectory
+
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    expected = (["t", "s", "x", "y", "z"] + [f"{v}{j}" for v in ("q", "qd", "qdd", "tau") for j in range(1, n + 1)]
-                + ["P"])  # P: the bus power (W), the rigid-body power sum without drives
-    assert header == expected
-    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    return {name: data[:, i] for i, name in enumerate(header)}
+    joints = [h[2:-4] for h in header if h.startswith("q_") and h.endswith("_rad")]
+    assert len(joints) == n and header[:2] == ["t_s", "s_path"] and "P_W" in header  # P: the bus power (W)
+    return read_trajectory(out / "trajectory.csv")
 
 
 def stack(cols, name, n):
@@ -135,6 +137,7 @@ def test_ur5_line_rows_follow_the_route(ur5_line):
     assert result["kind"] == "energy" and result["evaluator"] == "path" and result["answer"] == "polish"
     robot = load_robot(UR5)
     cols = read_csv(out, 6)
+    assert {f"q_{n}_rad" for n in ("shoulder_pan_joint", "elbow_joint", "wrist_3_joint")} <= set(cols)  # URDF names
     q = jnp.asarray(stack(cols, "q", 6))
     pose = jax.vmap(lambda qi: fk(robot, qi))(q)
     route = make_route([0.5337, 0.3104, 0.1228], [0.40, 0.10, 0.30], (180.0, 0.0, -80.0), (170.0, 15.0, -60.0))

@@ -10,6 +10,7 @@ import json
 import numpy as np
 import pytest
 
+from tests.test_exports import read_trajectory
 from trajax.run import main
 
 ROBOT = '[robot]\nmodel = "thesis"\n'
@@ -60,10 +61,15 @@ def test_a_cycle_move_reproduces_the_single_route_and_dwells_hold_against_gravit
     assert b["cycle_time_s"] == pytest.approx(1.0 + 0.3 + 0.7 + 0.5, rel=1e-14)
     ha, ra = _csv(single / "trajectory.csv")
     hb, rb = _csv(cyc / "trajectory.csv")
-    assert hb == ["move"] + ha and np.array_equal(rb[:51, 1:], ra) and np.all(rb[:51, 0] == 1)
-    col = {name: rb[:, i] for i, name in enumerate(hb)}
-    assert np.all(np.diff(col["t"]) >= 0) and col["t"][-1] == pytest.approx(2.5, rel=1e-12)
-    assert rb[52][0] == 2 and col["t"][52] == pytest.approx(1.3) and np.all(rb[52:, 0] == 2)
+    assert hb == ha[:1] + ["move"] + ha[1:] and np.array_equal(np.delete(rb[:51], 1, axis=1), ra)
+    assert np.all(rb[:51, 1] == 1)
+    col = read_trajectory(cyc / "trajectory.csv")
+    # time strictly increasing: no boundary time twice, the dwells as rows at the move's sample spacing
+    assert np.all(np.diff(col["t"]) > 0) and col["t"][-1] == pytest.approx(2.5, rel=1e-12)
+    assert np.diff(col["t"]).max() <= 1.0 / 50 + 1e-12
+    first2 = np.flatnonzero(col["move"] == 2)[0]
+    assert col["t"][first2 - 1] == pytest.approx(1.3, rel=1e-12) and col["t"][first2] > 1.3
+    assert np.all(col["move"][first2:] == 2)
     assert {"torques_speeds.png", "trajectory.csv", "result.json"} <= {p.name for p in cyc.iterdir()}
     # the dwells
     puma = builtin_robot("puma560")
@@ -77,13 +83,15 @@ def test_a_cycle_move_reproduces_the_single_route_and_dwells_hold_against_gravit
         assert row["dwell_energy_electrical_J"] == pytest.approx(power * dwell, rel=1e-12)
         np.testing.assert_allclose(row["dwell_holding_torque_Nm"], tau, rtol=1e-12, atol=1e-12)
         move = np.flatnonzero(col["move"] == k + 1)
-        rest, last = move[-1], move[-2]  # the dwell row, then the move's last sample (at rest, at q_end)
-        assert col["t"][rest] - col["t"][last] == pytest.approx(dwell, rel=1e-12)
-        for j in range(6):
-            assert col[f"qd{j + 1}"][rest] == 0.0 and col[f"qdd{j + 1}"][rest] == 0.0
-            assert col[f"q{j + 1}"][rest] == col[f"q{j + 1}"][last]
-        np.testing.assert_allclose([col[f"tau{j + 1}"][rest] for j in range(6)], tau, rtol=1e-10, atol=1e-10)
-        assert col["P"][rest] == pytest.approx(power, rel=1e-10) and col["P"][last] == pytest.approx(power, rel=1e-9)
+        end = move[0] + (50 if k == 0 else 49)  # the move's last sample (at rest, at q_end); move 2 has no t = 0 row
+        assert col["t"][move[-1]] - col["t"][end] == pytest.approx(dwell, rel=1e-12)
+        for rest in move[move > end]:  # the dwell's rows
+            for j in range(6):
+                assert col[f"qd{j + 1}"][rest] == 0.0 and col[f"qdd{j + 1}"][rest] == 0.0
+                assert col[f"q{j + 1}"][rest] == col[f"q{j + 1}"][end]
+            np.testing.assert_allclose([col[f"tau{j + 1}"][rest] for j in range(6)], tau, rtol=1e-10, atol=1e-10)
+            assert col["P"][rest] == pytest.approx(power, rel=1e-10)
+        assert col["P"][end] == pytest.approx(power, rel=1e-9)
     motion = sum(m["energy_electrical_J"] for m in b["per_move"])
     dwells = sum(m["dwell_energy_electrical_J"] for m in b["per_move"])
     assert b["motion_energy_electrical_J"] == pytest.approx(motion, rel=1e-14)

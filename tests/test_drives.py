@@ -318,11 +318,11 @@ def test_evaluate_run_reports_both_energies_and_the_breakdown(tmp_path, drive_ro
         assert math.isfinite(b[key])
     assert b["electrical"] == pytest.approx(result["energy_electrical_J"], rel=1e-12)
     assert "power.png" in result["files"] and (out / "power.png").stat().st_size > 0
-    header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    assert header[-1] == "P"
-    np.testing.assert_allclose(data[:, header.index("tau1")], e.tau[:, 0], rtol=1e-12, atol=1e-12)
-    np.testing.assert_allclose(data[:, -1], e.power, rtol=1e-12, atol=1e-9)
+    from tests.test_exports import read_trajectory
+
+    cols = read_trajectory(out / "trajectory.csv")
+    np.testing.assert_allclose(cols["tau1"], e.tau[:, 0], rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(cols["P_W"], e.power, rtol=1e-12, atol=1e-9)
 
 
 def test_power_plot_shades_regeneration_and_stacks_the_breakdown():

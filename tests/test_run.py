@@ -38,7 +38,7 @@ def test_default_run_in_a_subprocess(tmp_path):
     assert result["energy_J"] == pytest.approx(10.284189, abs=5e-7)
     assert "10.284189 J" in proc.stdout
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    assert data.shape == (1001, 30)  # t, s, x, y, z, q, qd, qdd, tau (6 each), bus power P
+    assert data.shape == (1001, 34)  # t, s, q, qd, qdd, tau (6 each), bus power P, tool position and quaternion
     for name, magic in (("torques_speeds.png", b"\x89PNG"), ("animation.gif", b"GIF8")):
         assert (out / name).read_bytes()[:4] == magic
 
@@ -176,13 +176,13 @@ def test_evaluate_honours_the_path_evaluator(tmp_path):
 
 
 def test_internal_fault_exits_1_in_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
-    from trajax.app.modes import common
+    from trajax.app import exports
     from trajax.app.outputs import NonFiniteOutput
 
     def broken(*a, **k):
         raise NonFiniteOutput("trajectory.csv: non-finite values in columns ['tau1']")
 
-    monkeypatch.setattr(common, "write_csv", broken)
+    monkeypatch.setattr(exports, "write_csv", broken)
     cfg = tmp_path / "c.toml"
     cfg.write_text(SMALL)
     out = tmp_path / "o"

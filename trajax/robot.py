@@ -387,7 +387,7 @@ _TOP_KEYS = {"name": True, "convention": True, "gravity": True, "base_xyz": True
              "base_rpy_deg": False, "tool_rpy_deg": False, "joints": True, "regen_efficiency": False}
 _JOINT_KEYS = {"alpha_deg": True, "a": True, "d": True, "theta_offset_deg": False, "tau_max": True,
                "qd_max": True, "mass": True, "com": True, "inertia": True, "q_min_deg": False,
-               "q_max_deg": False, "drive": False}
+               "q_max_deg": False, "drive": False, "name": False}
 CONVENTIONS = ("modified-dh", "standard-dh")
 
 
@@ -530,7 +530,13 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         check_inertia(f"{where}: inertia", inertia)
         cols["inertia"].append(inertia)
         drive_tables.append(parse_drive_table(where, joint["drive"]) if "drive" in joint else None)
+        jname = joint.get("name", f"joint{j}")  # a label (trajectory files' columns), default joint1..jointn
+        if not isinstance(jname, str) or not jname:
+            raise ModelError(f"{where}: name: expected a non-empty string, got {jname!r}")
+        cols["name"].append(jname)
     n = len(joints)
+    if len(set(cols["name"])) != n:
+        raise ModelError(f"{source}: joints: names must be distinct, got {cols['name']}")
     drives = drive_columns(lambda i: f"{source}: joint {i + 1}", drive_tables)
     if "regen_efficiency" in data:
         eta = _number(f"{source}: regen_efficiency", data["regen_efficiency"])
@@ -554,7 +560,8 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         theta_offset=np.radians(cols["theta_offset_deg"]), mass=cols["mass"], com=com, inertia=inertia,
         tau_max=cols["tau_max"], qd_max=cols["qd_max"], gravity=base_rot.T @ gravity,
         q_min=np.radians(cols["q_min_deg"]), q_max=np.radians(cols["q_max_deg"]), base_rot=base_rot,
-        base_xyz=base_xyz, tool_rot=tool_rot, tool_xyz=tool_xyz, dh=dh, drives=drives, source=source)
+        base_xyz=base_xyz, tool_rot=tool_rot, tool_xyz=tool_xyz, dh=dh, joint_names=cols["name"], drives=drives,
+        source=source)
 
 
 def _resolve(spec: str | Path, relative_to: Path | None) -> Path:

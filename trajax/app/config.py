@@ -55,7 +55,7 @@ tf = 1.0
 kind = "evaluate"
 """
 
-TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish")
+TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish", "output")
 KINDS = ("evaluate", "energy", "time", "exhaustive", "sweep")
 # The optional tables each kind reads; any other one present is an error (written once for every kind).
 KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish"), "time": ("ga", "polish"), "exhaustive": (),
@@ -95,7 +95,9 @@ class Table:
         self.used.add(key)
         if key not in self.data:
             if default is _REQUIRED:
-                raise ConfigError(f"{self.name}.{key}: missing (required)")
+                typo = difflib.get_close_matches(key, [k for k in self.data if k not in self.used], n=1, cutoff=0.6)
+                raise ConfigError(f"{self.name}.{key}: missing (required)" + (
+                    f"; {self.name}.{typo[0]} is not a key: did you mean {key}?" if typo else ""))
             return default
         return self.data[key]
 
@@ -353,6 +355,11 @@ class RunConfig:
     robot_warnings: tuple = ()  # one line each (placeholder inertias, unlimited joints, ...)
     moves: tuple | None = None  # [[moves]]: the cycle's MoveSpecs (trajax.app.cycle_config); route is None
     cycle: Any = None  # [[moves]]: the CycleSpec
+    output: "OutputSpec" = None  # [output]; None: the defaults (OutputSpec())
+
+    def __post_init__(self):
+        if self.output is None:
+            object.__setattr__(self, "output", OutputSpec())
 
     def resolved(self) -> dict:
         """Every setting of this run, defaults filled in (written to result.json so that a run can be redone)."""
@@ -368,7 +375,43 @@ class RunConfig:
             out["ga"] = self.ga.to_json(self.kind)
         if self.polish is not None:
             out["polish"] = self.polish.to_json()
+        out["output"] = self.output.to_json()
         return out
+
+
+OUTPUT_FORMATS = ("csv", "ros2_yaml", "json")  # trajectory.csv, trajectory_ros2.yaml, trajectory.json
+
+
+class OutputSpec(NamedTuple):
+    """[output]: how the answer's trajectory is written (``trajax.app.exports``)."""
+
+    rate_hz: float | None = None  # Hz: rows every 1 / rate_hz s (the last one at the end); None: the samples
+    formats: tuple = ("csv",)  # a subset of OUTPUT_FORMATS
+
+    def to_json(self) -> dict:
+        return {"rate_hz": self.rate_hz, "formats": list(self.formats)}
+
+
+MAX_OUTPUT_RATE_HZ = 100_000.0
+
+
+def _output(data, kind: str) -> OutputSpec:
+    if data is not None and kind == "sweep":
+        raise ConfigError("output: this table is not used by kind = \"sweep\" (a sweep writes no trajectory)")
+    t = Table(data, "output")
+    rate = t.number("rate_hz", None, gt=0.0, le=MAX_OUTPUT_RATE_HZ, allow_none=True)
+    formats = t.raw("formats", ["csv"])
+    if (not isinstance(formats, list) or not formats or not all(isinstance(f, str) for f in formats)
+            or len(set(formats)) != len(formats)):
+        raise ConfigError(f"output.formats: expected a non-empty list of distinct names of "
+                          f"{', '.join(repr(f) for f in OUTPUT_FORMATS)}, got {formats!r}")
+    for f in formats:
+        if f not in OUTPUT_FORMATS:
+            near = difflib.get_close_matches(f, OUTPUT_FORMATS, n=1, cutoff=0.6)
+            raise ConfigError(f"output.formats: unknown format {f!r} (expected {', '.join(OUTPUT_FORMATS)})"
+                              + (f"; did you mean {near[0]!r}?" if near else ""))
+    t.finish()
+    return OutputSpec(rate, tuple(formats))
 
 
 # --------------------------------------------------------------------------- parsers
@@ -629,12 +672,14 @@ def parse_sweep(table_data, force: bool = False) -> SweepSpec:
 
 
 def parse_config(text: str, name: str = "default", base_dir: Path | None = None, *,
-                 force: bool = False) -> RunConfig:
-    """Parse and validate a run config (TOML text); ``force``: allow sweeps over 10^9 points."""
+                 force: bool = False, path: str | Path | None = None) -> RunConfig:
+    """Parse and validate a run config (TOML text); ``force``: allow sweeps over 10^9 points; ``path``: the
+    file it was read from (named by a syntax error)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config: not valid TOML: {exc}") from None
+        where = f"{str(path)!r} is " if path is not None else ""
+        raise ConfigError(f"config: {where}not valid TOML: {exc}") from None
     for key in data:
         if key not in TOP_TABLES:
             near = difflib.get_close_matches(key, TOP_TABLES, n=1, cutoff=0.6)
@@ -681,7 +726,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot,
                      route=route, trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
-                     robot_warnings=tuple(warnings))
+                     robot_warnings=tuple(warnings), output=_output(data.get("output"), kind))
 
 
 def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot_model, robot, warnings):
@@ -703,7 +748,8 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,
                      trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
-                     robot_warnings=tuple(warnings), moves=moves, cycle=cyc)
+                     robot_warnings=tuple(warnings), moves=moves, cycle=cyc,
+                     output=_output(data.get("output"), kind))
 
 
 def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
@@ -717,4 +763,4 @@ def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"config: {str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return parse_config(text, path.stem, path.resolve().parent, force=force)
+    return parse_config(text, path.stem, path.resolve().parent, force=force, path=path)

@@ -26,6 +26,8 @@ from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch
 
 CYCLE_KINDS = ("evaluate", "time", "energy", "sweep")
+MOVE_KEYS = ("kind", "start", "end", "rpy_deg", "rpy_deg_end", "q_seed_deg", "branch", "q_start_deg", "q_end_deg",
+             "index_m", "tf", "dwell_s")  # every key a [[moves]] table may hold
 
 
 class MoveSpec(NamedTuple):
@@ -79,7 +81,7 @@ class CycleSpec(NamedTuple):
 
 def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     """Validate the [[moves]] array (a list of tables) of a config whose [objective] kind is ``kind``."""
-    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch
+    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch, _unknown
 
     if kind not in CYCLE_KINDS:
         raise ConfigError(f"moves: kind = \"{kind}\" does not run cycles (use {', '.join(CYCLE_KINDS)})")
@@ -88,6 +90,9 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     out = []
     for i, d in enumerate(data, start=1):
         name = f"moves[{i}]"
+        for key in d:  # a misspelt key first: "ends" is a typo of end, not a missing end
+            if key not in MOVE_KEYS:
+                raise _unknown(name, key, MOVE_KEYS)
         t = Table(d, name)
         mkind = t.string("kind", "line", ("line", "joint"))
         first = i == 1
@@ -128,8 +133,7 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
         else:
             for key in ("index_m", "tf"):
                 t.reject(key, f"not used by kind = \"{kind}\" (only kind = \"evaluate\" takes a move's own {key})")
-        t.finish(("start", "end", "rpy_deg", "rpy_deg_end", "q_seed_deg", "branch", "q_start_deg", "q_end_deg",
-                  "index_m", "tf", "dwell_s"))
+        t.finish(MOVE_KEYS)
         out.append(MoveSpec(i, mkind, start, end, rpy, rpy_end, branch, seed, q0, q1, dwell, index_m, tf))
     return tuple(out)
 

@@ -78,9 +78,9 @@ def write_json(path: Path, obj: dict) -> Path:
 
 
 def write_csv(path: Path, columns: dict[str, np.ndarray]) -> Path:
-    """Columns of equal length as CSV with a header row, 12 significant digits."""
+    """Columns of equal length as CSV with a header row, 12 significant digits; -0.0 written as 0."""
     names = list(columns)
-    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
+    data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names]) + 0.0  # -0.0 + 0.0 = 0.0
     if not np.all(np.isfinite(data)):
         bad = [n for n in names if not np.all(np.isfinite(columns[n]))]
         raise NonFiniteOutput(f"{Path(path).name}: non-finite values in columns {bad}")

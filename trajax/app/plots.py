@@ -361,6 +361,35 @@ def plot_torques_speeds(path, t, tau, qd, tau_max, qd_max, title: str = "", torq
                        path)
 
 
+def mark_cycle(fig: Figure, spans) -> None:
+    """A cycle's moves and dwells on every time axis of ``fig``: each dwell shaded grey, each boundary a
+    dotted line, and the move numbers written inside the top row. ``spans``: (move number, start, end of the
+    motion, end of the dwell) s per move."""
+    axes = fig.axes
+    top_row = [ax for ax in axes if ax.get_subplotspec().is_first_row()]
+    for ax in axes:
+        for k, (number, t0, t1, t2) in enumerate(spans):
+            if t2 > t1:
+                ax.axvspan(t1, t2, color="0.85", lw=0, zorder=0, gid=f"dwell {number}",
+                           label="dwell" if k == 0 else "_dwell")
+            if k:
+                ax.axvline(t0, color="0.4", lw=0.8, ls=":", gid="move boundary")
+    for ax in top_row:
+        for number, t0, t1, _ in spans:
+            ax.text(0.5 * (t0 + t1), 0.95, f"move {number}", transform=ax.get_xaxis_transform(), ha="center",
+                    va="top", fontsize=7, color="0.2", gid=f"move {number}",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
+    if any(t2 > t1 for _, _, t1, t2 in spans):
+        for legend in list(fig.legends):
+            legend.remove()
+        handles = [Line2D([], [], color="C0", lw=1.4, label="torque"),
+                   Line2D([], [], color="C2", lw=1.4, label="speed"),
+                   Line2D([], [], color="r", ls="--", lw=1.1, label="±limit"),
+                   Patch(color="0.85", label="dwell (end configuration held)")]
+        fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=4, fontsize=8,
+                   frameon=False)
+
+
 # --------------------------------------------------------------------------- #
 # 2. convergence
 # --------------------------------------------------------------------------- #

@@ -7,7 +7,8 @@ and the joint rates are exact along it:
 Where the robot has drives (``trajax.drives``) the torques are the drive torques tau_d = tau_rnea + N^2 J_m qdd
 + b qd + f sign(qd): the limits, eq. 5.2 and the work use them; the bus power gives E_elec.
 
-``evaluate`` returns one trajectory in full; ``summarize`` only the scalars, and ``batch_summary`` is
+``evaluate`` returns one trajectory in full; ``evaluate_at`` the same trajectory's states and torques at any
+given times (a controller's period); ``summarize`` only the scalars, and ``batch_summary`` is
 ``jit(lax.map(summarize))`` over a population of (shape, tf) pairs. ``joint_states`` is the kinematic half
 (the joint path's states along one trajectory), and ``evaluate_jit`` runs it and the dynamics as stored
 programs.
@@ -29,6 +30,7 @@ from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
 from trajax.joint_path import path_points, sample_path
+from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
 from trajax.xla_options import jit as xla_jit
@@ -125,6 +127,40 @@ def evaluate(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
     """One trajectory in full. path: a joint path; shape: the profile's shape parameter (index_m for the
     octic profile, cruise_ratio for the trapezoid); tf: travel time, s."""
     return _dynamics(robot, _states(path, shape, tf, samples, profile), tf)
+
+
+@functools.partial(jax.jit, static_argnames=("profile",))
+def _evaluate_at(robot: Robot, path, shape, tf, t, profile: str):
+    u = jnp.clip(t / tf, 0.0, 1.0)
+    prof = profile_fn(profile, u, shape)
+    length = path.length
+    sd, sdd = length * prof.dsigma / tf, length * prof.ddsigma / tf**2
+    st = _chain(path, t, sd, sdd, sample_path(path, length * prof.sigma, 2, None))
+    tau = drive_torque(robot, jax.vmap(lambda a, b, c: rnea(robot, a, b, c))(st.q, st.qd, st.qdd), st.qd, st.qdd)
+    return EvalResult(st.t, st.s, st.position, st.q, st.qd, st.qdd, tau, None, bus_power(robot, tau, st.qd)), st.valid
+
+
+def evaluate_at(robot: Robot, path, shape, tf, t, *, profile: str = "octic") -> tuple[EvalResult, jnp.ndarray]:
+    """One trajectory at the given times t [M] s (sorted ascending, in [0, tf]; a time past tf is the rest at
+    the end): exactly what ``evaluate`` computes at a sample (the profile at u = t / tf, the joint path at
+    s = L sigma(u), eq. 2.28, RNEA and the drive terms), not interpolated. Returns (EvalResult with
+    ``summary=None``: t [M], s [M], position [M, 3], q, qd, qdd, tau [M, n], power [M] W; valid: () bool,
+    every time's sample reachable).
+
+    The path is sampled from s = 0 (a sample prepended and dropped), so that the continuous joint angles
+    start where ``evaluate``'s do; t is padded to a power of two (by its last time) so that rates and travel
+    times of similar length share one compiled program."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or t[0] < 0:
+        raise ValueError("evaluate_at: t must be a non-empty ascending array of times >= 0")
+    size = max(64, 1 << int(np.ceil(np.log2(t.size + 1))))
+    padded = np.concatenate([[0.0], t, np.full(size - t.size - 1, t[-1])])
+    dtype = robot.mass.dtype
+    res, valid = _evaluate_at(robot, path, jnp.asarray(shape, dtype), jnp.asarray(tf, dtype),
+                              jnp.asarray(padded, dtype), profile)
+    cut = lambda a: None if a is None else a[1:t.size + 1]
+    return res._replace(**{k: cut(getattr(res, k)) for k in ("t", "s", "position", "q", "qd", "qdd", "tau",
+                                                             "power")}), valid
 
 
 def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> Summary:

@@ -15,7 +15,7 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.errors import config_key
-from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description, trajectory_columns, write_csv
+from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
 from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
 from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
@@ -242,11 +242,18 @@ def energy_report(robot, res: EvalResult) -> dict:
 
 
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True) -> dict:
-    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of one
-    trajectory. Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+                 animation: bool = True, *, shape: float, tf: float) -> dict:
+    """trajectory.csv (and the ``[output] formats``, at ``[output] rate_hz``: ``trajax.app.exports``),
+    torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of the trajectory ``res``
+    at (shape, tf). Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+    from trajax.app import exports
+
     report = energy_report(robot, res)
-    write_csv(files.path("trajectory.csv"), trajectory_columns(res))
+    out = cfg.output
+    if out.rate_hz is not None:
+        note(f"{exports.FILES['csv']}: the trajectory at {out.rate_hz:g} Hz")
+    rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile)
+    exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
     plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)

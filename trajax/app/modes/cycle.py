@@ -30,9 +30,9 @@ import numpy as np
 from trajax import cycle as C
 from trajax.app import plots
 from trajax.app.errors import ConfigError, config_key
-from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, position_limit_note, print_table,
+from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, note, position_limit_note, print_table,
                                      search_clock, torque_label, write_animation)
-from trajax.app.outputs import device_description, trajectory_columns, write_csv
+from trajax.app.outputs import device_description
 from trajax.errors import TrajaxError
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
@@ -150,45 +150,29 @@ def energy_totals(cfg, points, hold) -> dict:
 
 
 def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold) -> list:
-    """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move; a dwell
-    is one more row at its end: the end configuration held, qd = qdd = 0, the holding torque and bus power of
-    ``hold``, the moves' ``trajax.cycle.Holding``)."""
+    """trajectory.csv (and the ``[output]`` formats and rate, ``trajax.app.exports.cycle_rows``: each move by
+    the direct evaluator, each dwell as rows holding the end configuration with ``hold``'s torque and bus
+    power), torques_speeds.png and animation.gif of the whole cycle. Returns the moves' EvalResults."""
+    from trajax.app import exports
+
     results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
-    cols, t0, bounds = {}, 0.0, []
-    parts = []
-    for k, (mv, res) in enumerate(zip(cfg.moves, results)):
-        c = trajectory_columns(res)
-        c["t"] = c["t"] + t0
-        c = {"move": np.full(res.t.size, mv.number, float), **c}
-        parts.append(c)
-        t0 += float(res.t[-1])
-        bounds.append(t0)
-        if mv.dwell_s > 0:  # the rest: the end sample held (q fixed, qd = qdd = 0, tau = the holding torque)
-            rest = {key: v[-1:].copy() for key, v in c.items()}
-            rest["t"] = rest["t"] + mv.dwell_s
-            for j in range(robot.n_joints):
-                rest[f"qd{j + 1}"][:] = rest[f"qdd{j + 1}"][:] = 0.0
-                rest[f"tau{j + 1}"][:] = hold[k].torque[j]
-            if "P" in rest:
-                rest["P"][:] = hold[k].power
-            parts.append(rest)
-            t0 += mv.dwell_s
-            bounds.append(t0)
-    for key in parts[0]:
-        cols[key] = np.concatenate([p[key] for p in parts])
-    write_csv(files.path("trajectory.csv"), cols)
-    n = robot.n_joints
-    tau = np.stack([cols[f"tau{j + 1}"] for j in range(n)], 1)
-    qd = np.stack([cols[f"qd{j + 1}"] for j in range(n)], 1)
-    fig = plots.build_torques_speeds(cols["t"], tau, qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
+    out = cfg.output
+    dwells = [mv.dwell_s for mv in cfg.moves]
+    if out.rate_hz is not None:
+        note(f"{exports.FILES['csv']}: the cycle at {out.rate_hz:g} Hz")
+    rows = exports.cycle_rows(robot, paths, index_m, tf, dwells, results, hold, rate_hz=out.rate_hz,
+                              profile=cfg.trajectory.profile)
+    exports.write_trajectory(files, robot, rows, out.formats)
+    spans, t0 = [], 0.0  # (move number, start, end of motion, end of dwell) s
+    for mv, t in zip(cfg.moves, tf):
+        spans.append((mv.number, t0, t0 + float(t), t0 + float(t) + mv.dwell_s))
+        t0 += float(t) + mv.dwell_s
+    fig = plots.build_torques_speeds(rows.t, rows.tau, rows.qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
                                      title=title, torque_label=torque_label(robot))
-    for ax in fig.axes:
-        for b in bounds[:-1]:
-            ax.axvline(b, color="0.4", lw=0.8, ls=":", gid="move boundary")
+    plots.mark_cycle(fig, spans)
     plots.save_figure(fig, files.path("torques_speeds.png"))
     if animation:
-        q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
-        write_animation(files, robot, q, cols["t"], paths[0], paths[-1], title)
+        write_animation(files, robot, rows.q, rows.t, paths[0], paths[-1], title)
     return results
 
 
