@@ -40,7 +40,8 @@ def _best(fn, repeats: int) -> float:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--routes", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--count", type=int, default=65536, help="trajectories per chunk (a device's share)")
     p.add_argument("--samples", type=int, default=1001)

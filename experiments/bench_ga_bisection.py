@@ -57,7 +57,8 @@ def timed(fn, repeats: int):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--routes", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--samples", type=int, default=1001)
     p.add_argument("--repeats", type=int, default=3)

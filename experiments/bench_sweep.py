@@ -39,7 +39,8 @@ from trajax.app.devices import configure_host_devices  # noqa: E402
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--index-m-num", type=int, default=200)
     p.add_argument("--tf-num", type=int, default=60)
     p.add_argument("--samples", type=int, default=1001)

@@ -66,7 +66,8 @@ HERE = Path(__file__).resolve().parent
 
 
 def parse_args(argv=None):
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--out", default=str(HERE / "out"), help="output folder (default experiments/out/)")
     p.add_argument("--quick", action="store_true", help="smoke mode: populations 1 and 4, N = 51, float64")
     p.add_argument("--samples", type=int, help="samples per trajectory (default 1001; 51 with --quick)")

@@ -203,7 +203,8 @@ def machine() -> str:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("configs", nargs="*", type=Path, default=DEFAULT_CONFIGS)
     p.add_argument("--repeats", type=int, default=3, help="first/second pairs per config (medians shown)")
     p.add_argument("--jax-only", action="store_true", help="also the pair with JAX's persistent cache alone")

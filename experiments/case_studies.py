@@ -58,7 +58,8 @@ def _exhaustive_config(route_no: int, out_dir: Path) -> Path:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--out", default=str(HERE / "out" / "case_studies"))
     p.add_argument("--skip-exhaustive", action="store_true")
     args = p.parse_args(argv)

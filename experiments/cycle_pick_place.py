@@ -119,7 +119,8 @@ def report(res: dict) -> None:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--out", default="trajax-out/cycle_pick_place")
     p.add_argument("--bits", type=int, default=16)
     p.add_argument("--skip-ur5", action="store_true")

@@ -33,6 +33,7 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
 
+from trajax.app.cli import help_description  # noqa: E402
 from trajax.drives import trajectory_breakdown  # noqa: E402
 from trajax.evaluators.direct import evaluate_jit  # noqa: E402
 from trajax.evaluators.path_tables import make_path_evaluator  # noqa: E402
@@ -123,7 +124,7 @@ HEADER = ("| case | η | tf (s) | index_m, eq. 5.2 optimum | eq. 5.2 (J) | index
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=help_description(__doc__))
     ap.add_argument("--out", default="experiments/out/energy_models")
     ap.add_argument("--bits", type=int, default=14, help="genome grid 2^bits (the GA's is 2^20)")
     ap.add_argument("--samples", type=int, default=1001)
@@ -134,6 +135,7 @@ def main(argv=None) -> int:
     thesis = thesis_with_puma_class_drives()
     puma = builtin_robot("puma560")
     cases = []
+    print(HEADER, flush=True)  # then one row per case as it is computed
     for eta in ETAS:
         robot = with_drives(thesis, regen_efficiency=eta)
         for n in (1, 2, 3):
@@ -156,7 +158,7 @@ def main(argv=None) -> int:
     (out / "energy_models.md").write_text(table + note)
     (out / "energy_models.json").write_text(json.dumps({"cases": cases, "bits": args.bits,
                                                         "samples": args.samples}, indent=1))
-    print(table + note)
+    print(note.strip() + f"\nwritten: {out / 'energy_models.md'}, {out / 'energy_models.json'}")
     return 0
 
 

@@ -66,7 +66,8 @@ def run_serial(robot, route, key, tf, cfg: ga.GAConfig, samples: int):
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--tf", type=float, nargs="+", default=[1.0], help="travel times (s)")
     p.add_argument("--samples", type=int, default=1001)
     p.add_argument("--route", type=int, default=1)

@@ -70,7 +70,8 @@ def main() -> None:
     from trajax.robot import builtin_robot
     from trajax.route import thesis_route
 
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    from trajax.app.cli import help_description
+    parser = argparse.ArgumentParser(description=help_description(__doc__))
     parser.add_argument("--routes", type=int, nargs="+", default=[1, 2, 3])
     parser.add_argument("--gridpoints", type=int, default=2001)
     parser.add_argument("--bits", type=int, default=20)

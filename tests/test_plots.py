@@ -597,3 +597,16 @@ def test_preload_imports_what_the_figures_use_in_the_background():
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0 and proc.stdout == "ok\n", proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
+
+
+def test_search_time_numbers_the_bisection_steps_as_the_run_counts_them():
+    """The initial tf and a doubling up to step 0, the bisection's own steps 1..N (N: result.json's
+    bisection_steps); a polished answer is starred beside them, not counted."""
+    steps = [dict(s, phase="bisect") for s in _search_steps()]
+    steps[:0] = [dict(tf=0.5, ratio=3.2, feasible=False, tf_lo=0.5, tf_hi=None, phase="initial"),
+                 dict(tf=1.0, ratio=1.6, feasible=False, tf_lo=1.0, tf_hi=None, phase="double")]
+    fig = plots.build_search_time(steps, {"tf": 1.55, "ratio": 1.0})
+    ax1, _ = fig.axes
+    np.testing.assert_array_equal(_by_gid(ax1, "tf").get_xdata(), np.arange(-1, 9))
+    assert _by_gid(ax1, "polished").get_xdata()[0] > 8
+    assert "best feasible tf = 1.55 s" in [ln.get_label() for ln in ax1.get_lines()]

@@ -21,8 +21,29 @@ from trajax.errors import TrajaxError
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m trajax.run", description=__doc__.splitlines()[0],
+DESCRIPTION = ("Run one trajax config (TOML): evaluate a trajectory, or find the least-energy or minimum-time one "
+               "for a robot arm, and write the answer's files (result.json, trajectory.csv, figures).")
+
+
+def program_name(argv0: str | None = None) -> str:
+    """How the command was called, for its usage line: ``trajax`` (the installed script) or
+    ``python -m trajax.run``."""
+    name = Path(sys.argv[0] if argv0 is None else argv0).name
+    return "trajax" if name in ("trajax", "trajax.exe") else "python -m trajax.run"
+
+
+def help_description(doc: str) -> str:
+    """A script's ``--help`` description from its docstring: the first paragraph as one line, without reST
+    markup (double backticks) or parenthesised issue references."""
+    import re
+
+    first = " ".join(doc.strip().split("\n\n")[0].split())
+    first = re.sub(r"\s*\(issues? [0-9, and]+\)", "", first)
+    return first.replace("``", "")
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog or program_name(), description=DESCRIPTION,
                                 epilog="exit status: 0 answer, 1 internal fault, 2 bad input")
     p.add_argument("config", nargs="?", help="run config (TOML); omitted: thesis route 1, evaluate mode")
     p.add_argument("--out", help="output directory (default ./trajax-out/<config name>/)")

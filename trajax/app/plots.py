@@ -435,16 +435,27 @@ def plot_convergence(path, best, mean, ylabel: str = "energy (J)", title: str = 
 # --------------------------------------------------------------------------- #
 # 3. minimum-time search
 # --------------------------------------------------------------------------- #
-def build_search_time(steps: Sequence[Mapping]) -> Figure:
+def _step_numbers(steps) -> np.ndarray:
+    """The bisection step of each GA call: 1..N for the bisection's own steps (phase "bisect"), and the calls
+    before them (the initial tf, its doublings) numbered up to 0, so that the last step's number is the
+    bisection's step count (a step without a phase counts as a bisection step)."""
+    phases = [s.get("phase", "bisect") for s in steps]
+    before = sum(p != "bisect" for p in phases)
+    return np.arange(len(steps)) - before + 1
+
+
+def build_search_time(steps: Sequence[Mapping], answer: Mapping | None = None) -> Figure:
     """Bisection history of the minimum-time search.
 
     ``steps``: list of dicts with keys ``tf`` (s, time tried), ``ratio`` (best max ratio r found at that tf,
     r = max(torque ratio, speed ratio)), ``feasible`` (bool), ``tf_lo``, ``tf_hi`` (s, bracket after the
-    step; None/inf where not yet known).  Top panel: tf per step inside the shaded bracket; bottom: r with
-    the r = 1 line.
+    step; None/inf where not yet known) and ``phase`` ("initial", "double" or "bisect": the steps are numbered
+    1..N, the calls before them up to 0). ``answer``: a point that is not a step (the polished answer, keys
+    ``tf``, ``ratio``), starred after the last step. Top panel: tf per step inside the shaded bracket; bottom:
+    r with the r = 1 line.
     """
     steps = list(steps)
-    k = np.arange(1, len(steps) + 1)
+    k = _step_numbers(steps)
     tf = _nan_list(s.get("tf") for s in steps)
     r = _nan_list(s.get("ratio") for s in steps)
     lo = _nan_list(s.get("tf_lo") for s in steps)
@@ -471,6 +482,12 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
             ax.plot(k[feas], y[feas], "o", color="tab:green", ms=7, zorder=3, label="feasible")
             ax.plot(k[~feas], y[~feas], "x", color="tab:red", ms=8, mew=2, zorder=3,
                     label="infeasible")
+        if answer is not None:
+            for ax, y in ((ax1, answer["tf"]), (ax2, answer["ratio"])):
+                ax.plot([k[-1] + 0.5], [y], "*", color="tab:green", mec="k", ms=12, zorder=4, gid="polished",
+                        label="polished answer", clip_on=False)
+            tf = np.append(tf, answer["tf"])
+            feas = np.append(feas, True)
         if feas.any() and np.isfinite(tf[feas]).any():
             best = float(np.nanmin(tf[feas]))
             ax1.axhline(best, color="tab:green", ls=":", lw=1.2, label=f"best feasible tf = {_fmt(best)} s")
@@ -482,7 +499,7 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
     ax1.set_title("minimum-time search (bisection on tf)")
     ax2.set_ylabel("best max ratio r")
     ax2.set_title("r = max(torque ratio, speed ratio) of the best candidate at each tf", fontsize=9)
-    ax2.set_xlabel("bisection step")
+    ax2.set_xlabel("bisection step" + (" (0 and below: the initial tf and its doublings)" if steps else ""))
     ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
@@ -492,9 +509,9 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
     return fig
 
 
-def plot_search_time(path, steps: Sequence[Mapping]) -> Path:
+def plot_search_time(path, steps: Sequence[Mapping], answer: Mapping | None = None) -> Path:
     """:func:`build_search_time`, saved atomically to ``path``."""
-    return save_figure(build_search_time(steps), path)
+    return save_figure(build_search_time(steps, answer), path)
 
 
 # --------------------------------------------------------------------------- #

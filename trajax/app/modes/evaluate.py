@@ -58,7 +58,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
     rows = [(traj.shape_name, f"{traj.shape:.6f}")] if traj.shape_name else []
     print_table(rows + [
         ("tf", f"{traj.tf:.6f} s"), ("energy", f"{point.energy_J:.6f} J"),
-        ("electrical energy", f"{point.energy_electrical_J:.6f} J"),
+        *([("electrical energy", f"{point.energy_electrical_J:.6f} J (at the drives' bus)")]
+          if robot.has_drives else []),
         ("max torque ratio", f"{point.max_torque_ratio:.6f} (joint {point.max_torque_joint})"),
         ("max speed ratio", f"{point.max_speed_ratio:.6f} (joint {point.max_speed_joint})"),
         ("feasible", str(point.feasible)), ("evaluation", f"{wall:.3f} s (incl. compile)"),

@@ -202,6 +202,7 @@ def _title(cfg, p: Point, what: str) -> str:
 
 
 def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
+    _LATER.clear()
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(cfg.trajectory.evaluator, cfg.kind)
     if cfg.objective.method == "exact":
@@ -251,9 +252,17 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     better = point.feasible and new_value <= ga_value
     rec = Polished(steps, x, new_tf, new_value, ga.shape, ga.tf, ga_value, bool(better), time.perf_counter() - t0)
     word = "energy" if cfg.kind == "energy" else "tf"
-    print(f"  polish ({steps} gradient steps): index_m {ga.shape:.9f} -> {x:.9f}, {word} {ga_value:.9f} -> "
-          f"{new_value:.9f}" + (" (the answer)" if better else " (kept the GA answer)"))
+    _LATER.append(f"  polish ({steps} gradient steps): index_m {ga.shape:.9f} -> {x:.9f}, {word} {ga_value:.9f} -> "
+                  f"{new_value:.9f}" + (" (the answer)" if better else " (kept the GA answer)"))
     return rec, point
+
+
+_LATER: list[str] = []  # lines of the polish and the certificate, printed under the run's header
+
+
+def _print_later() -> None:
+    while _LATER:
+        print(_LATER.pop(0))
 
 
 def _certify(cfg, path, ga: Point):
@@ -266,8 +275,8 @@ def _certify(cfg, path, ga: Point):
         return {"note": ex}
     value = ga.energy(_energy_model(cfg)) if cfg.kind == "energy" else ga.tf
     cert = certificate(ex, ga.shape, ga.tf, value)
-    print(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
-          f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
+    _LATER.append(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
+                  f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
     return {"exact": _exact_fields(ex), "ga_gaps": dict(cert._asdict())}
 
 
@@ -306,6 +315,7 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
                f"(max ratio r = {answer.ratio:.4f})")
     print(f"trajax energy: {cfg.name} ({robot.name}), tf = {tf:g} s, {cfg.trajectory.samples} samples, "
           f"{evaluator} evaluator")
+    _print_later()
     if msg:
         print(f"  {msg}")
     ga_label = "GA"
@@ -315,8 +325,10 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
         ("index_m", _beside(ga_label, answer, ga, lambda v: f"{v:.6f}", lambda p: p.shape)),
         ("energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_J)
          + ("" if _energy_model(cfg) == "thesis" else "  (eq. 5.2)")),
-        ("electrical energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_electrical_J)
-         + ("  (minimised)" if _energy_model(cfg) == "electrical" else "")),
+        *([("electrical energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J",
+                                         lambda p: p.energy_electrical_J)
+            + ("  (minimised)" if _energy_model(cfg) == "electrical" else "  (at the drives' bus)"))]
+          if robot.has_drives else []),
         ("max torque ratio", f"{answer.max_torque_ratio:.6f} (joint {answer.max_torque_joint})"),
         ("max speed ratio", f"{answer.max_speed_ratio:.6f} (joint {answer.max_speed_joint})"),
         ("feasible", str(answer.feasible)),
@@ -365,17 +377,20 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     pairs = [(min(answer.shape + d, INDEX_M_MAX), answer.tf), (max(answer.shape - d, INDEX_M_MIN), answer.tf),
              (answer.shape, answer.tf + d), (answer.shape, answer.tf - d)]
     s = population_eval(jnp.asarray([p[0] for p in pairs]), jnp.asarray([p[1] for p in pairs]))
-    perturb = {name: Point.of(m, t, s, i).to_json()
-               for i, (name, (m, t)) in enumerate(zip(("index_m_plus", "index_m_minus", "tf_plus", "tf_minus"),
-                                                       pairs))}
+    perturb = {}
+    for i, (name, (m, t)) in enumerate(zip(("index_m_plus", "index_m_minus", "tf_plus", "tf_minus"), pairs)):
+        if m == answer.shape and t == answer.tf:  # index_m at a bound of its range: no step that way
+            side = "upper" if name == "index_m_plus" else "lower"
+            perturb[name] = {"note": f"the answer's index_m is at the {side} bound of its range"}
+        else:
+            perturb[name] = Point.of(m, t, s, i).to_json()
 
     history = [dict(step._asdict()) for step in bis.history]
-    steps = [{"tf": h["tf"], "ratio": h["r"], "feasible": h["feasible"], "tf_lo": h["tf_lo"], "tf_hi": h["tf_hi"]}
-             for h in history]
-    if source == "polish":  # the polished answer as the search's last point, so its best feasible tf is the answer
-        steps.append({"tf": answer.tf, "ratio": answer.ratio, "feasible": True, "tf_lo": steps[-1]["tf_lo"],
-                      "tf_hi": answer.tf})
-    plots.plot_search_time(files.path("search_time.png"), steps)
+    steps = [{"tf": h["tf"], "ratio": h["r"], "feasible": h["feasible"], "tf_lo": h["tf_lo"], "tf_hi": h["tf_hi"],
+              "phase": h["phase"]} for h in history]
+    # the polished answer is starred beside the steps (not a step), so that its best feasible tf is the answer
+    plots.plot_search_time(files.path("search_time.png"), steps,
+                           {"tf": answer.tf, "ratio": answer.ratio} if source == "polish" else None)
     plots.plot_convergence(files.path("convergence.png"), np.asarray(ga_run.history_best),
                            np.asarray(ga_run.history_mean), ylabel="max ratio r",
                            title=f"{cfg.name}: GA at tf = {bis.tf:.6f} s (the run behind the GA answer)")
@@ -391,6 +406,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
 
     print(f"trajax time: {cfg.name} ({robot.name}), {cfg.trajectory.samples} samples, {evaluator} evaluator, "
           f"bracket [{spec.tf_lo:g}, {spec.tf_hi:g}] s")
+    _print_later()
     if not answer.feasible:
         print(f"  {msg}")
     binding, joint = answer.binding
@@ -400,13 +416,14 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
             ("tf_min", _beside(label, answer, ga, lambda v: f"{v:.6f} s", lambda p: p.tf)),
             ("max ratio r", f"{answer.ratio:.6f} ({binding}, joint {joint})"),
             ("energy", f"{answer.energy_J:.6f} J"), ("feasible", str(answer.feasible)),
-            ("stopped by", f"{bis.criterion} after {bis.steps} bisection steps"
-                           + (f", tf doubled {bis.doubled}x" if bis.doubled else "")),
+            ("stopped by", f"{bis.criterion} after {bis.steps} bisection steps (GA calls: the initial tf"
+                           + (f", {bis.doubled} doubling(s)" if bis.doubled else "") + f" and the {bis.steps} steps)"),
             ("GA runs", f"{calls} ({totals['generations']} generations, {totals['evaluations']} evaluations)"),
             ("GA search", f"{search_s:.3f} s (+ {compile_s:.2f} s compile)"),
             ("perturbed answer", "max ratio r at")]
     for name, p in perturb.items():
-        rows.append((f"  {name}", f"index_m {p['index_m']:.6f}, tf {p['tf']:.6f} s: r = {p['ratio']:.6f}"))
+        rows.append((f"  {name}", p["note"] if "note" in p else
+                     f"index_m {p['index_m']:.6f}, tf {p['tf']:.6f} s: r = {p['ratio']:.6f}"))
     print_table(rows)
     return OptimiseRun(cfg, "ga-bisection", evaluator, answer, source, Timing(search_s, compile_s),
                        ga_answer=ga if source != "ga" else None, ga=ga_run, ga_totals=totals, bisection=bisection,
@@ -429,7 +446,8 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
         print_table([("index_m", f"{ex.index_m:.9f}"),
                      ("tf" if cfg.kind == "energy" else "tf_min", f"{ex.tf:.9f} s"),
                      ("energy", f"{point.energy_J:.9f} J"),
-                     ("electrical energy", f"{point.energy_electrical_J:.9f} J"),
+                     *([("electrical energy", f"{point.energy_electrical_J:.9f} J (at the drives' bus)")]
+                       if robot.has_drives else []),
                      ("max torque ratio", f"{point.max_torque_ratio:.9f} (joint {point.max_torque_joint})"),
                      ("max speed ratio", f"{point.max_speed_ratio:.9f} (joint {point.max_speed_joint})"),
                      ("feasible", str(point.feasible)), ("exact search", f"{search_s:.2f} s (incl. compile)")])
