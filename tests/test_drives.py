@@ -339,3 +339,26 @@ def test_power_plot_shades_regeneration_and_stacks_the_breakdown():
     assert heights == {"delta_pe": -3.0, "friction": 12.0, "copper": 6.0, "regenerated": 8.0, "resistor": 5.0}
     with pytest.raises(ValueError):
         build_power(t, p[:-1], b)
+
+
+def test_power_plot_shows_no_regeneration_where_none_and_no_round_off_bars():
+    """Power drawn throughout and a regeneration of round-off size (2.68e-16 J): no P < 0 shading, no bar
+    for it; the energy drawn has a bar of its own. Without drives the figure names the mechanical power and
+    no electrical energy."""
+    from trajax.app.plots import build_power
+
+    t = np.linspace(0.0, 1.0, 101)
+    p = 50.0 * np.abs(np.sin(2 * np.pi * t))
+    b = dict(electrical=20.0, thesis=30.0, drawn=20.0, returned=2.68e-16, delta_pe=2.0, friction=12.0, copper=6.0,
+             regenerated=2.68e-16, resistor=0.0)
+    fig = build_power(t, p, b)
+    ax, bar = fig.axes[:2]
+    assert {c.get_gid() for c in ax.collections} == {"drawn"}
+    assert {r.get_gid(): r.get_height() for r in bar.patches} == {"drawn": 20.0, "delta_pe": 2.0, "friction": 12.0,
+                                                                  "copper": 6.0}
+    texts = " ".join(x.get_text() for a in fig.axes for x in [a.title, *a.texts]) + bar.get_title()
+    assert "eq. 5.2" in texts and "thesis objective" in texts
+    fig = build_power(t, -p, dict(thesis=3.0, drawn=0.0, returned=20.0, delta_pe=-20.0), drives=False)
+    ax, bar = fig.axes[:2]
+    assert {c.get_gid() for c in ax.collections} == {"returned"} and "mechanical" in ax.get_ylabel()
+    assert "no electrical energy" in bar.get_title()

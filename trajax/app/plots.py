@@ -1072,53 +1072,81 @@ def plot_cycle_energy(path, cycle_time, energy, min_cycle_time: float, title: st
 # Energy breakdown bar of power.png: (key of the breakdown, label, colour); the drawn energy goes to these.
 POWER_BAR = (("delta_pe", "ΔPE", "C0"), ("friction", "friction", "C1"), ("copper", "copper (R i²)", "C3"),
              ("regenerated", "regenerated", "C2"), ("resistor", "brake resistor", "C7"))
+# Without a drive model the power is the mechanical tau . qd: what P < 0 returns has no resistor to go to.
+POWER_BAR_RIGID = (("delta_pe", "ΔPE", "C0"), ("returned", "negative work (P < 0)", "C7"))
+ROUND_OFF = 1e-9  # a bar below this fraction of the largest one is round-off of a zero (e.g. 3e-16 J): not drawn
 
 
-def build_power(t, power, breakdown: Mapping[str, float], title: str = "") -> Figure:
-    """Bus power P (W) against time (s), regeneration (P < 0) shaded, and the energy breakdown as a bar.
+def build_power(t, power, breakdown: Mapping[str, float], title: str = "", drives: bool = True) -> Figure:
+    """Power (W) against time (s) and the energy breakdown as bars.
 
     ``t``, ``power`` [N]; ``breakdown``: J, keys of ``trajax.drives.EnergyBreakdown`` (electrical, thesis,
-    drawn, delta_pe, friction, copper, regenerated, resistor, ...). The bar stacks what the drawn energy
-    pays for (ΔPE, friction, copper) and what came back (regenerated, burnt in the resistor), each labelled
-    with its value; E_elec and eq. 5.2 are written in its title.
+    drawn, returned, delta_pe, friction, copper, regenerated, resistor, ...). ``drives``: the robot has a
+    drive model, so ``power`` is the bus power; else it is the mechanical power tau . qd and E_elec is not
+    shown. Left: the power, the part drawn shaded, and P < 0 shaded only where it occurs (named after where
+    that energy goes: regenerated, burnt in the brake resistor, or negative work). Right: a bar of the energy
+    drawn and, beside it, the stack of what it pays for (ΔPE, friction, copper) and what came back, each
+    labelled with its value; bars of round-off size (below ROUND_OFF of the largest) are left out.
     """
     t = np.asarray(t, dtype=float).reshape(-1)
     p = np.asarray(power, dtype=float).reshape(-1)
     if p.shape != t.shape:
         raise ValueError(f"power {p.shape} must have the shape of t {t.shape}")
+    value = lambda key: float(breakdown.get(key, 0.0))
     fig = _new_figure((10, 4.2), layout="constrained")
-    ax, bar = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 1]})
-    ax.plot(t, p, color="k", lw=1.3, label="bus power P", gid="bus power")
-    ax.fill_between(t, p, 0.0, where=p > 0, color="C0", alpha=0.25, lw=0, label="drawn", gid="drawn")
-    ax.fill_between(t, p, 0.0, where=p < 0, color="C2", alpha=0.45, lw=0, label="regeneration (P < 0)",
-                    gid="regeneration")
+    ax, bar = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 1.2]})
+    name = "bus power P" if drives else "mechanical power P = τ·q̇"
+    ax.plot(t, p, color="k", lw=1.3, label=name, gid="bus power")
+    scale_p = float(np.nanmax(np.abs(p))) if p.size and np.isfinite(p).any() else 0.0
+    tiny_p = ROUND_OFF * scale_p
+    if np.any(p > tiny_p):
+        ax.fill_between(t, p, 0.0, where=p > tiny_p, color="C0", alpha=0.25, lw=0, label="drawn (P > 0)",
+                        gid="drawn")
+    if np.any(p < -tiny_p):
+        if not drives:
+            label, colour = "negative work (P < 0)", "C7"
+        elif value("regenerated") > ROUND_OFF * max(value("returned"), 1e-300):
+            label, colour = "regeneration (P < 0)", "C2"
+        else:
+            label, colour = "braking, burnt in the brake resistor (P < 0)", "C7"
+        ax.fill_between(t, p, 0.0, where=p < -tiny_p, color=colour, alpha=0.45, lw=0, label=label,
+                        gid="regeneration" if colour == "C2" else "returned")
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("bus power (W)")
+    ax.set_ylabel("bus power (W)" if drives else "mechanical power (W)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
+    parts = [(key, label, colour, value(key)) for key, label, colour in (POWER_BAR if drives else POWER_BAR_RIGID)]
+    drawn = value("drawn")
+    scale = max([abs(drawn)] + [abs(v) for *_, v in parts if np.isfinite(v)] + [0.0])
+    if np.isfinite(drawn) and abs(drawn) > ROUND_OFF * scale:
+        bar.bar(0, drawn, color="0.35", width=0.6, label=f"drawn {drawn:.3g} J", gid="drawn")
     bottom_pos, bottom_neg = 0.0, 0.0
-    for key, label, colour in POWER_BAR:
-        v = float(breakdown.get(key, 0.0))
-        if not np.isfinite(v) or v == 0.0:
+    for key, label, colour, v in parts:
+        if not np.isfinite(v) or abs(v) <= ROUND_OFF * scale:
             continue
+        bottom = bottom_pos if v >= 0 else bottom_neg
+        bar.bar(1, v, bottom=bottom, color=colour, width=0.6, label=f"{label} {v:.3g} J", gid=key)
         if v >= 0:
-            bar.bar(0, v, bottom=bottom_pos, color=colour, label=f"{label} {v:.3g} J", gid=key)
             bottom_pos += v
         else:
-            bar.bar(0, v, bottom=bottom_neg, color=colour, label=f"{label} {v:.3g} J", gid=key)
             bottom_neg += v
     bar.axhline(0.0, color="0.5", lw=0.8)
-    bar.set_xticks([])
+    bar.set_xticks([0, 1], ["drawn", "where it goes"], fontsize=8)
+    bar.set_xlim(-0.6, 1.6)
     bar.set_ylabel("energy (J)")
-    e, th = float(breakdown.get("electrical", np.nan)), float(breakdown.get("thesis", np.nan))
-    bar.set_title(f"E_elec {e:.4g} J\neq. 5.2 {th:.4g} J", fontsize=9)
-    bar.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02), frameon=False)
+    th = value("thesis")
+    objective = f"thesis objective Σ∫|τ||q̇|dt (eq. 5.2): {th:.4g} J"
+    if drives:
+        bar.set_title(f"electrical energy at the bus: {value('electrical'):.4g} J\n{objective}", fontsize=8)
+    else:
+        bar.set_title(f"no drive model (no electrical energy)\n{objective}", fontsize=8)
+    bar.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
     if title:
         fig.suptitle(title, gid="title")
     return fig
 
 
-def plot_power(path, t, power, breakdown: Mapping[str, float], title: str = "") -> Path:
+def plot_power(path, t, power, breakdown: Mapping[str, float], title: str = "", drives: bool = True) -> Path:
     """:func:`build_power`, saved atomically to ``path``."""
-    return save_figure(build_power(t, power, breakdown, title=title), path)
+    return save_figure(build_power(t, power, breakdown, title=title, drives=drives), path)

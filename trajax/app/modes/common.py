@@ -256,7 +256,7 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
-    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
+    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title, drives=robot.has_drives)
     if animation:
         write_animation(files, robot, res.q, res.t, jpath, jpath, title)
     return report
