@@ -354,11 +354,19 @@ def test_sweep_figures_on_any_grid(tmp_path, M, T):
 def test_energy_curves_draw_the_grid_columns():
     m, tf, e, _, feas = _sweep(30, 20)
     fig = plots.build_energy_curves(m, tf, e, n_curves=4, feasible=feas)
-    lines = fig.axes[0].get_lines()
+    lines = [ln for ln in fig.axes[0].get_lines() if ln.get_label().startswith("tf =")]
     cols = plots.stride(tf.size, 4)
     assert [ln.get_label() for ln in lines] == [f"tf = {tf[j]:.4g} s" for j in cols]
     for ln, j in zip(lines, cols):
         np.testing.assert_array_equal(ln.get_ydata(), np.where(feas[:, j], e[:, j], np.nan))
+    # the infeasible part is marked, not dropped: a dotted line through every infeasible finite energy
+    dotted = {ln.get_gid(): ln for ln in fig.axes[0].get_lines() if ln.get_linestyle() == ":"}
+    assert dotted
+    for j in cols:
+        bad = ~feas[:, j] & np.isfinite(e[:, j])
+        if bad.any():
+            y = dotted[f"tf {j} infeasible"].get_ydata()
+            np.testing.assert_array_equal(y[bad], e[bad, j])
 
 
 def test_energy_surface_marks_min_feasible():
@@ -610,3 +618,22 @@ def test_search_time_numbers_the_bisection_steps_as_the_run_counts_them():
     np.testing.assert_array_equal(_by_gid(ax1, "tf").get_xdata(), np.arange(-1, 9))
     assert _by_gid(ax1, "polished").get_xdata()[0] > 8
     assert "best feasible tf = 1.55 s" in [ln.get_label() for ln in ax1.get_lines()]
+
+
+def test_energy_map_draws_a_corner_optimum_inside_the_axes():
+    m, tf = np.linspace(1.5, 2.1, 12), np.linspace(0.5, 1.5, 9)
+    e = m[:, None] + 1.0 / tf[None, :]  # least at the smallest index_m and the longest tf: a corner
+    fig = plots.build_energy_map(m, tf, e, np.ones(e.shape, bool))
+    ax = fig.axes[0]
+    star = _by_gid(ax, "optimum")
+    (x,), (y,) = star.get_xdata(), star.get_ydata()
+    assert (x, y) == (m[0], tf[-1])
+    (x0, x1), (y0, y1) = ax.get_xlim(), ax.get_ylim()
+    assert x0 < x - 0.03 * (m[-1] - m[0]) and y + 0.03 * (tf[-1] - tf[0]) < y1  # room for the whole star
+
+
+def test_exhaustive_title_names_the_run():
+    fig = plots.build_exhaustive(np.linspace(1.5, 2.1, 50), np.linspace(3, 4, 50), 1.5, 3.0,
+                                 title="r1: exhaustive search over index_m at tf = 1 s\nline (0.4, 0, 0.5) -> "
+                                       "(0.15, 0, 0.5) m")
+    assert "tf = 1 s" in fig.axes[0].get_title() and "line" in fig.axes[0].get_title()

@@ -518,7 +518,7 @@ def plot_search_time(path, steps: Sequence[Mapping], answer: Mapping | None = No
 # 4. exhaustive sweep
 # --------------------------------------------------------------------------- #
 def build_exhaustive(index_m, values, best_index_m, best_value,
-                    ylabel: str = "energy (J)") -> Figure:
+                    ylabel: str = "energy (J)", title: str = "") -> Figure:
     """Objective vs ``index_m`` for an exhaustive sweep, minimum marked.
 
     ``index_m``, ``values`` [N] (N may be ~10^6: min/max decimated to <= 5000
@@ -547,7 +547,7 @@ def build_exhaustive(index_m, values, best_index_m, best_value,
         ax.axvline(bx, color="r", lw=0.8, ls=":")
     ax.set_xlabel("index_m")
     ax.set_ylabel(ylabel)
-    ax.set_title("exhaustive search over index_m")
+    ax.set_title(title or "exhaustive search over index_m", fontsize=10 if title else None)
     ax.grid(True, alpha=0.3)
     ylo, yhi = ax.get_ylim()
     ax.set_ylim(ylo, yhi + 0.2 * (yhi - ylo))  # headroom for the legend
@@ -556,9 +556,10 @@ def build_exhaustive(index_m, values, best_index_m, best_value,
     return fig
 
 
-def plot_exhaustive(path, index_m, values, best_index_m, best_value, ylabel: str = "energy (J)") -> Path:
+def plot_exhaustive(path, index_m, values, best_index_m, best_value, ylabel: str = "energy (J)",
+                    title: str = "") -> Path:
     """:func:`build_exhaustive`, saved atomically to ``path``."""
-    return save_figure(build_exhaustive(index_m, values, best_index_m, best_value, ylabel=ylabel), path)
+    return save_figure(build_exhaustive(index_m, values, best_index_m, best_value, ylabel=ylabel, title=title), path)
 
 # --------------------------------------------------------------------------- #
 # 5. sweep plots
@@ -581,7 +582,8 @@ def build_energy_map(index_m, tf, energy, feasible, ratio=None, speed_ratio=None
     The contour levels span the finite energies (logarithmic when they span more than a decade). The side
     where r > 1 is hatched and bounded by the r = 1 contour (the minimum-time frontier); without ``ratio``
     the infeasible cells are hatched and bounded by the feasibility boundary. The feasible cell of least
-    energy is marked with a star. Cells with no finite energy are grey. Grids with M or T < 2 are drawn as
+    energy is marked with a star (on a margin added to the axes where it lies on the grid's edge). Cells with
+    no finite energy, and that margin, are grey. Grids with M or T < 2 are drawn as
     lines.
     """
     fields = [("energy", energy), ("feasible", feasible)]
@@ -657,7 +659,12 @@ def build_energy_map(index_m, tf, energy, feasible, ratio=None, speed_ratio=None
                     handles.append(Line2D([], [], color="k", lw=2.5, label="feasibility boundary"))
     if best is not None:
         bm, bt, be = best
-        ax.plot([bm], [bt], "*", color="r", ms=18, mec="k", zorder=5, clip_on=False, gid="optimum")
+        # a star on the grid's edge (the optimum is often at a corner: the longest tf, an index_m bound) gets
+        # a margin of the axes so that it is drawn whole, inside the axes, away from the title and colorbar
+        pad_m, pad_t = 0.04 * (m[-1] - m[0]), 0.04 * (t[-1] - t[0])
+        ax.set_xlim(m[0] - (pad_m if bm <= m[0] else 0.0), m[-1] + (pad_m if bm >= m[-1] else 0.0))
+        ax.set_ylim(t[0] - (pad_t if bt <= t[0] else 0.0), t[-1] + (pad_t if bt >= t[-1] else 0.0))
+        ax.plot([bm], [bt], "*", color="r", ms=18, mec="k", zorder=5, clip_on=True, gid="optimum")
         handles.append(Line2D([], [], color="r", marker="*", ms=12, mec="k", ls="",
                               label=f"minimum feasible energy {_fmt(be)} J at index_m = {_fmt(bm)}, tf = {_fmt(bt)} s"))
     else:
@@ -735,24 +742,41 @@ def plot_energy_surface(path, index_m, tf, energy, feasible) -> Path:
 def build_energy_curves(index_m, tf, energy, n_curves: int = 6, feasible=None) -> Figure:
     """Energy (J) vs index_m for ~``n_curves`` tf values spread over the grid.
 
-    ``energy`` [M, T]; optional ``feasible`` [M, T] hides infeasible points.
+    ``energy`` [M, T]; optional ``feasible`` [M, T]: the infeasible part of each curve is drawn dotted with its
+    points crossed (non-finite energies are not drawn).
     """
     fields = [("energy", energy)] + ([("feasible", feasible)] if feasible is not None else [])
     m, t, zs = _grid(index_m, tf, *fields)
-    e = _f(zs[0])
-    if feasible is not None:
-        e = np.where(zs[1].astype(bool), e, np.nan)
+    e_all = _f(zs[0])
+    ok = zs[1].astype(bool) if feasible is not None else np.ones(e_all.shape, bool)
+    e = np.where(ok, e_all, np.nan)
     sel = stride(t.size, max(1, int(n_curves)))
     cmap = _colormap("viridis")
 
     fig = _new_figure((8, 4.8))
     ax = fig.add_subplot()
+    any_bad = False
     for k, j in enumerate(sel):
         y = e[:, j]
         idx = minmax_indices(y, MAX_POINTS)
         c = cmap(0.0 if sel.size == 1 else 0.9 * k / (sel.size - 1))
         ax.plot(m[idx], y[idx], color=c, lw=1.4, marker="o" if idx.size <= 40 else None, ms=4,
-                label=f"tf = {_fmt(t[j])} s")
+                label=f"tf = {_fmt(t[j])} s", gid=f"tf {j}")
+        # the infeasible part of the curve (a limit exceeded) drawn thin and dotted, its points crossed
+        yb = np.where(ok[:, j], np.nan, e_all[:, j])
+        if np.isfinite(yb).any():
+            any_bad = True
+            # the neighbouring feasible point joins the dotted part to the solid one
+            bad = ~ok[:, j]
+            near = bad.copy()
+            near[1:] |= bad[:-1]
+            near[:-1] |= bad[1:]
+            yd = np.where(near, e_all[:, j], np.nan)
+            ib = minmax_indices(yd, MAX_POINTS)
+            ax.plot(m[ib], yd[ib], color=c, lw=1.0, ls=":", gid=f"tf {j} infeasible")
+            ax.plot(m[ib], np.where(ok[ib, j], np.nan, yd[ib]), "x", color=c, ms=4, mew=1.2)
+    if any_bad:
+        ax.plot([], [], ls=":", marker="x", color="0.3", label="infeasible (a limit exceeded)")
     ax.set_xlabel("index_m")
     ax.set_ylabel("energy (J)")
     ax.set_title("energy vs index_m for several final times")

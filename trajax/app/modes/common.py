@@ -248,6 +248,7 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     at (shape, tf). Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
     from trajax.app import exports
 
+    title = infeasible_title(title, res.summary)
     report = energy_report(robot, res)
     out = cfg.output
     if out.rate_hz is not None:
@@ -260,6 +261,24 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     if animation:
         write_animation(files, robot, res.q, res.t, jpath, jpath, title)
     return report
+
+
+def route_text(cfg: RunConfig) -> str:
+    """The move in a few words for figure titles: "line (0.4, 0, 0.5) -> (0.15, 0, 0.5) m" or "joint move
+    (q_start -> q_end deg)"."""
+    r = cfg.route
+    fmt = lambda v: "(" + ", ".join(f"{x:g}" for x in v) + ")"
+    if r.kind == "joint":
+        return f"joint move {fmt(r.q_start_deg)} -> {fmt(r.q_end_deg)} deg"
+    return f"line {fmt(r.start)} -> {fmt(r.end)} m"
+
+
+def infeasible_title(title: str, summary) -> str:
+    """``title`` with INFEASIBLE and the max ratio r when the trajectory exceeds a limit (or is not solved)."""
+    if bool(np.asarray(summary.feasible)):
+        return title
+    r = max(float(np.asarray(summary.max_torque_ratio)), float(np.asarray(summary.max_speed_ratio)))
+    return f"{title}: INFEASIBLE (max ratio r = {r:.4f} > 1)" if np.isfinite(r) else f"{title}: INFEASIBLE"
 
 
 def torque_label(robot) -> str:

@@ -15,7 +15,7 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, print_table,
-                                     search_clock, write_answer)
+                                     route_text, search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
 from trajax.app.progress import Progress
 from trajax.evaluators.dense_grid import grid_chunk
@@ -83,7 +83,9 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
               target=np.array(spec.target), tf=np.array(traj.tf), config=np.array(cfg.source))
     if np.any(ok):
         plots.plot_exhaustive(files.path("exhaustive.png"), res.index_m[ok], res.values[ok], res.best_index_m,
-                              res.best_value, ylabel="energy (J)" if spec.target == "energy" else "max ratio r")
+                              res.best_value, ylabel="energy (J)" if spec.target == "energy" else "max ratio r",
+                              title=f"{cfg.name}: exhaustive search over index_m at tf = {traj.tf:g} s\n"
+                                    f"{route_text(cfg)}, {cfg.robot.name}")
     if answer_res is not None:
         answer = answer.with_breakdown(write_answer(
             files, cfg, robot, jpath, answer_res, title=f"{cfg.name}: exhaustive best index_m = "
