@@ -36,6 +36,9 @@ os.environ["TRAJAX_CACHE_DIR"] = os.environ["TRAJAX_TEST_CACHE_DIR"]
 # The command-line subprocesses run on one host device, as this process does, so that they reuse its compiled
 # (unsharded) programs; tests/test_parallel.py runs the command line on two.
 os.environ["TRAJAX_HOST_DEVICES"] = "1"
+# No stage lines on stderr (trajax.app.progress) unless a test asks for them: the error tests read stderr's
+# one line.
+os.environ.setdefault("TRAJAX_PROGRESS_AFTER_S", "inf")
 os.environ.pop("TRAJAX_NO_CACHE", None)
 from trajax.app.cache import enable_compilation_cache  # noqa: E402
 

@@ -206,3 +206,41 @@ def test_files_that_are_not_utf8_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "robot.model" in err and "not UTF-8" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_run_shows_its_stages_on_stderr_once_it_lasts(tmp_path, capsys, monkeypatch):
+    """TRAJAX_PROGRESS_AFTER_S = 0: every stage of the run as a plain line on stderr (not a terminal here),
+    the stdout table untouched; "inf": none (as for a run shorter than the threshold)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SMALL)
+    monkeypatch.setenv("TRAJAX_PROGRESS_AFTER_S", "0")
+    assert main([str(cfg), "--out", str(tmp_path / "a"), "--no-animation"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert lines and all(line.startswith("trajax [") and " s] " in line for line in lines), lines
+    text = captured.err
+    for what in ("config: reading", "joint path: the closed-form IK", "evaluating the trajectory",
+                 "writing trajectory.csv", "writing result.json"):
+        assert what in text, text
+    assert "trajax [" not in captured.out and "energy" in captured.out
+    monkeypatch.setenv("TRAJAX_PROGRESS_AFTER_S", "inf")
+    assert main([str(cfg), "--out", str(tmp_path / "b"), "--no-animation"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_stages_wait_for_the_threshold():
+    import io
+
+    from trajax.app.progress import Activity
+
+    buf = io.StringIO()
+    act = Activity(stream=buf, after_s=3600.0)
+    act.start()
+    act.stage("first")
+    act.stage("second")
+    assert buf.getvalue() == ""  # the run has not lasted the threshold
+    act._go_live()  # what the timer does when the threshold passes: the current stage, then each new one
+    act.stage("third")
+    act.close()
+    act.stage("after the run")
+    assert [line.split("] ", 1)[1] for line in buf.getvalue().splitlines()] == ["second", "third"]

@@ -67,6 +67,9 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 def _fail(args, code: int, message: str) -> int:
+    from trajax.app.progress import ACTIVITY
+
+    ACTIVITY.close()  # the error is the last line
     if getattr(args, "debug", False):
         traceback.print_exc()
     print(f"trajax: {message}", file=sys.stderr)
@@ -116,6 +119,9 @@ def _main(argv: list[str] | None) -> int:
         configure_host_devices(args.host_devices)  # before the first JAX computation
     except ValueError as exc:
         return _fail(args, EXIT_BAD_INPUT, f"error: {exc}")
+    from trajax.app.progress import ACTIVITY, stage
+
+    ACTIVITY.start(started)
     try:
         if args.distributed:  # before any JAX computation (loading a robot already makes arrays)
             from trajax.app.distributed import initialize_from_args
@@ -124,12 +130,14 @@ def _main(argv: list[str] | None) -> int:
         from trajax.app.config import load_config
         from trajax.app.modes import RunOptions, run
 
+        stage(f"config: reading {args.config or 'the default config'} and its robot")
         cfg = load_config(args.config, force=args.force)
         from trajax.app.plots import preload
 
         preload()  # matplotlib for the figures, imported while the run compiles
         out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
         run(cfg, out, RunOptions.from_args(args), started=started)
+        ACTIVITY.close()
     except KeyboardInterrupt:
         return _fail(args, EXIT_INTERRUPTED, "interrupted")
     except (ConfigError, TrajaxError) as exc:  # bad input (a library error not mapped to a key is one too)

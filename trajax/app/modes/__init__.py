@@ -47,16 +47,21 @@ def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = 
     default now), then every file moved into ``out`` at once. On any failure nothing new is left in ``out``."""
     from trajax.app.outputs import OutputDir, write_json
 
+    from trajax.app.progress import ACTIVITY, stage
+
     started = time.perf_counter() if started is None else started
     opts = opts or RunOptions()
     files = OutputDir(out)
+    cycle = bool(getattr(cfg, "moves", None))
+    stage(f"{cfg.kind}: {cfg.name} on {cfg.robot.name}" + (f", a cycle of {len(cfg.moves)} moves" if cycle else ""))
     try:
         try:
-            result = get_mode("cycle" if getattr(cfg, "moves", None) else cfg.kind).run(cfg, files, opts)
+            result = get_mode("cycle" if cycle else cfg.kind).run(cfg, files, opts)
         except InfeasibleMove as exc:  # an answer found before any search: the path leaves a joint's limits
             result = InfeasibleMoveRun(cfg, exc.limits)
             print(f"trajax {cfg.kind}: {cfg.name}: INFEASIBLE: {exc.limits['note']}")
         if getattr(result, "writes_result", True):
+            stage(f"writing result.json and moving the files into {out}")
             files.path(OutputDir.RESULT)
             doc = result.to_json()
             wall = time.perf_counter() - started
@@ -64,6 +69,7 @@ def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = 
             doc["files"] = list(files.names)
             write_json(files.path(OutputDir.RESULT), doc)
             files.commit()
+            ACTIVITY.close()  # the summary's last lines follow
             print(f"  {'wall time':<16}  {wall:.2f} s (whole run: config, compile, search, files"
                   f"{', animation' if opts.animation and 'animation.gif' in files.names else ''})")
             print(f"  {'output':<16}  {out}")

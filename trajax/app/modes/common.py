@@ -16,6 +16,7 @@ from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.errors import config_key
 from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
+from trajax.app.progress import stage
 from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
 from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
@@ -133,6 +134,9 @@ def joint_path_of(cfg: RunConfig, check: bool = True):
     first), else the numerical IK from ``q_seed_deg`` (or the robot's zero), which reports where it cannot
     follow the route."""
     spec = cfg.route
+    stage("joint path: " + ("a joint-space line" if spec.kind == "joint" else
+                            "the closed-form IK along the line" if cfg.robot.ik_family == "puma" else
+                            "the numerical IK along the line (Newton continuation)"))
     with config_key("route"):
         if spec.kind == "joint":
             return joint_line_path(cfg.robot, np.radians(spec.q_start_deg), np.radians(spec.q_end_deg))
@@ -180,6 +184,8 @@ def position_limit_note(robot, jpath) -> dict | None:
 
 def evaluate_answer(cfg: RunConfig, robot, jpath, shape: float, tf: float) -> EvalResult:
     """The full trajectory of an answer (direct evaluator); NaN/Inf here is an error, never an output."""
+    stage(f"evaluating the trajectory at index_m {shape:.6g}, tf {tf:.6g} s (direct evaluator, "
+          f"{cfg.trajectory.samples} samples; compiled on first use)")
     res = evaluate_jit(robot, jpath, jnp.asarray(shape, robot.mass.dtype), jnp.asarray(tf, robot.mass.dtype),
                        samples=cfg.trajectory.samples, profile=cfg.trajectory.profile)
     return _checked(jax.tree_util.tree_map(np.asarray, res))
@@ -222,7 +228,7 @@ def base_result(cfg: RunConfig) -> dict:
 
 
 def note(message: str) -> None:
-    """A progress line on stderr (next to the progress bars)."""
+    """A line on stderr that every run shows (next to the progress bars and stages)."""
     print(message, file=sys.stderr, flush=True)
 
 
@@ -249,10 +255,11 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     from trajax.app import exports
 
     title = infeasible_title(title, res.summary)
+    stage("writing " + ", ".join(exports.FILES[f] for f in cfg.output.formats) + ", torques_speeds.png, power.png")
     report = energy_report(robot, res)
     out = cfg.output
     if out.rate_hz is not None:
-        note(f"{exports.FILES['csv']}: the trajectory at {out.rate_hz:g} Hz")
+        stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s")
     rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile)
     exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),

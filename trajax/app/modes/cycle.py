@@ -33,6 +33,7 @@ from trajax.app.errors import ConfigError, config_key
 from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, note, position_limit_note, print_table,
                                      search_clock, torque_label, write_animation)
 from trajax.app.outputs import device_description
+from trajax.app.progress import stage
 from trajax.errors import TrajaxError
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
@@ -47,6 +48,7 @@ def build_paths(cfg):
     from trajax.kinematics import check_route_reachable
 
     robot = cfg.robot
+    stage(f"cycle: the joint paths of {len(cfg.moves)} moves (IK along each line, continued from the last)")
     paths, prev_q = [], None
     for mv in cfg.moves:
         with config_key(mv.label):
@@ -157,9 +159,10 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
 
     results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
     out = cfg.output
+    stage("writing " + ", ".join(exports.FILES[f] for f in out.formats) + ", torques_speeds.png")
     dwells = [mv.dwell_s for mv in cfg.moves]
     if out.rate_hz is not None:
-        note(f"{exports.FILES['csv']}: the cycle at {out.rate_hz:g} Hz")
+        stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s over the cycle")
     rows = exports.cycle_rows(robot, paths, index_m, tf, dwells, results, hold, rate_hz=out.rate_hz,
                               profile=cfg.trajectory.profile)
     exports.write_trajectory(files, robot, rows, out.formats)
@@ -206,11 +209,17 @@ def run(cfg, files, opts):
     robot = cfg.robot
     traj = cfg.trajectory
     # evaluate needs no tables (the direct evaluator per move)
+    if cfg.kind != "evaluate":
+        stage(f"cycle: path-dynamics tables of {len(paths)} moves")
     cycle = None if cfg.kind == "evaluate" else C.make_cycle_evaluator(robot, paths, samples=traj.samples)
     dwells = [m.dwell_s for m in cfg.moves]
     hold = holdings(robot, paths)
     head = _head(cfg, meetings)
     fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
+    what = {"evaluate": "evaluating each move", "sweep": "the least energy against the cycle time",
+            "time": f"the minimum cycle time ({getattr(cfg.objective, 'method', cfg.cycle.method)})",
+            "energy": f"the least energy at motion time {traj.cycle_time} s ({cfg.cycle.method})"}[cfg.kind]
+    stage(f"cycle: {what}")
     t_start = search_clock()  # the moves' paths and tables are set-up; the searches (and their compiles) follow
     doc = fn(cfg, files, opts, robot, paths, cycle, dwells, hold)
     doc["search_s"] = time.perf_counter() - t_start

@@ -17,7 +17,7 @@ from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, print_table,
                                      route_text, search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
-from trajax.app.progress import Progress
+from trajax.app.progress import Progress, stage
 from trajax.evaluators.dense_grid import grid_chunk
 from trajax.evaluators.population import make_grid_evaluator, make_population_evaluator, resolve_evaluator
 from trajax.exact import EXHAUSTIVE_TOTALS, default_exhaustive_grid, exhaustive_search
@@ -57,6 +57,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = time.perf_counter()  # the search "with compile": the tables, the chunk program, the evaluation
+    stage(f"exhaustive: the {evaluator} evaluator's program (tables and compile) for the index_m grid")
     chunk = spec.chunk
     if evaluator == "path":  # the grid is dense and sorted: one polynomial per block of neighbours
         population_eval = make_grid_evaluator(robot, jpath, target=spec.target, samples=traj.samples,

@@ -24,7 +24,7 @@ from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, note,
                                      print_table, search_clock, write_answer)
 from trajax.app.outputs import OutputDir
-from trajax.app.progress import Progress
+from trajax.app.progress import Progress, stage
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
 from trajax.optimisers.bisection import to_bisection_result
 from trajax.optimisers.trajectory_ga import compile_ga_bisection, ga_search
@@ -163,6 +163,8 @@ def compile_search(cfg: RunConfig, robot, jpath, objective: str, evaluator: str)
         return ga_search(robot, jpath, key, jnp.asarray(tf, dtype), jnp.asarray(max_generations, jnp.int32),
                          **static)
 
+    stage(f"compiling the GA search ({cfg.ga.config.population} trajectories per generation, {evaluator} "
+          "evaluator; loaded from the cache when compiled before)")
     t0 = time.perf_counter()
     jax.block_until_ready(call(jax.random.PRNGKey(0), 1.0, 0))
     return call, time.perf_counter() - t0
@@ -173,6 +175,7 @@ def _path(cfg, robot, jpath):
     from trajax.evaluators.path_tables import PathEvaluator
     from trajax.optimisers.trajectory_ga import route_tables
 
+    stage("path-dynamics tables of the route")
     return PathEvaluator(route_tables(robot, jpath), robot, cfg.trajectory.samples, cfg.trajectory.profile)
 
 
@@ -180,6 +183,7 @@ def _exact(cfg, path, tf=None):
     """The exact optimum (ExactResult), or the library's reason (str) when no genome is feasible."""
     from trajax.exact import NoFeasibleTrajectory, exact_min_energy, exact_min_time
 
+    stage(f"exact: the objective on all 2^{cfg.ga.config.bits} genomes")
     bar = Progress(f"exact min {'energy' if cfg.kind == 'energy' else 'time'}")
     bits = cfg.ga.config.bits  # the GA's genome grid: [ga] bits (default 20)
     try:
@@ -236,6 +240,7 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     if steps == 0 or not ga.feasible:
         return None, None
     samples, profile = cfg.trajectory.samples, cfg.trajectory.profile
+    stage(f"polish: {steps} gradient steps from the GA's index_m")
     t0 = time.perf_counter()
     x0 = jnp.asarray(ga.shape, jnp.float64)
     limits = tables_robot(robot)  # robots of one joint count share the polish programs
@@ -296,6 +301,7 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     tf = cfg.trajectory.tf
     objective = "energy_electrical" if _energy_model(cfg) == "electrical" else "energy"
     call, compile_s = compile_search(cfg, robot, jpath, objective, evaluator)
+    stage(f"GA search at tf = {tf:g} s: up to {cfg.ga.config.max_generations} generations (one compiled call)")
     t0 = search_clock()
     res = jax.block_until_ready(call(jax.random.PRNGKey(cfg.ga.seed), tf, cfg.ga.config.max_generations))
     search_s = time.perf_counter() - t0
@@ -346,10 +352,14 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     generation; the same answers and history as the Python ``bisect_min_time`` loop, tests/test_optimise.py)."""
     spec = cfg.objective
     key = jax.random.PRNGKey(cfg.ga.seed)
+    stage(f"compiling the GA + bisection ({cfg.ga.config.population} trajectories per generation, up to "
+          f"{spec.max_steps} bisection steps; loaded from the cache when compiled before)")
     run_search, compile_s = compile_ga_bisection(
         robot, jpath, key, spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
         max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap, generations=spec.generations,
         ga_cfg=cfg.ga.config, samples=cfg.trajectory.samples, profile=cfg.trajectory.profile, evaluator=evaluator)
+    stage(f"GA + bisection on tf in [{spec.tf_lo:g}, {spec.tf_hi:g}] s: up to {spec.max_steps} steps of up to "
+          f"{spec.generations} generations (one compiled call)")
     t0 = search_clock()
     compiled = jax.block_until_ready(run_search())
     search_s = time.perf_counter() - t0
@@ -371,6 +381,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     cert = _certify(cfg, path, ga) if path is not None else None
 
     # the perturbation block (thesis Tables 6.7, 6.8) around the answer, on the search's evaluator
+    stage("the perturbation block around the answer")
     population_eval = make_population_evaluator(robot, jpath, samples=cfg.trajectory.samples,
                                                 profile=cfg.trajectory.profile, evaluator=evaluator)
     d = PERTURBATION

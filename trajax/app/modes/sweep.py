@@ -35,7 +35,7 @@ from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Timing, base_result, dtype_of, model_and_path, note, print_table,
                                      search_clock)
 from trajax.app.outputs import OutputDir, device_description, write_npz
-from trajax.app.progress import Progress
+from trajax.app.progress import Progress, stage
 from trajax.app.sweep_store import ChunkStore, effective_chunk, grid_hash
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
 from trajax.sweep import (RESULT_FIELDS, SWEEP_TOTALS, SweepResult, best_feasible, empty_result, process_range,
@@ -130,6 +130,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
              "nothing to compute")
         flat, computed, reused = SweepResult(**done), 0, "sweep.npz"
     else:
+        stage(f"sweep: the {evaluator} evaluator's program for chunks of {chunk:,} of {n_points:,} points")
         fn = make_population_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile,
                                        evaluator=evaluator, kernel="window",  # chunks are sorted by index_m
                                        totals=SWEEP_TOTALS)
