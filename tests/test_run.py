@@ -244,3 +244,39 @@ def test_stages_wait_for_the_threshold():
     act.close()
     act.stage("after the run")
     assert [line.split("] ", 1)[1] for line in buf.getvalue().splitlines()] == ["second", "third"]
+
+
+def test_too_short_a_tf_says_the_least_feasible_tf(tmp_path, capsys, robot):
+    """Evaluate mode at tf = 0.2 s on the route of SMALL (infeasible): the console and result.json give the
+    least feasible tf; the direct evaluator meets every limit there and exceeds one 0.1 % below it."""
+    from trajax.evaluators.direct import evaluate_jit
+    from trajax.joint_path import closed_form_path
+    from trajax.route import make_route
+
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SMALL.replace("tf = 1.0", "tf = 0.2"))
+    assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
+    r = json.loads((tmp_path / "o" / "result.json").read_text())
+    assert not r["feasible"] and f"least feasible tf on this move is {r['least_feasible_tf']:.4f} s" in r["note"]
+    assert "least feasible tf" in capsys.readouterr().out
+    tf, m = r["least_feasible_tf"], r["least_feasible_tf_shape"]
+    path = closed_form_path(robot, make_route([0.3, 0.2, 0.05], [-0.3, 0.2, 0.05]))
+    at = evaluate_jit(robot, path, m, tf, samples=51).summary
+    below = evaluate_jit(robot, path, m, tf * (1 - 1e-3), samples=51).summary
+    assert bool(at.feasible) and not bool(below.feasible)
+
+
+def test_usage_line_and_help_texts_read_as_plain_text(capsys):
+    from trajax.app.cli import build_parser, help_description, program_name
+
+    assert program_name("/venv/bin/trajax") == "trajax"
+    assert program_name("/repo/trajax/run.py") == "python -m trajax.run"
+    assert build_parser("trajax").format_usage().startswith("usage: trajax ")
+    text = build_parser("trajax").format_help()
+    assert "``" not in text and "issue" not in text
+    doc = """Energy models side by side (issue 10): the thesis's objective against
+    ``trajax.drives``'s electrical energy.
+
+    More text."""
+    assert help_description(doc) == ("Energy models side by side: the thesis's objective against trajax.drives's "
+                                      "electrical energy.")

@@ -4,6 +4,7 @@ animation), the answer point as reported, timings and the console table."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from typing import Callable
@@ -268,6 +269,39 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     if animation:
         write_animation(files, robot, res.q, res.t, jpath, jpath, title)
     return report
+
+
+LEAST_TF_GRID = 257  # index_m values the least feasible tf is taken over (the octic profile's shape range)
+
+
+def least_feasible_tf(cfg: RunConfig, robot, jpath, path_eval=None) -> tuple[float, float | None] | None:
+    """The least travel time meeting every limit on this move (s, rounded up to 0.1 ms) and the shape
+    parameter it is met at: the octic profile's minimum of ``tf_min`` over LEAST_TF_GRID values of index_m
+    (the path-dynamics tables, ``trajax.evaluators.path_tables.tf_min``), another profile's at its own
+    shape. None where no tf meets them (gravity alone exceeds a torque limit)."""
+    from trajax.evaluators.path_tables import make_path_evaluator
+    from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+
+    traj = cfg.trajectory
+    stage("the least feasible tf of this move (path-dynamics tables)")
+    if path_eval is None:
+        path_eval = make_path_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
+    dtype = robot.mass.dtype
+    grid = (np.linspace(INDEX_M_MIN, INDEX_M_MAX, LEAST_TF_GRID) if traj.profile == "octic"
+            else np.array([traj.shape_value]))
+    tf = np.asarray(path_eval.tf_min(jnp.asarray(grid, dtype)), dtype=float)
+    if not np.isfinite(tf).any():
+        return None
+    i = int(np.nanargmin(np.where(np.isfinite(tf), tf, np.inf)))
+    return math.ceil(float(tf[i]) * 1e4) / 1e4, (float(grid[i]) if traj.shape_name else None)
+
+
+def least_tf_text(least) -> str:
+    """The sentence that says it (``least_feasible_tf``'s result)."""
+    if least is None:
+        return "no tf meets the limits on this move (gravity alone exceeds a torque limit)"
+    tf, shape = least
+    return f"the least feasible tf on this move is {tf:.4f} s" + ("" if shape is None else f" (index_m {shape:.4f})")
 
 
 def route_text(cfg: RunConfig) -> str:

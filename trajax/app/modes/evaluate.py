@@ -11,8 +11,8 @@ import time
 
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, evaluate_answer_path,
-                                     model_and_path, position_limit_note, print_table, search_clock,
-                                     write_answer)
+                                     least_feasible_tf, least_tf_text, model_and_path, position_limit_note,
+                                     print_table, search_clock, write_answer)
 from trajax.app.outputs import OutputDir
 
 
@@ -23,11 +23,15 @@ class EvaluateRun:
     point: Point
     timing: Timing
     position_limits: dict | None = None  # the first violation of the joints' position limits, if any
+    least_tf: tuple | None = None  # infeasible: (least feasible tf s, its shape parameter) of this move
 
     def to_json(self) -> dict:
         shape_name = self.cfg.trajectory.shape_name
         extra = {} if self.position_limits is None else {"position_limits": self.position_limits,
                                                          "note": self.position_limits["note"]}
+        if self.least_tf is not None:
+            extra = {"least_feasible_tf": self.least_tf[0], "least_feasible_tf_shape": self.least_tf[1],
+                     "note": f"infeasible at tf = {self.point.tf:g} s: {least_tf_text(self.least_tf)}"}
         return {**base_result(self.cfg), "objective": "evaluate", "evaluator": self.evaluator,
                 **self.point.to_json(shape_name), **self.timing.to_json(), **extra}
 
@@ -64,6 +68,10 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
         ("max speed ratio", f"{point.max_speed_ratio:.6f} (joint {point.max_speed_joint})"),
         ("feasible", str(point.feasible)), ("evaluation", f"{wall:.3f} s (incl. compile)"),
     ])
+    least = None
     if limits is not None:
         print(f"  INFEASIBLE: {limits['note']}")
-    return EvaluateRun(cfg, evaluator, point, Timing(search_s=wall), limits)
+    elif not point.feasible and bool(res.summary.ok):  # a limit exceeded: too short a tf, or none works
+        least = least_feasible_tf(cfg, robot, jpath, path_eval if evaluator == "path" else None)
+        print(f"  INFEASIBLE at tf = {traj.tf:g} s: {least_tf_text(least)}")
+    return EvaluateRun(cfg, evaluator, point, Timing(search_s=wall), limits, least)

@@ -21,8 +21,9 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
-from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, note,
-                                     print_table, search_clock, write_answer)
+from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, least_feasible_tf,
+                                     least_tf_text, model_and_path, note, print_table, search_clock,
+                                     write_answer)
 from trajax.app.outputs import OutputDir
 from trajax.app.progress import Progress, stage
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
@@ -317,8 +318,9 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     cert = _certify(cfg, path, ga) if path is not None else None
     msg = None
     if not answer.feasible:
-        msg = ("INFEASIBLE: no feasible trajectory at this tf; the answer is the least-violating one "
-               f"(max ratio r = {answer.ratio:.4f})")
+        least = least_feasible_tf(cfg, robot, jpath, path)
+        msg = (f"INFEASIBLE: no feasible trajectory at tf = {tf:g} s ({least_tf_text(least)}); the answer is the "
+               f"least-violating one (max ratio r = {answer.ratio:.4f})")
     print(f"trajax energy: {cfg.name} ({robot.name}), tf = {tf:g} s, {cfg.trajectory.samples} samples, "
           f"{evaluator} evaluator")
     _print_later()
@@ -476,6 +478,8 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
                          evaluate_answer(cfg, robot, jpath, scan.best_index_m, tf).summary)
         msg = (f"INFEASIBLE: {ex}; the answer is the least-violating trajectory on {grid.size:,} genomes at "
                f"tf = {tf:g} s (max ratio r = {point.ratio:.6f}, violation {point.ratio - 1.0:.6f})")
+        if cfg.kind == "energy":
+            msg += f"; {least_tf_text(least_feasible_tf(cfg, robot, jpath, path))}"
     else:
         msg = f"INFEASIBLE: {ex}; no trajectory without unreachable or non-finite samples"
     print(f"trajax {cfg.kind} (exact): {cfg.name}")
