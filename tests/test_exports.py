@@ -157,3 +157,52 @@ def test_cycle_at_a_rate_is_strictly_timed_with_dwell_rows(tmp_path, robot):
     assert bool(valid)
     np.testing.assert_allclose(stack(cols, "q", 6)[m2], ref.q, rtol=CSV_DIGITS, atol=1e-11)
     np.testing.assert_allclose(stack(cols, "tau", 6)[m2], ref.tau, rtol=CSV_DIGITS, atol=1e-10)
+
+
+@pytest.mark.parametrize("table, message", [
+    ('[output]\nformats = ["csv", "ros2"]\n', "output.formats: unknown format 'ros2'"),
+    ('[output]\nformats = ["csv", "ros2"]\n', "did you mean 'ros2_yaml'?"),
+    ('[output]\nformats = []\n', "output.formats: expected a non-empty list"),
+    ('[output]\nrate_hz = 0\n', "output.rate_hz: must be > 0.0"),
+    ('[output]\nrate_hz = 500\nrate = 2\n', "output.rate: unknown key; did you mean rate_hz?"),
+])
+def test_output_table_errors_name_the_key(table, message):
+    from trajax.app.config import parse_config
+    from trajax.app.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=re.escape(message)):
+        parse_config(EVALUATE.format(tf=1.0) + table)
+
+
+def test_output_table_is_refused_by_a_sweep_and_resolved_in_result_json():
+    from trajax.app.config import parse_config
+    from trajax.app.errors import ConfigError
+
+    sweep = ('[robot]\nmodel = "thesis"\n' + ROUTE + '[objective]\nkind = "sweep"\n[sweep]\n'
+             'index_m = { start = 1.5, stop = 2.0, num = 2 }\ntf = { start = 1.0, stop = 2.0, num = 2 }\n')
+    with pytest.raises(ConfigError, match="output: this table is not used by kind = \"sweep\""):
+        parse_config(sweep + '[output]\nrate_hz = 250\n')
+    cfg = parse_config(EVALUATE.format(tf=1.0) + '[output]\nrate_hz = 250\nformats = ["json"]\n')
+    assert cfg.resolved()["output"] == {"rate_hz": 250.0, "formats": ["json"]}
+    assert parse_config(EVALUATE.format(tf=1.0)).resolved()["output"] == {"rate_hz": None, "formats": ["csv"]}
+
+
+def test_robot_file_joint_names(tmp_path):
+    """[[joints]] name in a robot file labels the joint (columns, joint_names); default joint1..jointN."""
+    import tomllib
+
+    from trajax.errors import ModelError
+    from trajax.robot import BUILTIN_DIR, robot_from_dict
+
+    data = tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text())
+    assert robot_from_dict(data).joint_names == tuple(f"joint{j}" for j in range(1, 7))
+    for j, joint in enumerate(data["joints"], start=1):
+        joint["name"] = f"axis {j}"
+    robot = robot_from_dict(data)
+    assert robot.joint_names == tuple(f"axis {j}" for j in range(1, 7))
+    from trajax.app.exports import joint_labels
+
+    assert joint_labels(robot) == [f"axis_{j}" for j in range(1, 7)]
+    data["joints"][1]["name"] = "axis 1"
+    with pytest.raises(ModelError, match="names must be distinct"):
+        robot_from_dict(data)
