@@ -499,7 +499,9 @@ def build_search_time(steps: Sequence[Mapping], answer: Mapping | None = None) -
     ax1.set_title("minimum-time search (bisection on tf)")
     ax2.set_ylabel("best max ratio r")
     ax2.set_title("r = max(torque ratio, speed ratio) of the best candidate at each tf", fontsize=9)
-    ax2.set_xlabel("bisection step" + (" (0 and below: the initial tf and its doublings)" if steps else ""))
+    doubled = any(st.get("phase") == "double" for st in steps)
+    ax2.set_xlabel("bisection step" + (" (0 and below: the initial tf and its doublings)" if doubled else
+                                       " (0: the initial tf)" if steps else ""))
     ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)

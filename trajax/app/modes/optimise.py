@@ -207,7 +207,6 @@ def _title(cfg, p: Point, what: str) -> str:
 
 
 def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
-    _LATER.clear()
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(cfg.trajectory.evaluator, cfg.kind)
     if cfg.objective.method == "exact":
@@ -257,18 +256,20 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     new_value = point.energy(_energy_model(cfg)) if cfg.kind == "energy" else new_tf
     better = point.feasible and new_value <= ga_value
     rec = Polished(steps, x, new_tf, new_value, ga.shape, ga.tf, ga_value, bool(better), time.perf_counter() - t0)
-    word = "energy" if cfg.kind == "energy" else "tf"
-    _LATER.append(f"  polish ({steps} gradient steps): index_m {ga.shape:.9f} -> {x:.9f}, {word} {ga_value:.9f} -> "
-                  f"{new_value:.9f}" + (" (the answer)" if better else " (kept the GA answer)"))
     return rec, point
 
 
-_LATER: list[str] = []  # lines of the polish and the certificate, printed under the run's header
-
-
-def _print_later() -> None:
-    while _LATER:
-        print(_LATER.pop(0))
+def _print_polish_and_certificate(kind: str, polished: Polished | None, cert: dict | None) -> None:
+    """The polish's and the certificate's lines, under the run's header."""
+    if polished is not None:
+        word = "energy" if kind == "energy" else "tf"
+        print(f"  polish ({polished.steps} gradient steps): index_m {polished.ga_index_m:.9f} -> "
+              f"{polished.index_m:.9f}, {word} {polished.ga_value:.9f} -> {polished.value:.9f}"
+              + (" (the answer)" if polished.used else " (kept the GA answer)"))
+    if cert is not None and "exact" in cert:
+        ex, gaps = cert["exact"], cert["ga_gaps"]
+        print(f"  certificate: exact index_m {ex['index_m']:.9f}, value {ex['value']:.9f}; GA gaps: "
+              f"index_m {gaps['index_m_gap']:+.3e}, tf {gaps['tf_gap']:+.3e} s, value {gaps['value_gap']:+.3e}")
 
 
 def _certify(cfg, path, ga: Point):
@@ -281,8 +282,6 @@ def _certify(cfg, path, ga: Point):
         return {"note": ex}
     value = ga.energy(_energy_model(cfg)) if cfg.kind == "energy" else ga.tf
     cert = certificate(ex, ga.shape, ga.tf, value)
-    _LATER.append(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
-                  f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
     return {"exact": _exact_fields(ex), "ga_gaps": dict(cert._asdict())}
 
 
@@ -323,7 +322,7 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
                f"least-violating one (max ratio r = {answer.ratio:.4f})")
     print(f"trajax energy: {cfg.name} ({robot.name}), tf = {tf:g} s, {cfg.trajectory.samples} samples, "
           f"{evaluator} evaluator")
-    _print_later()
+    _print_polish_and_certificate(cfg.kind, polished, cert)
     if msg:
         print(f"  {msg}")
     ga_label = "GA"
@@ -419,7 +418,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
 
     print(f"trajax time: {cfg.name} ({robot.name}), {cfg.trajectory.samples} samples, {evaluator} evaluator, "
           f"bracket [{spec.tf_lo:g}, {spec.tf_hi:g}] s")
-    _print_later()
+    _print_polish_and_certificate(cfg.kind, polished, cert)
     if not answer.feasible:
         print(f"  {msg}")
     binding, joint = answer.binding
