@@ -206,3 +206,15 @@ def test_robot_file_joint_names(tmp_path):
     data["joints"][1]["name"] = "axis 1"
     with pytest.raises(ModelError, match="names must be distinct"):
         robot_from_dict(data)
+
+
+def test_without_drives_the_electrical_energy_is_explained_as_positive_work(rate_run):
+    """The thesis arm has no drive model: result.json says what energy_electrical_J is, and it is the positive
+    mechanical work, the trapezoid rule of max(P, 0) over the CSV's rows (the run's own 51 samples)."""
+    r = json.loads((rate_run / "result.json").read_text())
+    assert "no drive model" in r["energy_electrical_note"]
+    cols = read_trajectory(rate_run / "trajectory.csv")
+    positive = np.maximum(cols["P"], 0.0)
+    work = float(np.sum(0.5 * (positive[1:] + positive[:-1]) * np.diff(cols["t"])))
+    assert r["energy_electrical_J"] == pytest.approx(work, rel=1e-9)
+    assert r["energy_electrical_J"] < r["energy_J"]

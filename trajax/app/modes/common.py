@@ -225,7 +225,12 @@ def base_result(cfg: RunConfig) -> dict:
         "device": device_description(),
         "config": cfg.resolved(),
         **({"robot_warnings": list(cfg.robot_warnings)} if cfg.robot_warnings else {}),
+        **({} if cfg.robot.has_drives else {"energy_electrical_note": NO_DRIVES_NOTE}),
     }
+
+
+NO_DRIVES_NOTE = ("the robot has no drive model: energy_electrical_J is the positive mechanical work "
+                  "int max(tau . qd, 0) dt (no losses, nothing regenerated), not an electrical energy")
 
 
 def note(message: str) -> None:
