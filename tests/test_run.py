@@ -273,8 +273,8 @@ def test_usage_line_and_help_texts_read_as_plain_text(capsys):
     assert program_name("/repo/trajax/run.py") == "python -m trajax.run"
     assert build_parser("trajax").format_usage().startswith("usage: trajax ")
     text = build_parser("trajax").format_help()
-    assert "``" not in text and "issue" not in text
-    doc = """Energy models side by side (issue 10): the thesis's objective against
+    assert "``" not in text
+    doc = """Energy models side by side: the thesis's objective against
     ``trajax.drives``'s electrical energy.
 
     More text."""

@@ -34,12 +34,8 @@ def program_name(argv0: str | None = None) -> str:
 
 def help_description(doc: str) -> str:
     """A script's ``--help`` description from its docstring: the first paragraph as one line, without reST
-    markup (double backticks) or parenthesised issue references."""
-    import re
-
-    first = " ".join(doc.strip().split("\n\n")[0].split())
-    first = re.sub(r"\s*\(issues? [0-9, and]+\)", "", first)
-    return first.replace("``", "")
+    markup (double backticks)."""
+    return " ".join(doc.strip().split("\n\n")[0].split()).replace("``", "")
 
 
 def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
