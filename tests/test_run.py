@@ -38,7 +38,7 @@ def test_default_run_in_a_subprocess(tmp_path):
     assert result["energy_J"] == pytest.approx(10.284189, abs=5e-7)
     assert "10.284189 J" in proc.stdout
     data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    assert data.shape == (1001, 30)  # t, s, x, y, z, q, qd, qdd, tau (6 each), bus power P
+    assert data.shape == (1001, 34)  # t, s, q, qd, qdd, tau (6 each), bus power P, tool position and quaternion
     for name, magic in (("torques_speeds.png", b"\x89PNG"), ("animation.gif", b"GIF8")):
         assert (out / name).read_bytes()[:4] == magic
 
@@ -176,13 +176,13 @@ def test_evaluate_honours_the_path_evaluator(tmp_path):
 
 
 def test_internal_fault_exits_1_in_one_line_and_leaves_nothing(tmp_path, capsys, monkeypatch):
-    from trajax.app.modes import common
+    from trajax.app import exports
     from trajax.app.outputs import NonFiniteOutput
 
     def broken(*a, **k):
         raise NonFiniteOutput("trajectory.csv: non-finite values in columns ['tau1']")
 
-    monkeypatch.setattr(common, "write_csv", broken)
+    monkeypatch.setattr(exports, "write_csv", broken)
     cfg = tmp_path / "c.toml"
     cfg.write_text(SMALL)
     out = tmp_path / "o"
@@ -206,3 +206,77 @@ def test_files_that_are_not_utf8_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert "robot.model" in err and "not UTF-8" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+def test_a_run_shows_its_stages_on_stderr_once_it_lasts(tmp_path, capsys, monkeypatch):
+    """TRAJAX_PROGRESS_AFTER_S = 0: every stage of the run as a plain line on stderr (not a terminal here),
+    the stdout table untouched; "inf": none (as for a run shorter than the threshold)."""
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(SMALL)
+    monkeypatch.setenv("TRAJAX_PROGRESS_AFTER_S", "0")
+    assert main([str(cfg), "--out", str(tmp_path / "a"), "--no-animation"]) == 0
+    captured = capsys.readouterr()
+    lines = captured.err.splitlines()
+    assert lines and all(line.startswith("trajax [") and " s] " in line for line in lines), lines
+    text = captured.err
+    for what in ("config: reading", "joint path: the closed-form IK", "evaluating the trajectory",
+                 "writing trajectory.csv", "writing result.json"):
+        assert what in text, text
+    assert "trajax [" not in captured.out and "energy" in captured.out
+    monkeypatch.setenv("TRAJAX_PROGRESS_AFTER_S", "inf")
+    assert main([str(cfg), "--out", str(tmp_path / "b"), "--no-animation"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+def test_stages_wait_for_the_threshold():
+    import io
+
+    from trajax.app.progress import Activity
+
+    buf = io.StringIO()
+    act = Activity(stream=buf, after_s=3600.0)
+    act.start()
+    act.stage("first")
+    act.stage("second")
+    assert buf.getvalue() == ""  # the run has not lasted the threshold
+    act._go_live()  # what the timer does when the threshold passes: the current stage, then each new one
+    act.stage("third")
+    act.close()
+    act.stage("after the run")
+    assert [line.split("] ", 1)[1] for line in buf.getvalue().splitlines()] == ["second", "third"]
+
+
+def test_too_short_a_tf_says_the_least_feasible_tf(tmp_path, capsys, robot):
+    """Evaluate mode at tf = 0.2 s on the route of SMALL (infeasible): the console and result.json give the
+    least feasible tf; the direct evaluator meets every limit there and exceeds one 0.1 % below it."""
+    from trajax.evaluators.direct import evaluate_jit
+    from trajax.joint_path import closed_form_path
+    from trajax.route import make_route
+
+    cfg = tmp_path / "short.toml"
+    cfg.write_text(SMALL.replace("tf = 1.0", "tf = 0.2"))
+    assert main([str(cfg), "--out", str(tmp_path / "o"), "--no-animation"]) == 0
+    r = json.loads((tmp_path / "o" / "result.json").read_text())
+    assert not r["feasible"] and f"least feasible tf on this move is {r['least_feasible_tf']:.4f} s" in r["note"]
+    assert "least feasible tf" in capsys.readouterr().out
+    tf, m = r["least_feasible_tf"], r["least_feasible_tf_shape"]
+    path = closed_form_path(robot, make_route([0.3, 0.2, 0.05], [-0.3, 0.2, 0.05]))
+    at = evaluate_jit(robot, path, m, tf, samples=51).summary
+    below = evaluate_jit(robot, path, m, tf * (1 - 1e-3), samples=51).summary
+    assert bool(at.feasible) and not bool(below.feasible)
+
+
+def test_usage_line_and_help_texts_read_as_plain_text(capsys):
+    from trajax.app.cli import build_parser, help_description, program_name
+
+    assert program_name("/venv/bin/trajax") == "trajax"
+    assert program_name("/repo/trajax/run.py") == "python -m trajax.run"
+    assert build_parser("trajax").format_usage().startswith("usage: trajax ")
+    text = build_parser("trajax").format_help()
+    assert "``" not in text
+    doc = """Energy models side by side: the thesis's objective against
+    ``trajax.drives``'s electrical energy.
+
+    More text."""
+    assert help_description(doc) == ("Energy models side by side: the thesis's objective against trajax.drives's "
+                                      "electrical energy.")

@@ -361,6 +361,35 @@ def plot_torques_speeds(path, t, tau, qd, tau_max, qd_max, title: str = "", torq
                        path)
 
 
+def mark_cycle(fig: Figure, spans) -> None:
+    """A cycle's moves and dwells on every time axis of ``fig``: each dwell shaded grey, each boundary a
+    dotted line, and the move numbers written inside the top row. ``spans``: (move number, start, end of the
+    motion, end of the dwell) s per move."""
+    axes = fig.axes
+    top_row = [ax for ax in axes if ax.get_subplotspec().is_first_row()]
+    for ax in axes:
+        for k, (number, t0, t1, t2) in enumerate(spans):
+            if t2 > t1:
+                ax.axvspan(t1, t2, color="0.85", lw=0, zorder=0, gid=f"dwell {number}",
+                           label="dwell" if k == 0 else "_dwell")
+            if k:
+                ax.axvline(t0, color="0.4", lw=0.8, ls=":", gid="move boundary")
+    for ax in top_row:
+        for number, t0, t1, _ in spans:
+            ax.text(0.5 * (t0 + t1), 0.95, f"move {number}", transform=ax.get_xaxis_transform(), ha="center",
+                    va="top", fontsize=7, color="0.2", gid=f"move {number}",
+                    bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1})
+    if any(t2 > t1 for _, _, t1, t2 in spans):
+        for legend in list(fig.legends):
+            legend.remove()
+        handles = [Line2D([], [], color="C0", lw=1.4, label="torque"),
+                   Line2D([], [], color="C2", lw=1.4, label="speed"),
+                   Line2D([], [], color="r", ls="--", lw=1.1, label="±limit"),
+                   Patch(color="0.85", label="dwell (end configuration held)")]
+        fig.legend(handles=handles, loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=4, fontsize=8,
+                   frameon=False)
+
+
 # --------------------------------------------------------------------------- #
 # 2. convergence
 # --------------------------------------------------------------------------- #
@@ -406,16 +435,27 @@ def plot_convergence(path, best, mean, ylabel: str = "energy (J)", title: str = 
 # --------------------------------------------------------------------------- #
 # 3. minimum-time search
 # --------------------------------------------------------------------------- #
-def build_search_time(steps: Sequence[Mapping]) -> Figure:
+def _step_numbers(steps) -> np.ndarray:
+    """The bisection step of each GA call: 1..N for the bisection's own steps (phase "bisect"), and the calls
+    before them (the initial tf, its doublings) numbered up to 0, so that the last step's number is the
+    bisection's step count (a step without a phase counts as a bisection step)."""
+    phases = [s.get("phase", "bisect") for s in steps]
+    before = sum(p != "bisect" for p in phases)
+    return np.arange(len(steps)) - before + 1
+
+
+def build_search_time(steps: Sequence[Mapping], answer: Mapping | None = None) -> Figure:
     """Bisection history of the minimum-time search.
 
     ``steps``: list of dicts with keys ``tf`` (s, time tried), ``ratio`` (best max ratio r found at that tf,
     r = max(torque ratio, speed ratio)), ``feasible`` (bool), ``tf_lo``, ``tf_hi`` (s, bracket after the
-    step; None/inf where not yet known).  Top panel: tf per step inside the shaded bracket; bottom: r with
-    the r = 1 line.
+    step; None/inf where not yet known) and ``phase`` ("initial", "double" or "bisect": the steps are numbered
+    1..N, the calls before them up to 0). ``answer``: a point that is not a step (the polished answer, keys
+    ``tf``, ``ratio``), starred after the last step. Top panel: tf per step inside the shaded bracket; bottom:
+    r with the r = 1 line.
     """
     steps = list(steps)
-    k = np.arange(1, len(steps) + 1)
+    k = _step_numbers(steps)
     tf = _nan_list(s.get("tf") for s in steps)
     r = _nan_list(s.get("ratio") for s in steps)
     lo = _nan_list(s.get("tf_lo") for s in steps)
@@ -442,6 +482,12 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
             ax.plot(k[feas], y[feas], "o", color="tab:green", ms=7, zorder=3, label="feasible")
             ax.plot(k[~feas], y[~feas], "x", color="tab:red", ms=8, mew=2, zorder=3,
                     label="infeasible")
+        if answer is not None:
+            for ax, y in ((ax1, answer["tf"]), (ax2, answer["ratio"])):
+                ax.plot([k[-1] + 0.5], [y], "*", color="tab:green", mec="k", ms=12, zorder=4, gid="polished",
+                        label="polished answer", clip_on=False)
+            tf = np.append(tf, answer["tf"])
+            feas = np.append(feas, True)
         if feas.any() and np.isfinite(tf[feas]).any():
             best = float(np.nanmin(tf[feas]))
             ax1.axhline(best, color="tab:green", ls=":", lw=1.2, label=f"best feasible tf = {_fmt(best)} s")
@@ -453,7 +499,9 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
     ax1.set_title("minimum-time search (bisection on tf)")
     ax2.set_ylabel("best max ratio r")
     ax2.set_title("r = max(torque ratio, speed ratio) of the best candidate at each tf", fontsize=9)
-    ax2.set_xlabel("bisection step")
+    doubled = any(st.get("phase") == "double" for st in steps)
+    ax2.set_xlabel("bisection step" + (" (0 and below: the initial tf and its doublings)" if doubled else
+                                       " (0: the initial tf)" if steps else ""))
     ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
     for ax in (ax1, ax2):
         ax.grid(True, alpha=0.3)
@@ -463,16 +511,16 @@ def build_search_time(steps: Sequence[Mapping]) -> Figure:
     return fig
 
 
-def plot_search_time(path, steps: Sequence[Mapping]) -> Path:
+def plot_search_time(path, steps: Sequence[Mapping], answer: Mapping | None = None) -> Path:
     """:func:`build_search_time`, saved atomically to ``path``."""
-    return save_figure(build_search_time(steps), path)
+    return save_figure(build_search_time(steps, answer), path)
 
 
 # --------------------------------------------------------------------------- #
 # 4. exhaustive sweep
 # --------------------------------------------------------------------------- #
 def build_exhaustive(index_m, values, best_index_m, best_value,
-                    ylabel: str = "energy (J)") -> Figure:
+                    ylabel: str = "energy (J)", title: str = "") -> Figure:
     """Objective vs ``index_m`` for an exhaustive sweep, minimum marked.
 
     ``index_m``, ``values`` [N] (N may be ~10^6: min/max decimated to <= 5000
@@ -501,7 +549,7 @@ def build_exhaustive(index_m, values, best_index_m, best_value,
         ax.axvline(bx, color="r", lw=0.8, ls=":")
     ax.set_xlabel("index_m")
     ax.set_ylabel(ylabel)
-    ax.set_title("exhaustive search over index_m")
+    ax.set_title(title or "exhaustive search over index_m", fontsize=10 if title else None)
     ax.grid(True, alpha=0.3)
     ylo, yhi = ax.get_ylim()
     ax.set_ylim(ylo, yhi + 0.2 * (yhi - ylo))  # headroom for the legend
@@ -510,9 +558,10 @@ def build_exhaustive(index_m, values, best_index_m, best_value,
     return fig
 
 
-def plot_exhaustive(path, index_m, values, best_index_m, best_value, ylabel: str = "energy (J)") -> Path:
+def plot_exhaustive(path, index_m, values, best_index_m, best_value, ylabel: str = "energy (J)",
+                    title: str = "") -> Path:
     """:func:`build_exhaustive`, saved atomically to ``path``."""
-    return save_figure(build_exhaustive(index_m, values, best_index_m, best_value, ylabel=ylabel), path)
+    return save_figure(build_exhaustive(index_m, values, best_index_m, best_value, ylabel=ylabel, title=title), path)
 
 # --------------------------------------------------------------------------- #
 # 5. sweep plots
@@ -535,7 +584,8 @@ def build_energy_map(index_m, tf, energy, feasible, ratio=None, speed_ratio=None
     The contour levels span the finite energies (logarithmic when they span more than a decade). The side
     where r > 1 is hatched and bounded by the r = 1 contour (the minimum-time frontier); without ``ratio``
     the infeasible cells are hatched and bounded by the feasibility boundary. The feasible cell of least
-    energy is marked with a star. Cells with no finite energy are grey. Grids with M or T < 2 are drawn as
+    energy is marked with a star (on a margin added to the axes where it lies on the grid's edge). Cells with
+    no finite energy, and that margin, are grey. Grids with M or T < 2 are drawn as
     lines.
     """
     fields = [("energy", energy), ("feasible", feasible)]
@@ -611,7 +661,12 @@ def build_energy_map(index_m, tf, energy, feasible, ratio=None, speed_ratio=None
                     handles.append(Line2D([], [], color="k", lw=2.5, label="feasibility boundary"))
     if best is not None:
         bm, bt, be = best
-        ax.plot([bm], [bt], "*", color="r", ms=18, mec="k", zorder=5, clip_on=False, gid="optimum")
+        # a star on the grid's edge (the optimum is often at a corner: the longest tf, an index_m bound) gets
+        # a margin of the axes so that it is drawn whole, inside the axes, away from the title and colorbar
+        pad_m, pad_t = 0.04 * (m[-1] - m[0]), 0.04 * (t[-1] - t[0])
+        ax.set_xlim(m[0] - (pad_m if bm <= m[0] else 0.0), m[-1] + (pad_m if bm >= m[-1] else 0.0))
+        ax.set_ylim(t[0] - (pad_t if bt <= t[0] else 0.0), t[-1] + (pad_t if bt >= t[-1] else 0.0))
+        ax.plot([bm], [bt], "*", color="r", ms=18, mec="k", zorder=5, clip_on=True, gid="optimum")
         handles.append(Line2D([], [], color="r", marker="*", ms=12, mec="k", ls="",
                               label=f"minimum feasible energy {_fmt(be)} J at index_m = {_fmt(bm)}, tf = {_fmt(bt)} s"))
     else:
@@ -689,24 +744,41 @@ def plot_energy_surface(path, index_m, tf, energy, feasible) -> Path:
 def build_energy_curves(index_m, tf, energy, n_curves: int = 6, feasible=None) -> Figure:
     """Energy (J) vs index_m for ~``n_curves`` tf values spread over the grid.
 
-    ``energy`` [M, T]; optional ``feasible`` [M, T] hides infeasible points.
+    ``energy`` [M, T]; optional ``feasible`` [M, T]: the infeasible part of each curve is drawn dotted with its
+    points crossed (non-finite energies are not drawn).
     """
     fields = [("energy", energy)] + ([("feasible", feasible)] if feasible is not None else [])
     m, t, zs = _grid(index_m, tf, *fields)
-    e = _f(zs[0])
-    if feasible is not None:
-        e = np.where(zs[1].astype(bool), e, np.nan)
+    e_all = _f(zs[0])
+    ok = zs[1].astype(bool) if feasible is not None else np.ones(e_all.shape, bool)
+    e = np.where(ok, e_all, np.nan)
     sel = stride(t.size, max(1, int(n_curves)))
     cmap = _colormap("viridis")
 
     fig = _new_figure((8, 4.8))
     ax = fig.add_subplot()
+    any_bad = False
     for k, j in enumerate(sel):
         y = e[:, j]
         idx = minmax_indices(y, MAX_POINTS)
         c = cmap(0.0 if sel.size == 1 else 0.9 * k / (sel.size - 1))
         ax.plot(m[idx], y[idx], color=c, lw=1.4, marker="o" if idx.size <= 40 else None, ms=4,
-                label=f"tf = {_fmt(t[j])} s")
+                label=f"tf = {_fmt(t[j])} s", gid=f"tf {j}")
+        # the infeasible part of the curve (a limit exceeded) drawn thin and dotted, its points crossed
+        yb = np.where(ok[:, j], np.nan, e_all[:, j])
+        if np.isfinite(yb).any():
+            any_bad = True
+            # the neighbouring feasible point joins the dotted part to the solid one
+            bad = ~ok[:, j]
+            near = bad.copy()
+            near[1:] |= bad[:-1]
+            near[:-1] |= bad[1:]
+            yd = np.where(near, e_all[:, j], np.nan)
+            ib = minmax_indices(yd, MAX_POINTS)
+            ax.plot(m[ib], yd[ib], color=c, lw=1.0, ls=":", gid=f"tf {j} infeasible")
+            ax.plot(m[ib], np.where(ok[ib, j], np.nan, yd[ib]), "x", color=c, ms=4, mew=1.2)
+    if any_bad:
+        ax.plot([], [], ls=":", marker="x", color="0.3", label="infeasible (a limit exceeded)")
     ax.set_xlabel("index_m")
     ax.set_ylabel("energy (J)")
     ax.set_title("energy vs index_m for several final times")
@@ -1026,53 +1098,81 @@ def plot_cycle_energy(path, cycle_time, energy, min_cycle_time: float, title: st
 # Energy breakdown bar of power.png: (key of the breakdown, label, colour); the drawn energy goes to these.
 POWER_BAR = (("delta_pe", "ΔPE", "C0"), ("friction", "friction", "C1"), ("copper", "copper (R i²)", "C3"),
              ("regenerated", "regenerated", "C2"), ("resistor", "brake resistor", "C7"))
+# Without a drive model the power is the mechanical tau . qd: what P < 0 returns has no resistor to go to.
+POWER_BAR_RIGID = (("delta_pe", "ΔPE", "C0"), ("returned", "negative work (P < 0)", "C7"))
+ROUND_OFF = 1e-9  # a bar below this fraction of the largest one is round-off of a zero (e.g. 3e-16 J): not drawn
 
 
-def build_power(t, power, breakdown: Mapping[str, float], title: str = "") -> Figure:
-    """Bus power P (W) against time (s), regeneration (P < 0) shaded, and the energy breakdown as a bar.
+def build_power(t, power, breakdown: Mapping[str, float], title: str = "", drives: bool = True) -> Figure:
+    """Power (W) against time (s) and the energy breakdown as bars.
 
     ``t``, ``power`` [N]; ``breakdown``: J, keys of ``trajax.drives.EnergyBreakdown`` (electrical, thesis,
-    drawn, delta_pe, friction, copper, regenerated, resistor, ...). The bar stacks what the drawn energy
-    pays for (ΔPE, friction, copper) and what came back (regenerated, burnt in the resistor), each labelled
-    with its value; E_elec and eq. 5.2 are written in its title.
+    drawn, returned, delta_pe, friction, copper, regenerated, resistor, ...). ``drives``: the robot has a
+    drive model, so ``power`` is the bus power; else it is the mechanical power tau . qd and E_elec is not
+    shown. Left: the power, the part drawn shaded, and P < 0 shaded only where it occurs (named after where
+    that energy goes: regenerated, burnt in the brake resistor, or negative work). Right: a bar of the energy
+    drawn and, beside it, the stack of what it pays for (ΔPE, friction, copper) and what came back, each
+    labelled with its value; bars of round-off size (below ROUND_OFF of the largest) are left out.
     """
     t = np.asarray(t, dtype=float).reshape(-1)
     p = np.asarray(power, dtype=float).reshape(-1)
     if p.shape != t.shape:
         raise ValueError(f"power {p.shape} must have the shape of t {t.shape}")
+    value = lambda key: float(breakdown.get(key, 0.0))
     fig = _new_figure((10, 4.2), layout="constrained")
-    ax, bar = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 1]})
-    ax.plot(t, p, color="k", lw=1.3, label="bus power P", gid="bus power")
-    ax.fill_between(t, p, 0.0, where=p > 0, color="C0", alpha=0.25, lw=0, label="drawn", gid="drawn")
-    ax.fill_between(t, p, 0.0, where=p < 0, color="C2", alpha=0.45, lw=0, label="regeneration (P < 0)",
-                    gid="regeneration")
+    ax, bar = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 1.2]})
+    name = "bus power P" if drives else "mechanical power P = τ·q̇"
+    ax.plot(t, p, color="k", lw=1.3, label=name, gid="bus power")
+    scale_p = float(np.nanmax(np.abs(p))) if p.size and np.isfinite(p).any() else 0.0
+    tiny_p = ROUND_OFF * scale_p
+    if np.any(p > tiny_p):
+        ax.fill_between(t, p, 0.0, where=p > tiny_p, color="C0", alpha=0.25, lw=0, label="drawn (P > 0)",
+                        gid="drawn")
+    if np.any(p < -tiny_p):
+        if not drives:
+            label, colour = "negative work (P < 0)", "C7"
+        elif value("regenerated") > ROUND_OFF * max(value("returned"), 1e-300):
+            label, colour = "regeneration (P < 0)", "C2"
+        else:
+            label, colour = "braking, burnt in the brake resistor (P < 0)", "C7"
+        ax.fill_between(t, p, 0.0, where=p < -tiny_p, color=colour, alpha=0.45, lw=0, label=label,
+                        gid="regeneration" if colour == "C2" else "returned")
     ax.axhline(0.0, color="0.5", lw=0.8)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("bus power (W)")
+    ax.set_ylabel("bus power (W)" if drives else "mechanical power (W)")
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
+    parts = [(key, label, colour, value(key)) for key, label, colour in (POWER_BAR if drives else POWER_BAR_RIGID)]
+    drawn = value("drawn")
+    scale = max([abs(drawn)] + [abs(v) for *_, v in parts if np.isfinite(v)] + [0.0])
+    if np.isfinite(drawn) and abs(drawn) > ROUND_OFF * scale:
+        bar.bar(0, drawn, color="0.35", width=0.6, label=f"drawn {drawn:.3g} J", gid="drawn")
     bottom_pos, bottom_neg = 0.0, 0.0
-    for key, label, colour in POWER_BAR:
-        v = float(breakdown.get(key, 0.0))
-        if not np.isfinite(v) or v == 0.0:
+    for key, label, colour, v in parts:
+        if not np.isfinite(v) or abs(v) <= ROUND_OFF * scale:
             continue
+        bottom = bottom_pos if v >= 0 else bottom_neg
+        bar.bar(1, v, bottom=bottom, color=colour, width=0.6, label=f"{label} {v:.3g} J", gid=key)
         if v >= 0:
-            bar.bar(0, v, bottom=bottom_pos, color=colour, label=f"{label} {v:.3g} J", gid=key)
             bottom_pos += v
         else:
-            bar.bar(0, v, bottom=bottom_neg, color=colour, label=f"{label} {v:.3g} J", gid=key)
             bottom_neg += v
     bar.axhline(0.0, color="0.5", lw=0.8)
-    bar.set_xticks([])
+    bar.set_xticks([0, 1], ["drawn", "where it goes"], fontsize=8)
+    bar.set_xlim(-0.6, 1.6)
     bar.set_ylabel("energy (J)")
-    e, th = float(breakdown.get("electrical", np.nan)), float(breakdown.get("thesis", np.nan))
-    bar.set_title(f"E_elec {e:.4g} J\neq. 5.2 {th:.4g} J", fontsize=9)
-    bar.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.02), frameon=False)
+    th = value("thesis")
+    objective = f"thesis objective Σ∫|τ||q̇|dt (eq. 5.2): {th:.4g} J"
+    if drives:
+        bar.set_title(f"electrical energy at the bus: {value('electrical'):.4g} J\n{objective}", fontsize=8)
+    else:
+        bar.set_title(f"no drive model (no electrical energy)\n{objective}", fontsize=8)
+    bar.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
     if title:
         fig.suptitle(title, gid="title")
     return fig
 
 
-def plot_power(path, t, power, breakdown: Mapping[str, float], title: str = "") -> Path:
+def plot_power(path, t, power, breakdown: Mapping[str, float], title: str = "", drives: bool = True) -> Path:
     """:func:`build_power`, saved atomically to ``path``."""
-    return save_figure(build_power(t, power, breakdown, title=title), path)
+    return save_figure(build_power(t, power, breakdown, title=title, drives=drives), path)

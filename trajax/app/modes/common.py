@@ -4,6 +4,7 @@ animation), the answer point as reported, timings and the console table."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from typing import Callable
@@ -15,7 +16,8 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.errors import config_key
-from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description, trajectory_columns, write_csv
+from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
+from trajax.app.progress import stage
 from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
 from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
@@ -133,6 +135,9 @@ def joint_path_of(cfg: RunConfig, check: bool = True):
     first), else the numerical IK from ``q_seed_deg`` (or the robot's zero), which reports where it cannot
     follow the route."""
     spec = cfg.route
+    stage("joint path: " + ("a joint-space line" if spec.kind == "joint" else
+                            "the closed-form IK along the line" if cfg.robot.ik_family == "puma" else
+                            "the numerical IK along the line (Newton continuation)"))
     with config_key("route"):
         if spec.kind == "joint":
             return joint_line_path(cfg.robot, np.radians(spec.q_start_deg), np.radians(spec.q_end_deg))
@@ -180,6 +185,8 @@ def position_limit_note(robot, jpath) -> dict | None:
 
 def evaluate_answer(cfg: RunConfig, robot, jpath, shape: float, tf: float) -> EvalResult:
     """The full trajectory of an answer (direct evaluator); NaN/Inf here is an error, never an output."""
+    stage(f"evaluating the trajectory at index_m {shape:.6g}, tf {tf:.6g} s (direct evaluator, "
+          f"{cfg.trajectory.samples} samples; compiled on first use)")
     res = evaluate_jit(robot, jpath, jnp.asarray(shape, robot.mass.dtype), jnp.asarray(tf, robot.mass.dtype),
                        samples=cfg.trajectory.samples, profile=cfg.trajectory.profile)
     return _checked(jax.tree_util.tree_map(np.asarray, res))
@@ -218,11 +225,16 @@ def base_result(cfg: RunConfig) -> dict:
         "device": device_description(),
         "config": cfg.resolved(),
         **({"robot_warnings": list(cfg.robot_warnings)} if cfg.robot_warnings else {}),
+        **({} if cfg.robot.has_drives else {"energy_electrical_note": NO_DRIVES_NOTE}),
     }
 
 
+NO_DRIVES_NOTE = ("the robot has no drive model: energy_electrical_J is the positive mechanical work "
+                  "int max(tau . qd, 0) dt (no losses, nothing regenerated), not an electrical energy")
+
+
 def note(message: str) -> None:
-    """A progress line on stderr (next to the progress bars)."""
+    """A line on stderr that every run shows (next to the progress bars and stages)."""
     print(message, file=sys.stderr, flush=True)
 
 
@@ -242,17 +254,77 @@ def energy_report(robot, res: EvalResult) -> dict:
 
 
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True) -> dict:
-    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of one
-    trajectory. Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+                 animation: bool = True, *, shape: float, tf: float) -> dict:
+    """trajectory.csv (and the ``[output] formats``, at ``[output] rate_hz``: ``trajax.app.exports``),
+    torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of the trajectory ``res``
+    at (shape, tf). Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+    from trajax.app import exports
+
+    title = infeasible_title(title, res.summary)
+    stage("writing " + ", ".join(exports.FILES[f] for f in cfg.output.formats) + ", torques_speeds.png, power.png")
     report = energy_report(robot, res)
-    write_csv(files.path("trajectory.csv"), trajectory_columns(res))
+    out = cfg.output
+    if out.rate_hz is not None:
+        stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s")
+    rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile)
+    exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
-    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
+    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title, drives=robot.has_drives)
     if animation:
         write_animation(files, robot, res.q, res.t, jpath, jpath, title)
     return report
+
+
+LEAST_TF_GRID = 257  # index_m values the least feasible tf is taken over (the octic profile's shape range)
+
+
+def least_feasible_tf(cfg: RunConfig, robot, jpath, path_eval=None) -> tuple[float, float | None] | None:
+    """The least travel time meeting every limit on this move (s, rounded up to 0.1 ms) and the shape
+    parameter it is met at: the octic profile's minimum of ``tf_min`` over LEAST_TF_GRID values of index_m
+    (the path-dynamics tables, ``trajax.evaluators.path_tables.tf_min``), another profile's at its own
+    shape. None where no tf meets them (gravity alone exceeds a torque limit)."""
+    from trajax.evaluators.path_tables import make_path_evaluator
+    from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+
+    traj = cfg.trajectory
+    stage("the least feasible tf of this move (path-dynamics tables)")
+    if path_eval is None:
+        path_eval = make_path_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
+    dtype = robot.mass.dtype
+    grid = (np.linspace(INDEX_M_MIN, INDEX_M_MAX, LEAST_TF_GRID) if traj.profile == "octic"
+            else np.array([traj.shape_value]))
+    tf = np.asarray(path_eval.tf_min(jnp.asarray(grid, dtype)), dtype=float)
+    if not np.isfinite(tf).any():
+        return None
+    i = int(np.nanargmin(np.where(np.isfinite(tf), tf, np.inf)))
+    return math.ceil(float(tf[i]) * 1e4) / 1e4, (float(grid[i]) if traj.shape_name else None)
+
+
+def least_tf_text(least) -> str:
+    """The sentence that says it (``least_feasible_tf``'s result)."""
+    if least is None:
+        return "no tf meets the limits on this move (gravity alone exceeds a torque limit)"
+    tf, shape = least
+    return f"the least feasible tf on this move is {tf:.4f} s" + ("" if shape is None else f" (index_m {shape:.4f})")
+
+
+def route_text(cfg: RunConfig) -> str:
+    """The move in a few words for figure titles: "line (0.4, 0, 0.5) -> (0.15, 0, 0.5) m" or "joint move
+    (q_start -> q_end deg)"."""
+    r = cfg.route
+    fmt = lambda v: "(" + ", ".join(f"{x:g}" for x in v) + ")"
+    if r.kind == "joint":
+        return f"joint move {fmt(r.q_start_deg)} -> {fmt(r.q_end_deg)} deg"
+    return f"line {fmt(r.start)} -> {fmt(r.end)} m"
+
+
+def infeasible_title(title: str, summary) -> str:
+    """``title`` with INFEASIBLE and the max ratio r when the trajectory exceeds a limit (or is not solved)."""
+    if bool(np.asarray(summary.feasible)):
+        return title
+    r = max(float(np.asarray(summary.max_torque_ratio)), float(np.asarray(summary.max_speed_ratio)))
+    return f"{title}: INFEASIBLE (max ratio r = {r:.4f} > 1)" if np.isfinite(r) else f"{title}: INFEASIBLE"
 
 
 def torque_label(robot) -> str:
