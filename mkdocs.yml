@@ -44,7 +44,7 @@ nav:
       - Work cycles: cycles.md
       - Drive energy: drives.md
       # Pages added with their features:
-      # - Exports: exports.md
+      - Exports: exports.md
       # - 3-D viewer: viewer.md
       # - Waypoint routes: waypoints.md
       # - Optimal timing: timing.md

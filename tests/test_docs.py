@@ -104,7 +104,7 @@ def test_readme_links_resolve():
 
 
 # Lines of the README's expected output that vary from run to run (timings) or with --no-animation.
-_VARYING = ("animation.gif:", "evaluation", "wall time", "output")
+_VARYING = ("animation.gif:", "evaluation", "wall time", "output", "trajax [")
 
 
 def test_readme_expected_output_of_the_default_run(tmp_path, capsys, monkeypatch):
@@ -291,6 +291,14 @@ max_steps = 40
 tf_max_cap = 60.0
 generations = 20
 certify = false
+""",
+    "output": _LINE + """
+[trajectory]
+index_m = 1.8
+tf = 1.0
+[output]
+rate_hz = 500.0
+formats = ["csv", "ros2_yaml", "json"]
 """,
     "exhaustive": _LINE + """
 [trajectory]
