@@ -20,7 +20,7 @@ from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
 from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
                                position_limit_violation)
-from trajax.kinematics import chain_points, check_route_reachable, fk
+from trajax.kinematics import check_route_reachable
 
 ANIMATION_FRAMES = 60
 ANIMATION_NOTE = f"animation.gif: drawing {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
@@ -31,13 +31,15 @@ class RunOptions:
     """The command line's choices that are not part of the config."""
 
     animation: bool = True  # draw animation.gif (--no-animation: False)
+    viewer: bool = True  # write viewer.html (--no-viewer: False)
     resume: bool = False  # sweep: continue from saved chunks
     distributed: bool = False  # sweep: split over the processes of jax.distributed
     on_chunk: Callable | None = None  # sweep: called with each completed chunk's index (tests interrupt here)
 
     @classmethod
     def from_args(cls, args) -> "RunOptions":
-        return cls(animation=not getattr(args, "no_animation", False), resume=bool(getattr(args, "resume", False)),
+        return cls(animation=not getattr(args, "no_animation", False), viewer=not getattr(args, "no_viewer", False),
+                   resume=bool(getattr(args, "resume", False)),
                    distributed=bool(getattr(args, "distributed", False)), on_chunk=getattr(args, "on_chunk", None))
 
 
@@ -242,9 +244,10 @@ def energy_report(robot, res: EvalResult) -> dict:
 
 
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True) -> dict:
-    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of one
-    trajectory. Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+                 animation: bool = True, viewer: bool = True) -> dict:
+    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` / ``viewer`` is False)
+    animation.gif and viewer.html of one trajectory. Returns its ``energy_report`` (result.json's
+    ``energy_breakdown``)."""
     report = energy_report(robot, res)
     write_csv(files.path("trajectory.csv"), trajectory_columns(res))
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
@@ -252,6 +255,10 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
     if animation:
         write_animation(files, robot, res.q, res.t, jpath, jpath, title)
+    if viewer:
+        from trajax.app.viewer import write_run_viewer
+
+        write_run_viewer(files, cfg, robot, res.t, res.q, [jpath], title)
     return report
 
 
@@ -260,23 +267,26 @@ def torque_label(robot) -> str:
     return "drive torque τ_d" if robot.has_drives else "joint torque"
 
 
-@jax.jit
-def _arm_frames(robot, q):
-    """The animation's chain points [F, K, 3] (m, world frame) and tool rotations [F, 3, 3] of q [F, n]: one
-    compiled call (op by op, its first call in a process compiled hundreds of small programs)."""
-    return jax.vmap(lambda qq: chain_points(robot, qq))(q), jax.vmap(lambda qq: fk(robot, qq).rotation)(q)
+def write_animation(files: OutputDir, robot, q, t, first_path=None, last_path=None, title: str = "") -> None:
+    """animation.gif: the arm at q [N, n] (times t [N] s) at up to ANIMATION_FRAMES frames evenly in time
+    (``plots.gif_frame_times``: real time where the GIF allows, the speed printed on it), the tool's whole
+    path thin under its trace so far, and the tool frame's axes at each frame. The paths are not drawn: the
+    tool's path is the one the arm's samples trace (a joint move's is no straight line)."""
+    from trajax.app.viewer import resample, stride_indices, world_poses
 
-
-def write_animation(files: OutputDir, robot, q, t, first_path, last_path, title: str) -> None:
-    """animation.gif: ANIMATION_FRAMES of the arm at q [N, n] (times t [N] s), the straight route drawn from
-    ``first_path``'s start to ``last_path``'s end (one move: the same path), the tool frame's axes at each frame."""
     note(ANIMATION_NOTE)
-    n = q.shape[0]
-    idx = np.unique(np.linspace(0, n - 1, min(n, ANIMATION_FRAMES)).round().astype(int))
-    pts, tool = (np.asarray(x) for x in _arm_frames(robot, jnp.asarray(np.asarray(q)[idx])))
-    plots.animate_arm(files.path("animation.gif"), pts, np.asarray(first_path.tool_position(0.0)),
-                      np.asarray(last_path.tool_position(last_path.length)), max_frames=ANIMATION_FRAMES,
-                      title=title, t=np.asarray(t)[idx], tool_rotations=tool)
+    t, q = np.asarray(t, float), np.asarray(q, float)
+    times, delay, speed = plots.gif_frame_times(t, max_frames=ANIMATION_FRAMES)
+    shown = resample(t, q, times)
+    # the frames and the tool's path (every sample, up to 120 of them) in one call of the viewer's program
+    poses = world_poses(robot, np.concatenate([shown, q[stride_indices(len(t), 120)]]))
+    tool_xyz = np.asarray(robot.tool_xyz, float)
+    tips = np.einsum("fij,j->fi", poses[:, -1, :, :3], tool_xyz) + poses[:, -1, :, 3]
+    f = len(times)
+    pts = np.concatenate([poses[:f, :, :, 3], tips[:f, None]], axis=1)  # base, frames {1}..{n}, tool
+    rotations = poses[:f, -1, :, :3] @ np.asarray(robot.tool_rot, float)
+    plots.animate_arm(files.path("animation.gif"), pts, tips[f:], fps=1.0 / delay, max_frames=ANIMATION_FRAMES,
+                      title=title, t=times, tool_rotations=rotations, speed=speed)
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:

@@ -149,7 +149,7 @@ def energy_totals(cfg, points, hold) -> dict:
     return out
 
 
-def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold) -> list:
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold, viewer=True) -> list:
     """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move; a dwell
     is one more row at its end: the end configuration held, qd = qdd = 0, the holding torque and bus power of
     ``hold``, the moves' ``trajax.cycle.Holding``)."""
@@ -189,6 +189,11 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
     if animation:
         q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
         write_animation(files, robot, q, cols["t"], paths[0], paths[-1], title)
+    if viewer:
+        from trajax.app.viewer import cycle_segments, write_run_viewer
+
+        q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
+        write_run_viewer(files, cfg, robot, cols["t"], q, paths, title, cycle_segments(cfg.moves, results))
     return results
 
 
@@ -252,7 +257,7 @@ def _evaluate(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mv.index_m for mv in cfg.moves]
     t = [mv.tf for mv in cfg.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t, f"{cfg.name}: cycle of {len(paths)} moves",
-                                 opts.animation, hold)
+                                 opts.animation, hold, viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax evaluate: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, direct evaluator")
@@ -286,7 +291,8 @@ def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mt.index_m for mt in ct.moves]
     t = [mt.tf for mt in ct.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t,
-                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold)
+                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax time: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, {ct.method}")
@@ -334,7 +340,8 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
         return {**doc, "note": msg}
     split = res.split
     results = write_cycle_answer(files, cfg, robot, paths, split.index_m, split.tf,
-                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold)
+                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals

@@ -52,7 +52,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
     shape_txt = f"{traj.shape_name} = {traj.shape:g}, " if traj.shape_name else ""
     point = point.with_breakdown(write_answer(files, cfg, robot, jpath, res,
                                               title=f"{cfg.name}: {shape_txt}tf = {traj.tf:g} s",
-                                              animation=opts.animation))
+                                              animation=opts.animation, viewer=opts.viewer))
     print(f"trajax evaluate: {cfg.name} ({robot.name}, {traj.profile} profile, {traj.samples} samples, "
           f"{evaluator} evaluator)")
     rows = [(traj.shape_name, f"{traj.shape:.6f}")] if traj.shape_name else []

@@ -87,7 +87,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     if answer_res is not None:
         answer = answer.with_breakdown(write_answer(
             files, cfg, robot, jpath, answer_res, title=f"{cfg.name}: exhaustive best index_m = "
-            f"{res.best_index_m:.6f}", animation=opts.animation))
+            f"{res.best_index_m:.6f}", animation=opts.animation, viewer=opts.viewer))
     print(f"trajax exhaustive: {cfg.name} ({robot.name}), target {spec.target}, tf = {traj.tf:g} s, "
           f"{grid.size:,} trajectories of {traj.samples} samples ({evaluator} evaluator)")
     unit = f" {UNITS[spec.target]}" if UNITS[spec.target] else ""

@@ -214,7 +214,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
         answer = evaluate_answer(cfg, robot, jpath, result.answer.shape, result.answer.tf)
         what = {"polish": "polished", "least-violating": "least-violating"}.get(result.answer_source, "")
         report = write_answer(files, cfg, robot, jpath, answer,
-                              title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation)
+                              title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation,
+                              viewer=opts.viewer)
         result = dataclasses.replace(result, answer=result.answer.with_breakdown(report))
     return result
 
