@@ -474,7 +474,7 @@ def _tilted(F):
 def test_animate_arm_frames_written(tmp_path, F, max_frames, expected):
     frames = _circle_chain(F)
     p = tmp_path / "arm.gif"
-    out = plots.animate_arm(p, frames, [0.8, 0, 0.7], [-0.8, 0, 0.7], fps=10, max_frames=max_frames,
+    out = plots.animate_arm(p, frames, frames[:, -1], fps=10, max_frames=max_frames,
                             title="circle", t=np.linspace(0, 2, F), tool_rotations=_tilted(F))
     _check(p, out, GIF)
     with Image.open(p) as im:
@@ -487,7 +487,7 @@ def test_animation_frames_equal_a_full_redraw():
     the figure at each frame: the same pixels but where the moving artists' fixed drawing order differs from
     the depth order (a few anti-aliased edge pixels); and the frames move."""
     F = 200
-    anim = plots.build_arm_animation(_circle_chain(F), [0.8, 0, 0.7], [-0.8, 0, 0.7], max_frames=6, title="c",
+    anim = plots.build_arm_animation(_circle_chain(F), _circle_chain(F)[:, -1], max_frames=6, title="c",
                                      t=np.linspace(0, 2, F), tool_rotations=_tilted(F))
     fast = plots._render_frames(anim)
     full = []
@@ -504,7 +504,7 @@ def test_animation_frames_equal_a_full_redraw():
 def test_arm_animation_axes_equal_base_and_time_stamp():
     F = 200
     P, t = _circle_chain(F), np.linspace(0, 2, F)
-    anim = plots.build_arm_animation(P, [0.8, 0, 0.7], [-0.8, 0, 0.7], max_frames=12, title="circle", t=t)
+    anim = plots.build_arm_animation(P, P[:, -1], max_frames=12, title="circle", t=t)
     ax, fig = anim.ax, anim.fig
     assert anim.indices.size == 12 and anim.indices[0] == 0 and anim.indices[-1] == F - 1
     spans = [np.diff(lim)[0] for lim in (ax.get_xlim(), ax.get_ylim(), ax.get_zlim())]
@@ -532,7 +532,7 @@ def test_arm_animation_axes_equal_base_and_time_stamp():
 def test_arm_animation_draws_the_tool_frame():
     F = 40
     P, R = _circle_chain(F), _tilted(F)
-    anim = plots.build_arm_animation(P, [0.8, 0, 0.7], [-0.8, 0, 0.7], max_frames=10, tool_rotations=R)
+    anim = plots.build_arm_animation(P, P[:, -1], max_frames=10, tool_rotations=R)
     for k in (0, 4, 9):
         anim.draw(k)
         i = anim.indices[k]
@@ -544,15 +544,15 @@ def test_arm_animation_draws_the_tool_frame():
             np.testing.assert_allclose(d / np.linalg.norm(d), R[i][:, c], atol=1e-12)
     # tilted: the tool z axis is 30 deg off the world z
     assert np.degrees(np.arccos(R[0][2, 2])) == pytest.approx(30.0)
-    without = plots.build_arm_animation(P, [0, 0, 0], [1, 0, 0])
+    without = plots.build_arm_animation(P)
     assert not [a for a in without.ax.get_children() if str(a.get_gid()).startswith("tool ")]
 
 
 def test_arm_animation_rejects_bad_shapes():
     with pytest.raises(ValueError):
-        plots.build_arm_animation(_circle_chain(5), [0, 0, 0], [1, 0, 0], tool_rotations=np.eye(3)[None])
+        plots.build_arm_animation(_circle_chain(5), tool_rotations=np.eye(3)[None])
     with pytest.raises(ValueError):
-        plots.build_arm_animation(_circle_chain(5), [0, 0, 0], [1, 0, 0], t=np.arange(4.0))
+        plots.build_arm_animation(_circle_chain(5), t=np.arange(4.0))
 
 
 # --------------------------------------------------------------------------- #
@@ -563,7 +563,7 @@ def test_failed_write_raises_and_leaves_nothing(tmp_path):
     with pytest.raises(OSError):
         plots.plot_convergence(missing / "c.png", [1.0, 0.5], [2.0, 1.0])
     with pytest.raises(OSError):
-        plots.animate_arm(missing / "a.gif", _circle_chain(4), [0, 0, 0], [1, 1, 1])
+        plots.animate_arm(missing / "a.gif", _circle_chain(4))
     assert list(tmp_path.iterdir()) == []
 
 

@@ -848,25 +848,54 @@ def _disc(centre, radius, n=24):
                      np.full(n, centre[2])], axis=1)
 
 
-def build_arm_animation(frames_xyz, route_start, route_end, max_frames: int = 60, title: str = "",
-                        t=None, tool_rotations=None) -> ArmAnimation:
+GIF_DELAYS_S = (0.02, 0.1)  # frame delays GIF players honour (centiseconds; browsers slow delays under 20 ms)
+
+
+def gif_frame_times(t, max_frames: int = 60, min_frames: int = 12) -> tuple[np.ndarray, float, float]:
+    """Frame times for a GIF of a motion sampled at t [N] s: (times [F] s evenly from t[0] to t[-1], the
+    frame delay in s, the playback speed).
+
+    Real time where the GIF format allows it: the delay is the shortest whole number of centiseconds in
+    ``GIF_DELAYS_S`` that fits the motion in ``max_frames``. A motion too short for ``min_frames`` at 20 ms
+    plays slower (speed < 1), one too long for ``max_frames`` at 100 ms faster (speed > 1); speed is the
+    motion's duration over the GIF's (its frames minus one times the delay).
+    """
+    t = np.asarray(t, dtype=float).reshape(-1)
+    duration = float(t[-1] - t[0])
+    lo, hi = GIF_DELAYS_S
+    if duration <= 0 or max_frames < 2:
+        return t[-1:].copy(), hi, 1.0
+    delay = min(hi, max(lo, math.ceil(round(duration / (max_frames - 1) / 0.01, 9)) * 0.01))
+    count = int(min(max_frames, max(min_frames, round(duration / delay) + 1)))
+    return t[0] + duration * np.linspace(0.0, 1.0, count), delay, duration / ((count - 1) * delay)
+
+
+def speed_label(speed: float) -> str:
+    """'real time' within 1 %, else e.g. '0.25x real time (slow motion)' or '2.5x real time'."""
+    if abs(speed - 1.0) < 0.01:
+        return "real time"
+    return f"{speed:.2g}x real time" + (" (slow motion)" if speed < 1 else "")
+
+
+def build_arm_animation(frames_xyz, tool_path=None, max_frames: int = 60, title: str = "",
+                        t=None, tool_rotations=None, speed: float | None = None) -> ArmAnimation:
     """The arm animation before rendering: ``frames_xyz`` [F, K, 3] chain points (base ... tool) in m.
 
     Frames are decimated evenly to at most ``max_frames`` (first and last kept).  The axes are equal
     (same span on x, y and z and a cubic box).  The base (the first chain point) is drawn as a grey plate
-    on a pedestal down to the world's z = 0; the straight route ``route_start`` -> ``route_end`` [3] is
-    dashed; the tool trace so far is drawn.  Optional ``tool_rotations`` [F, 3, 3]: the tool frame's
-    orientation in the world (columns x, y, z), drawn as red, green and blue axes at the tool point so a
-    tilted orientation is visible.  Optional ``t`` [F] (s): the time stamp at the bottom left (the title is
-    at the top, so they cannot overlap).
+    on a pedestal down to the world's z = 0; ``tool_path`` [M, 3] m (optional): the whole path the tool
+    follows, drawn thin; the tool trace so far is drawn over it.  Optional ``tool_rotations`` [F, 3, 3]: the
+    tool frame's orientation in the world (columns x, y, z), drawn as red, green and blue axes at the tool
+    point so a tilted orientation is visible.  Optional ``t`` [F] (s): the time stamp at the bottom left
+    (the title is at the top, so they cannot overlap); ``speed``: the playback speed, printed under it
+    (``speed_label``).
     """
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     P = np.asarray(frames_xyz, dtype=float)
     if P.ndim != 3 or P.shape[2] != 3 or P.shape[0] < 1 or P.shape[1] < 1:
         raise ValueError(f"frames_xyz must be [F, K, 3], got {P.shape}")
-    a = np.asarray(route_start, dtype=float).reshape(3)
-    b = np.asarray(route_end, dtype=float).reshape(3)
+    path_xyz = np.zeros((0, 3)) if tool_path is None else np.asarray(tool_path, dtype=float).reshape(-1, 3)
     F = P.shape[0]
     tt = None if t is None else np.asarray(t, dtype=float).reshape(-1)
     if tt is not None and tt.size != F:
@@ -880,7 +909,7 @@ def build_arm_animation(frames_xyz, route_start, route_end, max_frames: int = 60
 
     base = P[0, 0]
     floor = np.array([base[0], base[1], 0.0])
-    allp = np.concatenate([P.reshape(-1, 3), a[None], b[None], floor[None]])
+    allp = np.concatenate([P.reshape(-1, 3), path_xyz, floor[None]])
     allp = allp[np.isfinite(allp).all(axis=1)]
     lo, hi = (allp.min(0), allp.max(0)) if allp.size else (np.zeros(3) - 1, np.zeros(3) + 1)
     centre = (lo + hi) / 2
@@ -910,7 +939,8 @@ def build_arm_animation(frames_xyz, route_start, route_end, max_frames: int = 60
         foot = Poly3DCollection([_disc(floor, 1.4 * rb)], facecolor="0.75", edgecolor="0.4", alpha=0.8)
         ax.add_collection3d(foot)
 
-    ax.plot(*np.stack([a, b]).T, ls="--", color="tab:red", lw=1.5, label="straight route", gid="route")
+    if len(path_xyz):
+        ax.plot(*path_xyz.T, color="tab:blue", lw=1.0, alpha=0.45, label="tool path", gid="tool path")
     (trace,) = ax.plot([], [], [], color="tab:orange", lw=1.5, label="tool trace", gid="trace")
     (arm,) = ax.plot([], [], [], "-o", color="tab:blue", lw=3, ms=5, mfc="k", label="arm", gid="arm")
     (tool,) = ax.plot([], [], [], "o", color="tab:orange", ms=7, mec="k", gid="tool")
@@ -922,7 +952,10 @@ def build_arm_animation(frames_xyz, route_start, route_end, max_frames: int = 60
     handles = [Patch(facecolor="0.55", edgecolor="0.25", label="base")] + [
         h for h in ax.get_lines() if not h.get_label().startswith("_") and h.get_gid() not in ("tool", "pedestal", "base")]
     fig.legend(handles=handles, loc="lower right", fontsize=7, ncol=2, frameon=False)
-    stamp = fig.text(0.03, 0.03, "", ha="left", va="bottom", fontsize=9, family="monospace", gid="time")
+    stamp = fig.text(0.03, 0.055, "", ha="left", va="bottom", fontsize=9, family="monospace", gid="time")
+    if speed is not None:
+        fig.text(0.03, 0.02, f"playback: {speed_label(speed)}", ha="left", va="bottom", fontsize=8,
+                 gid="speed")
     fig.subplots_adjust(left=0.0, right=0.97, bottom=0.13, top=0.93)
 
     def draw(k: int) -> None:
@@ -968,13 +1001,15 @@ def _render_frames(anim: ArmAnimation) -> list[np.ndarray]:
     return frames
 
 
-def animate_arm(path, frames_xyz, route_start, route_end, fps: int = 20, max_frames: int = 60,
-                title: str = "", t=None, tool_rotations=None) -> Path:
-    """GIF of the arm (:func:`build_arm_animation`), written atomically to ``path``; returns ``path``."""
+def animate_arm(path, frames_xyz, tool_path=None, fps: float = 20, max_frames: int = 60,
+                title: str = "", t=None, tool_rotations=None, speed: float | None = None) -> Path:
+    """GIF of the arm (:func:`build_arm_animation`) at ``fps`` frames per second (the delay is rounded to
+    whole centiseconds, the GIF's unit), written atomically to ``path``; returns ``path``. For real-time
+    playback take the frames at :func:`gif_frame_times` and ``fps = 1 / delay``."""
     from PIL import Image
 
-    anim = build_arm_animation(frames_xyz, route_start, route_end, max_frames=max_frames, title=title, t=t,
-                               tool_rotations=tool_rotations)
+    anim = build_arm_animation(frames_xyz, tool_path, max_frames=max_frames, title=title, t=t,
+                               tool_rotations=tool_rotations, speed=speed)
     fig = anim.fig
     try:
         frames = _render_frames(anim)
@@ -985,7 +1020,7 @@ def animate_arm(path, frames_xyz, route_start, route_end, fps: int = 20, max_fra
         images = [Image.fromarray(f).quantize(palette=palette, dither=Image.Dither.NONE) for f in frames]
         buf = io.BytesIO()
         images[0].save(buf, format="GIF", save_all=True, append_images=images[1:],
-                       duration=max(1, int(round(1000 / fps))), loop=0)
+                       duration=10 * max(1, int(round(100 / fps))), loop=0)
         atomic_write_bytes(Path(path), buf.getvalue())
     finally:
         fig.clear()
