@@ -154,8 +154,8 @@ def test_no_animation_is_honoured_in_evaluate_mode(tmp_path):
     cfg = tmp_path / "c.toml"
     cfg.write_text(SMALL)
     out = tmp_path / "o"
-    assert main([str(cfg), "--out", str(out), "--no-animation"]) == 0
-    assert not (out / "animation.gif").exists()
+    assert main([str(cfg), "--out", str(out), "--no-animation", "--no-viewer"]) == 0
+    assert not (out / "animation.gif").exists() and not (out / "viewer.html").exists()
     assert sorted(p.name for p in out.iterdir()) == ["power.png", "result.json", "torques_speeds.png", "trajectory.csv"]
 
 
