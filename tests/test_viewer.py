@@ -61,7 +61,7 @@ def _load(page: Path, fragment: str, tmp: Path) -> tuple[np.ndarray, list[str]]:
     shot = tmp / "shot.png"
     cmd = [_chromium(), "--headless", "--no-sandbox", "--disable-dev-shm-usage", "--no-first-run",
            "--use-angle=swiftshader", "--enable-unsafe-swiftshader", f"--user-data-dir={tmp / 'profile'}",
-           f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=8000", f"--screenshot={shot}",
+           f"--window-size={SIZE[0]},{SIZE[1]}", "--virtual-time-budget=5000", f"--screenshot={shot}",
            "--enable-logging=stderr", "--v=0", f"{page.resolve().as_uri()}#{fragment}"]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
     assert proc.returncode == 0 and shot.exists(), proc.stderr[-3000:]
@@ -132,6 +132,10 @@ def test_cycle_viewer_runs_in_chromium_and_shows_the_arm(tmp_path):
     pts = np.asarray(chain_points(robot, q))  # base, frames {1}..{6}, tool (world, m)
     poses = _f32(frames["poses"]).reshape(frames["count"], robot.n_joints + 1, 3, 4)
     np.testing.assert_allclose(poses[k, :, :, 3], pts[:-1], atol=2e-6)  # float32 poses
+    # the trace drawn at frame k ends at the tool (to the trace's spacing, 1e-4 of the arm's length)
+    trace = _f32(data["trace"]).reshape(-1, 3)
+    assert np.linalg.norm(trace[data["trace_count"][k] - 1] - pts[-1]) < 1e-4
+    assert data["trace_count"][-1] == len(trace) and len(trace) < frames["count"]  # the dwell adds no points
 
     image, console = _load(page, f"paused&time={time!r}&{HIDE}", tmp_path)
     assert console and all(c.startswith('"trajax-viewer: ok') for c in console), console
@@ -259,7 +263,7 @@ def test_urdf_stl_mesh_is_embedded_and_drawn(tmp_path):
     assert blue.sum() > 200
 
 
-def test_mesh_paths_resolve(tmp_path):
+def test_mesh_paths_resolve(tmp_path, monkeypatch):
     (tmp_path / "share" / "pkg" / "meshes").mkdir(parents=True)
     (tmp_path / "robot").mkdir()
     target = tmp_path / "share" / "pkg" / "meshes" / "a.stl"
@@ -271,6 +275,8 @@ def test_mesh_paths_resolve(tmp_path):
     assert resolve_mesh_path("../share/pkg/meshes/a.stl", where) == target.resolve()
     assert resolve_mesh_path(f"file://{target}", where) == target.resolve()
     assert resolve_mesh_path("meshes/a.stl", tmp_path / "share" / "pkg") == target.resolve()
+    monkeypatch.setenv("ROS_PACKAGE_PATH", f"{tmp_path / 'elsewhere'}:{tmp_path / 'share'}")
+    assert resolve_mesh_path("package://pkg/meshes/a.stl", where, viewer.package_dirs()) == target.resolve()
 
 
 # --------------------------------------------------------------------------- #
@@ -307,3 +313,23 @@ def test_gif_plays_at_its_stated_speed_without_a_straight_route(tmp_path):
     assert "playback: 0.45x real time (slow motion)" in texts
     assert not [ln for ln in anim.ax.get_lines() if ln.get_linestyle() == "--"]  # no dashed straight route
     assert plots.speed_label(1.004) == "real time" and plots.speed_label(2.5) == "2.5x real time"
+
+
+def test_meshes_over_the_budget_are_decimated(tmp_path, monkeypatch):
+    """Above TRIANGLE_BUDGET the meshes are decimated in proportion, and stay the same shape: a unit
+    icosphere of 1,280 triangles kept to about 300 still has its vertices on the unit sphere."""
+    import trimesh
+
+    from trajax.urdf import Transform
+    from trajax.urdf_visuals import Visual
+
+    sphere = tmp_path / "sphere.stl"
+    trimesh.creation.icosphere(subdivisions=3).export(sphere)
+    v = Visual("l", 1, Transform.identity(), "mesh", (1.0, 1.0, 1.0), sphere, "sphere.stl", None)
+    monkeypatch.setattr(viewer, "TRIANGLE_BUDGET", 300)
+    items, covered, warnings = viewer.visual_items([v])
+    assert covered == {1} and warnings == []
+    n = items[0]["triangles"]
+    assert 150 <= n <= 330
+    radius = np.linalg.norm(_f32(items[0]["positions"]).reshape(-1, 3), axis=1)
+    np.testing.assert_allclose(radius, 1.0, atol=0.05)

@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-animation", action="store_true",
                    help="skip animation.gif (about 1-2 s of a run; every kind that draws one)")
     p.add_argument("--no-viewer", action="store_true",
-                   help="skip viewer.html, the 3-D viewer (about 1 s of a run; every kind that draws an animation)")
+                   help="skip viewer.html, the 3-D viewer (0.2-1 s of a run; every kind that draws an animation)")
     p.add_argument("--debug", action="store_true", help="print the traceback of an error")
     p.add_argument("--no-cache", action="store_true",
                    help="do not use the persistent compilation cache (also TRAJAX_NO_CACHE=1; the folder is "

@@ -105,6 +105,22 @@ def stride_indices(n: int, most: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, min(n, most)).round().astype(int))
 
 
+def polyline(points, min_step: float):
+    """``points`` [P, 3] without steps shorter than ``min_step`` (a dwell, a slow start): (the kept points
+    [M, 3], and for each input point the number of kept points up to it [P])."""
+    points = np.asarray(points, float)
+    keep, last = [0], points[0]
+    for i in range(1, len(points)):
+        if np.linalg.norm(points[i] - last) >= min_step:
+            keep.append(i)
+            last = points[i]
+    if keep[-1] != len(points) - 1 and len(points) > 1:  # the end point is the end, however close
+        if np.linalg.norm(points[-1] - points[keep[-1]]) > 0:
+            keep.append(len(points) - 1)
+    count = np.searchsorted(np.asarray(keep), np.arange(len(points)), side="right")
+    return points[keep], count
+
+
 def _b64(a, dtype) -> str:
     return base64.b64encode(np.ascontiguousarray(a, dtype=np.dtype(dtype).newbyteorder("<")).tobytes()).decode()
 
@@ -296,14 +312,19 @@ def scene(robot, t, q, *, planned=None, segments=(), visuals=(), title: str = ""
                           _item_points(items, poses[stride_indices(len(poses), 9)])])
     if not segments:
         segments = (Segment("move", float(t[0]), float(t[-1]), "move"),)
+    step = 1e-4 * reach(robot)
+    trace, trace_count = polyline(tool, step)
     data = {
         "title": title or robot.name,
         "robot": robot.name,
         "frames": {"count": int(len(times)), "links": robot.n_joints + 1, "t0": float(times[0]),
                    "dt": float(times[1] - times[0]) if len(times) > 1 else 1.0,
                    "duration": float(times[-1] - times[0]),
-                   "poses": _b64(poses.reshape(len(times), -1), "<f4"), "tool": _b64(tool, "<f4")},
-        "planned": _b64(planned, "<f4"),
+                   "poses": _b64(poses.reshape(len(times), -1), "<f4")},
+        # the trace: the tool's points without the steps too short to draw, and how many of them each frame
+        # shows (a tube drawn through them up to there)
+        "trace": _b64(trace, "<f4"), "trace_count": trace_count.tolist(),
+        "planned": _b64(polyline(planned, step)[0], "<f4"),
         "tool_matrix": tool_m.ravel().tolist(),
         "items": items,
         "segments": [dataclasses.asdict(s) for s in segments],
@@ -379,20 +400,25 @@ def cycle_segments(moves, results) -> list[Segment]:
     return out
 
 
-VIEWER_NOTE = "viewer.html: the 3-D viewer (about 1 s; --no-viewer skips it)"
+def package_dirs() -> list[Path]:
+    """Folders to look for ``package://`` meshes in first: ``$ROS_PACKAGE_PATH`` (``os.pathsep``-separated,
+    as ROS sets it), then the URDF's own folder and those above it (``trajax.urdf_visuals``)."""
+    import os
+
+    return [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
 
 
 def write_run_viewer(files, cfg, robot, t, q, paths, title: str = "", segments=()) -> None:
     """viewer.html of a run's answer into ``files`` (``trajax.app.outputs.OutputDir``): the robot of
     ``cfg`` (its URDF visuals when ``[robot] model`` is a URDF), t [N] s, q [N, n] rad, the planned path of
-    ``paths``; warnings (mesh files missing or unreadable) go to stderr."""
+    ``paths``; warnings (mesh files missing or unreadable) go to stderr, one line each (nothing else is
+    printed: it takes well under a second once its program is compiled or cached)."""
     import sys
 
-    print(VIEWER_NOTE, file=sys.stderr, flush=True)
     from trajax.errors import ModelError
 
     try:
-        visuals, warnings = robot_visuals(robot, cfg.robot_model, cfg.base_dir)
+        visuals, warnings = robot_visuals(robot, cfg.robot_model, cfg.base_dir, package_dirs())
     except ModelError as exc:  # the run's answer stands; only the drawing falls back to capsules
         visuals, warnings = [], [f"visuals not drawn: {exc}"]
     warnings += write_viewer(files.path("viewer.html"), robot, t, q, planned=planned_path(paths),

@@ -102,23 +102,37 @@ toolFrame.matrix.set(...D.tool_matrix);
 toolFrame.visible = !hidden.has("tool");
 groups[K - 1].add(toolFrame);
 
-// the planned path and the tool's trace as thin tubes (WebGL lines are one pixel wide); the trace is the
-// tube through the frames' tool points, drawn up to the current frame
-function tube(points, radius, color, opacity, visible) {
+// the planned path and the tool's trace as thin tubes (WebGL lines are one pixel wide) through points
+// spaced apart in Python; segment i of a tube runs from point i to point i + 1 (three's curves are
+// parametrised by arc length, which would not follow the frames), so the trace is drawn up to frame f by
+// drawing its first trace_count[f] - 1 segments
+class Polyline extends THREE.Curve {
+  constructor(points) { super(); this.points = points; }
+  getPoint(u, target = new THREE.Vector3()) {
+    const n = this.points.length - 1;
+    const x = Math.min(Math.max(u, 0), 1) * n, i = Math.min(Math.floor(x), n - 1);
+    return target.lerpVectors(this.points[i], this.points[i + 1], x - i);
+  }
+  getPointAt(u, target) { return this.getPoint(u, target); }
+  getTangent(u, target = new THREE.Vector3()) {
+    const n = this.points.length - 1, i = Math.min(Math.floor(Math.min(Math.max(u, 0), 1) * n), n - 1);
+    return target.subVectors(this.points[i + 1], this.points[i]).normalize();
+  }
+  getTangentAt(u, target) { return this.getTangent(u, target); }
+}
+const radial = 6;
+function tube(flat, radius, color, opacity, visible) {
   const pts = [];
-  for (let i = 0; i + 2 < points.length; i += 3) pts.push(new THREE.Vector3(points[i], points[i + 1], points[i + 2]));
-  if (pts.length < 2) pts.push(pts[0].clone());
-  const radial = 6;
-  const geometry = new THREE.TubeGeometry(new THREE.CatmullRomCurve3(pts, false, "centripetal"),
-    pts.length - 1, radius, radial, false);
-  const mesh = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({
-    color, transparent: opacity < 1, opacity }));
+  for (let i = 0; i + 2 < flat.length; i += 3) pts.push(new THREE.Vector3(flat[i], flat[i + 1], flat[i + 2]));
+  if (pts.length < 2) return null; // a point: nothing to draw
+  const geometry = new THREE.TubeGeometry(new Polyline(pts), pts.length - 1, radius, radial, false);
+  const mesh = new THREE.Mesh(geometry, new THREE.MeshBasicMaterial({ color, transparent: opacity < 1, opacity }));
   mesh.visible = visible;
   scene.add(mesh);
-  return { mesh, perSegment: radial * 6 };
+  return mesh;
 }
 tube(floats(D.planned), D.line_radius, 0x3d7fd9, 0.55, !hidden.has("path"));
-const trace = tube(floats(D.frames.tool), 1.6 * D.line_radius, 0xe8590c, 1.0, !hidden.has("trace"));
+const trace = tube(floats(D.trace), 1.6 * D.line_radius, 0xe8590c, 1.0, !hidden.has("trace"));
 
 // the timeline: moves and dwells as bands over the slider
 const t0 = D.frames.t0, dt = D.frames.dt, duration = D.frames.duration;
@@ -154,7 +168,7 @@ function setFrame(f) {
       p[o + 8], p[o + 9], p[o + 10], p[o + 11], 0, 0, 0, 1);
     groups[k].matrixWorldNeedsUpdate = true;
   }
-  trace.mesh.geometry.setDrawRange(0, f * trace.perSegment);
+  if (trace) trace.geometry.setDrawRange(0, (D.trace_count[f] - 1) * radial * 6);
   slider.value = String(f);
   const time = t0 + f * dt;
   clock.textContent = `t = ${time.toFixed(3)} / ${(t0 + duration).toFixed(3)} s  ${segmentAt(time).label}`;
