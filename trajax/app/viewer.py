@@ -275,7 +275,7 @@ def _camera(points) -> dict:
     target = (lo + hi) / 2
     radius = max(float(np.linalg.norm(hi - lo)) / 2, 0.05)
     fov = 45.0
-    dist = 1.15 * radius / np.sin(np.radians(fov) / 2)
+    dist = 0.95 * radius / np.sin(np.radians(fov) / 2)  # the box's half-diagonal over-covers its points
     az, el = np.radians(40.0), np.radians(25.0)
     eye = target + dist * np.array([np.cos(el) * np.cos(az), np.cos(el) * np.sin(az), np.sin(el)])
     return {"position": eye.tolist(), "target": target.tolist(), "fov": fov, "near": dist / 100,

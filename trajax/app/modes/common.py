@@ -23,7 +23,7 @@ from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_p
 from trajax.kinematics import check_route_reachable
 
 ANIMATION_FRAMES = 60
-ANIMATION_NOTE = f"animation.gif: drawing {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
+ANIMATION_NOTE = f"animation.gif: drawing up to {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -254,7 +254,7 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
     plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
     if animation:
-        write_animation(files, robot, res.q, res.t, jpath, jpath, title)
+        write_animation(files, robot, res.q, res.t, title)
     if viewer:
         from trajax.app.viewer import write_run_viewer
 
@@ -267,11 +267,11 @@ def torque_label(robot) -> str:
     return "drive torque τ_d" if robot.has_drives else "joint torque"
 
 
-def write_animation(files: OutputDir, robot, q, t, first_path=None, last_path=None, title: str = "") -> None:
+def write_animation(files: OutputDir, robot, q, t, title: str = "") -> None:
     """animation.gif: the arm at q [N, n] (times t [N] s) at up to ANIMATION_FRAMES frames evenly in time
     (``plots.gif_frame_times``: real time where the GIF allows, the speed printed on it), the tool's whole
-    path thin under its trace so far, and the tool frame's axes at each frame. The paths are not drawn: the
-    tool's path is the one the arm's samples trace (a joint move's is no straight line)."""
+    path (the one its samples trace: a joint move's is no straight line) thin under its trace so far, and the
+    tool frame's axes at each frame."""
     from trajax.app.viewer import resample, stride_indices, world_poses
 
     note(ANIMATION_NOTE)

@@ -188,7 +188,7 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
     plots.save_figure(fig, files.path("torques_speeds.png"))
     if animation:
         q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
-        write_animation(files, robot, q, cols["t"], paths[0], paths[-1], title)
+        write_animation(files, robot, q, cols["t"], title)
     if viewer:
         from trajax.app.viewer import cycle_segments, write_run_viewer
 
