@@ -333,3 +333,21 @@ def test_meshes_over_the_budget_are_decimated(tmp_path, monkeypatch):
     assert 150 <= n <= 330
     radius = np.linalg.norm(_f32(items[0]["positions"]).reshape(-1, 3), axis=1)
     np.testing.assert_allclose(radius, 1.0, atol=0.05)
+
+
+@pytest.mark.parametrize("suffix", ["obj", "dae"])
+def test_obj_and_dae_meshes_are_read(tmp_path, suffix):
+    """The other two mesh formats URDFs use: a box written as OBJ and as COLLADA (DAE, read through pycollada)
+    embeds its 12 triangles, with the box's extent."""
+    import trimesh
+
+    from trajax.urdf import Transform
+    from trajax.urdf_visuals import Visual
+
+    mesh = tmp_path / f"box.{suffix}"
+    trimesh.creation.box((0.1, 0.2, 0.3)).export(mesh)
+    v = Visual("l", 2, Transform.identity(), "mesh", (1.0, 1.0, 1.0), mesh, mesh.name, None)
+    items, covered, warnings = viewer.visual_items([v])
+    assert warnings == [] and covered == {2} and items[0]["triangles"] == 12
+    pos = _f32(items[0]["positions"]).reshape(-1, 3)
+    np.testing.assert_allclose(pos.max(axis=0) - pos.min(axis=0), [0.1, 0.2, 0.3], rtol=1e-6)
