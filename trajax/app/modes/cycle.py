@@ -151,10 +151,10 @@ def energy_totals(cfg, points, hold) -> dict:
     return out
 
 
-def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold) -> list:
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold, viewer=True) -> list:
     """trajectory.csv (and the ``[output]`` formats and rate, ``trajax.app.exports.cycle_rows``: each move by
     the direct evaluator, each dwell as rows holding the end configuration with ``hold``'s torque and bus
-    power), torques_speeds.png and animation.gif of the whole cycle. Returns the moves' EvalResults."""
+    power), torques_speeds.png, animation.gif and viewer.html of the whole cycle. Returns the moves' EvalResults."""
     from trajax.app import exports
 
     results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
@@ -175,7 +175,11 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
     plots.mark_cycle(fig, spans)
     plots.save_figure(fig, files.path("torques_speeds.png"))
     if animation:
-        write_animation(files, robot, rows.q, rows.t, paths[0], paths[-1], title)
+        write_animation(files, robot, rows.q, rows.t, title)
+    if viewer:
+        from trajax.app.viewer import cycle_segments, write_run_viewer
+
+        write_run_viewer(files, cfg, robot, rows.t, rows.q, paths, title, cycle_segments(cfg.moves, results))
     return results
 
 
@@ -245,7 +249,7 @@ def _evaluate(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mv.index_m for mv in cfg.moves]
     t = [mv.tf for mv in cfg.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t, f"{cfg.name}: cycle of {len(paths)} moves",
-                                 opts.animation, hold)
+                                 opts.animation, hold, viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax evaluate: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, direct evaluator")
@@ -279,7 +283,8 @@ def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mt.index_m for mt in ct.moves]
     t = [mt.tf for mt in ct.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t,
-                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold)
+                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax time: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, {ct.method}")
@@ -327,7 +332,8 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
         return {**doc, "note": msg}
     split = res.split
     results = write_cycle_answer(files, cfg, robot, paths, split.index_m, split.tf,
-                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold)
+                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals

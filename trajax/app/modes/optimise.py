@@ -220,7 +220,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
         what = {"polish": "polished", "least-violating": "least-violating"}.get(result.answer_source, "")
         report = write_answer(files, cfg, robot, jpath, answer,
                               title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation,
-                              shape=result.answer.shape, tf=result.answer.tf)
+                              viewer=opts.viewer, shape=result.answer.shape, tf=result.answer.tf)
         result = dataclasses.replace(result, answer=result.answer.with_breakdown(report))
     return result
 
