@@ -45,7 +45,7 @@ nav:
       - Drive energy: drives.md
       # Pages added with their features:
       - Exports: exports.md
-      # - 3-D viewer: viewer.md
+      - 3-D viewer: viewer.md
       # - Waypoint routes: waypoints.md
       # - Optimal timing: timing.md
       # - Robustness: robustness.md

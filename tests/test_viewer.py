@@ -128,7 +128,7 @@ def test_cycle_viewer_runs_in_chromium_and_shows_the_arm(tmp_path):
     k = int(round(1.4 / frames["dt"]))
     time = frames["t0"] + k * frames["dt"]
     robot = builtin_robot("thesis")
-    q = np.array([np.interp(time, csv["t"], csv[f"q{j + 1}"]) for j in range(robot.n_joints)])
+    q = np.array([np.interp(time, csv["t_s"], csv[f"q_{name}_rad"]) for name in robot.joint_names])
     pts = np.asarray(chain_points(robot, q))  # base, frames {1}..{6}, tool (world, m)
     poses = _f32(frames["poses"]).reshape(frames["count"], robot.n_joints + 1, 3, 4)
     np.testing.assert_allclose(poses[k, :, :, 3], pts[:-1], atol=2e-6)  # float32 poses
