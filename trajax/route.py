@@ -1,5 +1,10 @@
 """Straight Cartesian route with a fixed or interpolated tool orientation (thesis section 2.3.1, eq. 2.28–2.32).
 
+Route kinds: ``Route`` (this module: a line, with or without a turn) and ``trajax.waypoints.WaypointRoute`` (a
+polyline with blended corners). ``point(route, s)`` and ``orientation(route, s)`` serve both (dispatched on
+the route's type, static under ``jit``); every kind has ``start``, ``end``, ``rotation`` (at the start),
+``rotation_end`` and ``length``.
+
 Frames: ``start`` and ``end`` are tool-point positions in the world frame (m); the robot's base frame {0} sits
 at ``robot.base_xyz`` in the world, unrotated. The tool orientation ``rotation`` is the rotation of frame {6}
 relative to {0}, built from ``rpy_deg = [roll, pitch, yaw]`` as R = Rz(yaw) Ry(pitch) Rx(roll) (the URDF
@@ -93,7 +98,11 @@ def _skew(w):
 def orientation(route: Route, s):
     """Tool orientation (world) at path parameter s: R_start exp((s / length) [turn]x). s scalar -> [3, 3].
 
-    Rodrigues' formula about the fixed axis turn / |turn|; a "line" route returns ``rotation`` itself."""
+    Rodrigues' formula about the fixed axis turn / |turn|; a "line" route returns ``rotation`` itself. Another
+    route kind (``trajax.waypoints.WaypointRoute``) gives its own ``orientation(s)``: the dispatch is on the
+    route's Python type, static under ``jit``."""
+    if not isinstance(route, Route):
+        return route.orientation(s)
     if route.motion == "line":
         return route.rotation
     angle = jnp.linalg.norm(route.turn)  # > 0 for a turning route (make_route guarantees it)
@@ -174,7 +183,9 @@ def make_route(start, end, rpy_deg=(180.0, 0.0, 0.0), rpy_deg_end=None) -> Route
 
 def point(route: Route, s):
     """Tool-point position (world, m) at path parameter s, eq. 2.28 (s arc length in m on a moving route).
-    s scalar -> [3]."""
+    s scalar -> [3]. Another route kind gives its own ``point(s)`` (static dispatch, as ``orientation``)."""
+    if not isinstance(route, Route):
+        return route.point(s)
     direction = (route.end - route.start) / route.length
     return route.start + direction * s
 
