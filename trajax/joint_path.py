@@ -13,6 +13,11 @@ Sources (each a frozen pytree with a ``sample(s, order)`` method and a ``length`
     at the start from a seed, Newton continuation over the sorted samples, the s-derivatives by the
     implicit-function theorem on the pose residual, autodiff of the FK); s is arc length in metres.
   * ``JointLinePath``: a straight line in joint space q(s) = q0 + s (q1 - q0), s in [0, 1], any n.
+  * ``JointSplinePath``: the natural cubic spline through joint waypoints (``trajax.waypoints``), s in [0, 1]
+    (chord length), any n; every derivative in closed form.
+
+The Cartesian sources follow any route kind: a line (``trajax.route.Route``) or a blended polyline through
+waypoints (``trajax.waypoints.WaypointRoute``), through ``point(route, s)`` and ``orientation(route, s)``.
 
 Sampling is sequential along s (the samples must be sorted ascending, as every time profile of
 ``trajax.profiles`` gives them): the closed-form source unwraps its theta_4 reference and q along the
@@ -174,6 +179,32 @@ def closed_form_path(robot: Robot, route: Route, branch: Branch = Branch()) -> C
     return ClosedFormPath(_kinematic(robot), route, Branch(*(int(b) for b in branch)))
 
 
+@persistent_jit(compiler_options=ONE_SHOT)
+def _branch_configurations(robot: Robot, position, rotation):
+    """The closed-form IK of one pose on the 8 geometric branches (shoulder, elbow, wrist in +-1, in
+    ``itertools.product`` order): [8, 6] rad."""
+    import itertools
+
+    from trajax.kinematics import Pose, ik
+
+    return jnp.stack([ik(robot, Pose(position, rotation), Branch(*b))
+                      for b in itertools.product((1, -1), repeat=3)])
+
+
+def branch_of(robot: Robot, route, q, *, tol: float = 1e-6) -> Branch:
+    """The geometric branch whose closed-form IK at the route's start is the configuration q [6] rad (modulo
+    2 pi, within ``tol`` rad). Raises RouteError (field ``q_start``) when none is."""
+    import itertools
+
+    starts = np.asarray(_branch_configurations(robot, jnp.asarray(route.start), jnp.asarray(route.rotation)))
+    gaps = np.max(np.abs((starts - np.asarray(q) + np.pi) % (2 * np.pi) - np.pi), axis=1)
+    i = int(np.argmin(gaps))
+    if gaps[i] > tol:
+        raise RouteError(f"no closed-form IK branch starts in this configuration ({gaps[i]:.3g} rad away at the "
+                         "nearest: a singular start?)", field="q_start")
+    return Branch(*list(itertools.product((1, -1), repeat=3))[i])
+
+
 # ----------------------------------------------------------------------------------------------------------
 # A straight line in joint space (the point-to-point move of industrial controllers)
 # ----------------------------------------------------------------------------------------------------------
@@ -222,6 +253,79 @@ def joint_line_path(robot: Robot, q_start, q_end) -> JointLinePath:
         if not bool(jnp.all(jnp.isfinite(q))):
             raise RouteError("joint angles must be finite", field=name)
     return JointLinePath(_kinematic(robot), q_start, q_end)
+
+
+# ----------------------------------------------------------------------------------------------------------
+# A spline through joint-space waypoints (``trajax.waypoints.natural_cubic``)
+# ----------------------------------------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class JointSplinePath(_SourceBase):
+    """The natural cubic spline through joint waypoints at their chord-length knots, s in [0, 1]
+    (dimensionless), for any number of joints (``trajax.waypoints``: why this spline). C2 in s; the third
+    derivative is constant on each interval. Built by ``joint_spline_path``.
+
+    Leaves: the robot (for the tool position only), knots [K] (0 .. 1), coeffs [K - 1, 4, n] (power basis in
+    t = s - knots_k, rad), waypoints [K, n] rad.
+    """
+
+    robot: Robot
+    knots: jax.Array
+    coeffs: jax.Array
+    waypoints: jax.Array
+
+    @property
+    def length(self) -> jax.Array:
+        """() the path parameter's range [0, 1]."""
+        return self.knots[-1]
+
+    def _local(self, s):
+        k = jnp.clip(jnp.searchsorted(self.knots, s, side="right") - 1, 0, self.coeffs.shape[0] - 1)
+        return s - self.knots[k], self.coeffs[k]
+
+    def joint_angles(self, s):
+        """q(s) [n] rad at a scalar s."""
+        t, c = self._local(s)
+        return c[0] + t * (c[1] + t * (c[2] + t * c[3]))
+
+    def tool_position(self, s) -> jax.Array:
+        """Tool point in the world frame at s: scalar -> [3] m (forward kinematics of q(s))."""
+        return fk(self.robot, self.joint_angles(s)).position
+
+    def sample(self, s, order: int = 2) -> PathPoints:
+        """The spline at sorted s [N] to ``order``, in closed form."""
+        t, c = jax.vmap(self._local)(s)  # t [N], c [N, 4, n]
+        t = t[:, None]
+        q = c[:, 0] + t * (c[:, 1] + t * (c[:, 2] + t * c[:, 3]))
+        dq = c[:, 1] + t * (2.0 * c[:, 2] + 3.0 * t * c[:, 3])
+        ddq = 2.0 * c[:, 2] + 6.0 * t * c[:, 3]
+        dddq = 6.0 * c[:, 3] if order >= 3 else None
+        return PathPoints(s, q, dq, ddq, dddq, jnp.all(jnp.isfinite(q)))
+
+
+jax.tree_util.register_dataclass(JointSplinePath, data_fields=["robot", "knots", "coeffs", "waypoints"],
+                                 meta_fields=[])
+
+
+def joint_spline_path(robot: Robot, q_waypoints) -> JointSplinePath:
+    """The natural cubic spline through q_waypoints [K, n] rad (K >= 2; two points: the joint-space line) at
+    chord-length knots. Raises RouteError (field ``q_deg``) on a bad shape, non-finite angles or two equal
+    consecutive waypoints."""
+    from trajax.waypoints import chord_knots, natural_cubic
+
+    q = np.asarray(q_waypoints, float)
+    n = robot.n_joints
+    if q.ndim != 2 or q.shape[1] != n or q.shape[0] < 2:
+        raise RouteError(f"expected two or more waypoints of {n} joint angles, got shape {q.shape}", field="q_deg")
+    if not np.all(np.isfinite(q)):
+        raise RouteError("joint angles must be finite", field="q_deg")
+    gaps = np.max(np.abs(np.diff(q, axis=0)), axis=1)
+    if np.any(gaps < 1e-9):
+        i = int(np.argmax(gaps < 1e-9))
+        raise RouteError(f"waypoints {i} and {i + 1} (0-based) are the same configuration", field="q_deg")
+    knots = chord_knots(q)
+    return JointSplinePath(_kinematic(robot), jnp.asarray(knots), jnp.asarray(natural_cubic(knots, q)),
+                           jnp.asarray(q))
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -316,6 +420,22 @@ class PoseSolve(NamedTuple):
 def _solve_pose(robot: Robot, position, rotation, q_seed, tol, *, max_iter: int) -> PoseSolve:
     """``solve_pose`` as one compiled while loop (a warm start loads it instead of dispatching its ~100 eager
     operations one by one)."""
+    return _levenberg_marquardt(robot, position, rotation, q_seed, tol, max_iter)
+
+
+@persistent_jit(static_argnames=("max_iter",), compiler_options=ELEMENTAL)
+def _solve_poses(robot: Robot, position, rotation, q_seeds, tol, *, max_iter: int):
+    """``solve_pose`` from every seed of q_seeds [M, 6] at once (one vmapped while loop): (PoseSolve of [M],
+    the Frobenius norm |R(q) - R*| [M] of each result's orientation error). The pose residual's rotation part
+    vee(E - E^T) / 2 also vanishes where E = R*^T R(q) is a half turn, so a seed far from the solutions can
+    converge to a pose turned by 180 deg; |R(q) - R*| tells those apart."""
+    res = jax.vmap(lambda q: _levenberg_marquardt(robot, position, rotation, q, tol, max_iter))(q_seeds)
+    turn = jax.vmap(lambda q: jnp.linalg.norm(fk(robot, q).rotation - rotation))(res.q)
+    return res, turn
+
+
+def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter: int) -> PoseSolve:
+    """The iteration of ``solve_pose`` (traced by its compiled callers)."""
     residual = lambda q: pose_residual(robot, q, position, rotation)
     fractions = jnp.asarray(_LINE_SEARCH, q_seed.dtype)
 
@@ -461,26 +581,216 @@ class NumericalIKPath(_CartesianLine):
 jax.tree_util.register_dataclass(NumericalIKPath, data_fields=["robot", "route", "q_start"], meta_fields=[])
 
 
-def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples: int = 513) -> NumericalIKPath:
-    """The joint path of ``route`` by numerical IK from q_seed [n] rad (default: the robot's zero).
+def numerical_ik_path(robot: Robot, route, q_seed=None, *, q_start=None, check_samples: int = 513,
+                      seeds: int = None) -> NumericalIKPath:
+    """The joint path of ``route`` by numerical IK (``numerical_ik_start``'s path; see there)."""
+    return numerical_ik_start(robot, route, q_seed, q_start=q_start, check_samples=check_samples, seeds=seeds).path
 
-    Solves the start pose (Levenberg-Marquardt with a line search), then follows the route on
-    ``check_samples`` nodes to check it: raises RouteError naming the path position where the solver cannot
-    follow (no convergence, a singular Jacobian, a jump). Needs n = 6.
-    """
+
+class StartSearch(NamedTuple):
+    """The multi-start IK at a route's start (``search_start``). Solutions are distinct modulo 2 pi."""
+
+    solutions: np.ndarray  # [k, 6] rad, the distinct solutions of the start pose (wrapped, into the limits where
+    #                        a shift by 2 pi brings a joint there)
+    follows: np.ndarray  # [k] bool: the continuation follows the whole route from it (converged, no singularity,
+    #                      no jump)
+    inside: np.ndarray  # [k] bool: ... and stays inside the position limits
+    sigma_min: np.ndarray  # [k] the smallest singular value of the pose Jacobian along the route (its minimum)
+    limit_margin: np.ndarray  # [k] rad, the least distance to a position limit along the route (inf: unlimited)
+    chosen: int  # index of the chosen solution, -1 when none follows
+    seeds: int  # how many seeds were solved
+
+    @property
+    def q(self) -> np.ndarray | None:
+        """[6] rad, the chosen start configuration (None: none follows the route)."""
+        return None if self.chosen < 0 else self.solutions[self.chosen]
+
+    def to_json(self) -> dict:
+        """What result.json reports: the chosen start (deg), the count of distinct solutions and of those
+        that follow the route."""
+        out = {"seeds": self.seeds, "distinct_solutions": int(len(self.solutions)),
+               "solutions_that_follow": int(np.sum(self.follows))}
+        if self.chosen >= 0:
+            out.update({"chosen_q_deg": np.degrees(self.q).tolist(),
+                        "chosen_sigma_min": float(self.sigma_min[self.chosen]),
+                        "chosen_limit_margin_deg": (float(np.degrees(self.limit_margin[self.chosen]))
+                                                    if np.isfinite(self.limit_margin[self.chosen]) else None)})
+        return out
+
+
+class IKStart(NamedTuple):
+    """``numerical_ik_start``'s result."""
+
+    path: NumericalIKPath
+    search: StartSearch | None  # the multi-start search, where one ran (no seed and no start given)
+
+
+# Seeds of the multi-start IK and the tolerance below which two of its solutions are the same (rad, max over
+# the joints of the difference modulo 2 pi: converged solutions agree to ~1e-12, distinct ones of a 6R arm
+# differ by at least one joint's flip).
+IK_SEEDS = 256
+IK_DISTINCT_TOL = 1e-6
+# Solutions whose smallest singular values along the route agree to this (relative) count as equally far from
+# a singularity, and the one farther from the position limits is chosen (a spherical wrist's flip leaves the
+# singular values unchanged).
+IK_SIGMA_TIE = 1e-3
+
+
+def halton(count: int, dims: int) -> np.ndarray:
+    """The first ``count`` points [count, dims] of the Halton sequence in [0, 1)^dims (bases 2, 3, 5, ...):
+    deterministic and evenly spread, so that every run tries the same seeds."""
+    primes = [2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37][:dims]
+    out = np.zeros((count, dims))
+    for d, b in enumerate(primes):
+        for i in range(count):
+            f, r, k = 1.0, 0.0, i + 1
+            while k > 0:
+                f /= b
+                r += f * (k % b)
+                k //= b
+            out[i, d] = r
+    return out
+
+
+def ik_seeds(robot: Robot, count: int = IK_SEEDS) -> np.ndarray:
+    """``count`` seeds [count, n] rad spread over the joint ranges (each clipped to [-pi, pi]: every
+    configuration has a representative there) by the Halton sequence."""
+    lo = np.maximum(np.asarray(robot.q_min, float), -np.pi)
+    hi = np.minimum(np.asarray(robot.q_max, float), np.pi)
+    return lo + halton(count, robot.n_joints) * (hi - lo)
+
+
+def _into_limits(robot: Robot, q) -> np.ndarray:
+    """q [n] wrapped to (-pi, pi], each joint shifted by 2 pi where that brings it inside its limits."""
+    q = np.asarray(wrap_angle(jnp.asarray(q)))
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+    for shift in (2 * np.pi, -2 * np.pi):
+        out = (q < lo) | (q > hi)
+        moved = q + shift
+        ok = out & (moved >= lo) & (moved <= hi)
+        q = np.where(ok, moved, q)
+    return q
+
+
+def pose_solutions(robot: Robot, position, rotation, seeds: int = IK_SEEDS) -> np.ndarray:
+    """The distinct IK solutions [k, 6] rad of one pose (world position [3] m, rotation [3, 3]) found by
+    Levenberg-Marquardt from ``seeds`` seeds at once (``ik_seeds``; one vmapped compiled call): those with
+    |F| < IK_TOLERANCE, distinct modulo 2 pi (IK_DISTINCT_TOL), in ``_into_limits`` form, sorted."""
+    f64 = lambda x: jnp.asarray(x, jnp.float64)
+    res, turn = _solve_poses(robot, f64(position), f64(rotation), f64(ik_seeds(robot, seeds)),
+                             f64(IK_TOLERANCE), max_iter=200)
+    q, norm, turn = np.asarray(res.q), np.asarray(res.norm), np.asarray(turn)
+    kept: list[np.ndarray] = []
+    for qi in q[(norm < IK_TOLERANCE) & (turn < 1e-6)]:  # a half turn has |R - R*| = 2 sqrt(2)
+        qi = _into_limits(robot, qi)
+        if all(np.max(np.abs(np.asarray(wrap_angle(jnp.asarray(qi - k))))) > IK_DISTINCT_TOL for k in kept):
+            kept.append(qi)
+    kept.sort(key=lambda x: tuple(np.round(x, 9)))
+    return np.array(kept).reshape(-1, robot.n_joints)
+
+
+def _follow(path: NumericalIKPath, samples: int):
+    """The continuation of ``path`` on ``samples`` nodes: (follows, inside the limits, min sigma, limit margin
+    rad, first failure's RouteError or None)."""
+    robot = path.robot
+    s = jnp.linspace(0.0, 1.0, samples) * path.length
+    sol = solve_path(path, s)
+    res, sig, step = (np.asarray(x) for x in sol.diagnostics)
+    q = np.asarray(sol.q)
+    failure = _path_failure(path, np.asarray(s), res, sig, step)
+    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
+    margin = float(np.min(np.minimum(q - lo, hi - q))) if np.all(np.isfinite(q)) else -np.inf
+    return failure is None, margin >= -POSITION_LIMIT_SLACK, float(np.min(sig)), margin, failure
+
+
+def search_start(robot: Robot, route, *, seeds: int = IK_SEEDS, check_samples: int = 513) -> StartSearch:
+    """The multi-start IK of a route's start: every distinct solution of the start pose (``pose_solutions``),
+    each followed along the whole route (continuation on ``check_samples`` nodes), and the one chosen to start
+    the joint path: among those that follow (inside the position limits if any is), the largest smallest
+    singular value along the route, and among those equal to it within IK_SIGMA_TIE the farthest from the
+    position limits."""
+    sols = pose_solutions(robot, route.start, route.rotation, seeds)
+    follows, inside, sigma, margin = [], [], [], []
+    for q0 in sols:
+        f, ins, sg, mg, _ = _follow(NumericalIKPath(_kinematic(robot), route, jnp.asarray(q0)), check_samples)
+        follows.append(f)
+        inside.append(f and ins)
+        sigma.append(sg)
+        margin.append(mg)
+    follows, inside = np.array(follows, bool), np.array(inside, bool)
+    sigma, margin = np.array(sigma, float), np.array(margin, float)
+    chosen = -1
+    pool = np.nonzero(inside)[0] if inside.any() else np.nonzero(follows)[0]
+    if pool.size:
+        best = np.max(sigma[pool])
+        tied = pool[sigma[pool] >= best * (1.0 - IK_SIGMA_TIE)]
+        chosen = int(tied[np.argmax(margin[tied])])
+    return StartSearch(sols, follows, inside, sigma, margin, chosen, int(seeds))
+
+
+def _deg_list(q) -> str:
+    return "[" + ", ".join(f"{v:.3f}" for v in np.degrees(np.asarray(q))) + "]"
+
+
+def numerical_ik_start(robot: Robot, route, q_seed=None, *, q_start=None, check_samples: int = 513,
+                       seeds: int = None) -> IKStart:
+    """The joint path of ``route`` (a ``Route`` or ``trajax.waypoints.WaypointRoute``) by numerical IK, and
+    how its start was found. Needs n = 6.
+
+    * ``q_start`` [6] rad: the path starts in this configuration (it must solve the start pose: the route's
+      start is its forward kinematics);
+    * ``q_seed`` [6] rad: Levenberg-Marquardt from this seed (the solution it converges to, the nearest in
+      practice);
+    * neither: ``search_start`` with ``seeds`` seeds (default IK_SEEDS).
+
+    The path is then followed on ``check_samples`` nodes. A failure raises RouteError naming the field to set
+    (``q_seed`` or ``q_start``, as ``q_seed_deg`` / ``start_q_deg`` in a config) and, where the multi-start
+    search found a start configuration that follows the route, that value in degrees."""
     n = robot.n_joints
     if n != 6:
         raise ModelError(f"robot {robot.name!r}: a Cartesian route needs 6 joints, the robot has {n}")
-    seed = jnp.zeros(n) if q_seed is None else jnp.asarray(q_seed, jnp.float64)
-    if seed.shape != (n,):
-        raise RouteError(f"expected {n} joint angles, got shape {tuple(seed.shape)}", field="q_seed_deg")
-    q0, norm, _ = solve_pose(robot, route.start, route.rotation, seed)
-    if not norm < IK_TOLERANCE:
-        raise RouteError(f"the numerical IK found no solution at the route's start from this seed "
-                         f"(pose error {norm:.2e} after the solve); try another q_seed_deg", field="q_seed_deg")
+    seeds = IK_SEEDS if seeds is None else int(seeds)
+
+    def suggestion(field):
+        search = search_start(robot, route, seeds=seeds, check_samples=check_samples)
+        if search.q is None:
+            return search, ""
+        return search, (f"; {field} = {_deg_list(search.q)} follows the route (one of {len(search.solutions)} "
+                        f"distinct solutions of the start pose)")
+
+    if q_seed is None and q_start is None:
+        search = search_start(robot, route, seeds=seeds, check_samples=check_samples)
+        if not len(search.solutions):
+            raise RouteError(f"the numerical IK found no solution at the route's start from {seeds} seeds "
+                             "spread over the joint ranges (out of reach?)", field="start")
+        if search.q is None:
+            fail = _follow(NumericalIKPath(_kinematic(robot), route, jnp.asarray(search.solutions[0])),
+                           check_samples)[4]
+            raise RouteError(f"none of the {len(search.solutions)} distinct IK solutions of the route's start follows "
+                             f"the route (the first: {fail})", field="start")
+        path = NumericalIKPath(_kinematic(robot), route, jnp.asarray(search.q))
+        return IKStart(path, search)
+    field = "q_start" if q_start is not None else "q_seed"
+    given = jnp.asarray(q_start if q_start is not None else q_seed, jnp.float64)
+    if given.shape != (n,):
+        raise RouteError(f"expected {n} joint angles, got shape {tuple(given.shape)}", field=field)
+    if q_start is not None:
+        q0, norm = given, float(jnp.linalg.norm(pose_residual(robot, given, route.start, route.rotation)))
+        if not norm < IK_TOLERANCE:
+            raise RouteError(f"does not solve the route's start pose (pose error {norm:.2e})", field=field)
+    else:
+        q0, norm, _ = solve_pose(robot, route.start, route.rotation, given)
+        if not norm < IK_TOLERANCE:
+            _, hint = suggestion(field)
+            raise RouteError(f"the numerical IK found no solution at the route's start from this seed "
+                             f"(pose error {norm:.2e} after the solve){hint or '; try another q_seed_deg'}",
+                             field=field)
     path = NumericalIKPath(_kinematic(robot), route, q0)
-    check_path(path, check_samples)
-    return path
+    fail = _follow(path, check_samples)[4]
+    if fail is not None:
+        _, hint = suggestion(field)
+        raise RouteError(f"{fail}{hint}", field=field if hint else fail.field)
+    return IKStart(path, None)
 
 
 # Samples per call of the continuation program: one program for every sample count (the last chunk padded
@@ -522,21 +832,29 @@ def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
 
 def check_path(path: NumericalIKPath, samples: int = 513) -> None:
     """Raise RouteError with the path position of the first sample the continuation cannot follow."""
-    length = float(path.length)
-    s = jnp.linspace(0.0, 1.0, samples) * length
+    s = jnp.linspace(0.0, 1.0, samples) * path.length
     res, sig, step = (np.asarray(x) for x in solve_path(path, s).diagnostics)
+    fail = _path_failure(path, np.asarray(s), res, sig, step)
+    if fail is not None:
+        raise fail
+
+
+def _path_failure(path, s, res, sig, step) -> RouteError | None:
+    """The RouteError of the first sample of s [N] that the continuation did not follow (None: all did)."""
+    length, samples = float(path.length), s.shape[0]
     bad = ~((res < IK_TOLERANCE) & (sig > IK_SINGULAR_SIGMA) & (step < IK_MAX_STEP) & np.isfinite(res))
-    if bad.any():
-        i = int(np.argmax(bad))
-        why = (f"the Jacobian is singular (smallest singular value {sig[i]:.1e} < {IK_SINGULAR_SIGMA:g})"
-               if not sig[i] > IK_SINGULAR_SIGMA else
-               f"the joints jump by {step[i]:.3f} rad" if not step[i] < IK_MAX_STEP else
-               f"the solver does not converge (pose error {res[i]:.1e})")
-        raise RouteError(f"the numerical IK cannot follow the route at s = {float(s[i]):.4f} m of {length:.4f} m "
-                         f"({100 * i / (samples - 1):.1f} %): {why}")
+    if not bad.any():
+        return None
+    i = int(np.argmax(bad))
+    why = (f"the Jacobian is singular (smallest singular value {sig[i]:.1e} < {IK_SINGULAR_SIGMA:g})"
+           if not sig[i] > IK_SINGULAR_SIGMA else
+           f"the joints jump by {step[i]:.3f} rad" if not step[i] < IK_MAX_STEP else
+           f"the solver does not converge (pose error {res[i]:.1e})")
+    return RouteError(f"the numerical IK cannot follow the route at s = {float(s[i]):.4f} m of {length:.4f} m "
+                      f"({100 * i / (samples - 1):.1f} %): {why}")
 
 
-JointPath = ClosedFormPath | JointLinePath | NumericalIKPath  # the sources
+JointPath = ClosedFormPath | JointLinePath | JointSplinePath | NumericalIKPath  # the sources
 
 
 # ----------------------------------------------------------------------------------------------------------
