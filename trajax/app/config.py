@@ -28,7 +28,7 @@ from trajax.app.errors import ConfigError, config_key
 from trajax.optimisers.ga import GAConfig, validate_ga_config
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, PROFILES
 from trajax.robot import Robot, load_robot_with_warnings
-from trajax.route import Branch, Route, make_route
+from trajax.route import Branch, Route, make_route, rpy_to_matrix
 from trajax.sweep import SweepGrid
 
 _REQUIRED = object()
@@ -169,29 +169,53 @@ class Table:
 # --------------------------------------------------------------------------- specs
 class RouteSpec(NamedTuple):
     """[route]: the move. kind "line": a straight Cartesian line of the tool point, with a fixed tool
-    orientation or one interpolated to ``rpy_deg_end``; kind "joint": a straight line in joint space."""
+    orientation or one interpolated to ``rpy_deg_end``; kind "joint": a straight line in joint space; kind
+    "waypoints": a Cartesian polyline through ``points`` with blended corners (``trajax.waypoints``); kind
+    "joint_waypoints": the natural cubic spline through the joint configurations ``q_deg``. A Cartesian
+    route's start (end) may be given as joint angles, ``start_q_deg`` (``end_q_deg``): the pose is their
+    forward kinematics, and the joint path starts in that configuration."""
 
-    start: tuple | None  # (3,) m, world frame (line)
-    end: tuple | None  # (3,) m (line)
+    start: tuple | None  # (3,) m, world frame (line, waypoints: the first point)
+    end: tuple | None  # (3,) m (line, waypoints: the last point)
     rpy_deg: tuple | None  # (3,) deg, R = Rz(yaw) Ry(pitch) Rx(roll); default (180, 0, 0): tool pointing down
     branch: Branch  # closed-form IK branch at the start (line, PUMA-class robots)
-    route: Route | None  # the library's route (line)
+    route: Route | None  # the library's route (line, waypoints)
     kind: str = "line"
     rpy_deg_end: tuple | None = None  # (3,) deg: the orientation at the end (line)
     q_seed_deg: tuple | None = None  # (n,) deg: the numerical IK's seed at the start (line, no closed form)
     q_start_deg: tuple | None = None  # (n,) deg (joint)
     q_end_deg: tuple | None = None  # (n,) deg (joint)
+    start_q_deg: tuple | None = None  # (n,) deg: the start as joint angles (line, waypoints)
+    end_q_deg: tuple | None = None  # (n,) deg: the end as joint angles (line, waypoints)
+    points: tuple | None = None  # (W, 3) m, every point of the path, those given as joint angles included
+    #                              (``to_json`` writes the config's, without them)
+    blend_radius: tuple | None = None  # (W - 2,) m (waypoints)
+    rpy_points: tuple | None = None  # (W', 3) deg, the orientation of each point given in ``points``
+    q_deg: tuple | None = None  # (K, n) deg (joint_waypoints)
 
     def to_json(self) -> dict:
         if self.kind == "joint":
             return {"kind": "joint", "q_start_deg": list(self.q_start_deg), "q_end_deg": list(self.q_end_deg)}
-        out = {"kind": "line", "start": list(self.start), "end": list(self.end), "rpy_deg": list(self.rpy_deg),
-               "branch": dict(self.branch._asdict()), "length_m": float(np.linalg.norm(
-                   np.subtract(self.end, self.start)))}
-        if self.rpy_deg_end is not None:
-            out["rpy_deg_end"] = list(self.rpy_deg_end)
-        if self.q_seed_deg is not None:
-            out["q_seed_deg"] = list(self.q_seed_deg)
+        if self.kind == "joint_waypoints":
+            return {"kind": self.kind, "q_deg": [list(q) for q in self.q_deg]}
+        if self.kind == "waypoints":
+            given = self.points[(self.start_q_deg is not None):len(self.points) - (self.end_q_deg is not None)]
+            out = {"kind": self.kind, "points": [list(p) for p in given],
+                   "blend_radius": list(self.blend_radius), "branch": dict(self.branch._asdict()),
+                   "length_m": float(self.route.length)}
+            if self.rpy_points is not None:
+                out["rpy_deg"] = [list(r) for r in self.rpy_points]
+        else:
+            out = {"kind": "line", "start": list(self.start), "end": list(self.end),
+                   "branch": dict(self.branch._asdict()),
+                   "length_m": float(np.linalg.norm(np.subtract(self.end, self.start)))}
+            if self.rpy_deg is not None:
+                out["rpy_deg"] = list(self.rpy_deg)
+            if self.rpy_deg_end is not None:
+                out["rpy_deg_end"] = list(self.rpy_deg_end)
+        for key in ("q_seed_deg", "start_q_deg", "end_q_deg"):
+            if getattr(self, key) is not None:
+                out[key] = list(getattr(self, key))
         return out
 
 
@@ -384,9 +408,90 @@ def _branch(value: Any) -> Branch:
     return Branch(**vals)
 
 
-def _route(data, n_joints: int) -> RouteSpec:
+ROUTE_KINDS = ("line", "joint", "waypoints", "joint_waypoints")
+
+
+def _vector_list(t: Table, key: str, width: int, least: int) -> np.ndarray:
+    """A list of ``least`` or more lists of ``width`` finite numbers: [K, width]."""
+    value = t.raw(key, None)
+    where = f"{t.name}.{key}"
+    if value is None:
+        raise ConfigError(f"{where}: missing (required)")
+    if not isinstance(value, list) or len(value) < least or not all(isinstance(v, list) for v in value):
+        raise ConfigError(f"{where}: expected a list of {least} or more lists of {width} numbers, got {value!r}")
+    rows = []
+    for i, row in enumerate(value):
+        if len(row) != width or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                        and math.isfinite(float(v)) for v in row):
+            raise ConfigError(f"{where}[{i}]: expected {width} finite numbers, got {row!r}")
+        rows.append([float(v) for v in row])
+    return np.array(rows)
+
+
+def _radii(t: Table, inner: int) -> tuple:
+    """blend_radius: one number (every inner point) or one per inner point (m)."""
+    value = t.raw("blend_radius", None)
+    if value is None:
+        raise ConfigError(f"{t.name}.blend_radius: missing (required: m, one value or one per inner point)")
+    if isinstance(value, list):
+        if len(value) != inner:
+            raise ConfigError(f"{t.name}.blend_radius: expected one value or {inner} (one per inner point), got "
+                              f"{len(value)}")
+        return tuple(t.vector("blend_radius", inner).tolist())
+    return (t.number("blend_radius"),) * inner
+
+
+def _rpy_points(t: Table, count: int, default) -> tuple | None:
+    """rpy_deg of a waypoint path: one orientation [3] (every point) or one per point [count, 3] (deg); None
+    when absent and ``default`` is None."""
+    value = t.raw("rpy_deg", None)
+    if value is None:
+        return None if default is None else (tuple(default),) * count
+    if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
+        if len(value) != count:
+            raise ConfigError(f"{t.name}.rpy_deg: expected one orientation or {count} (one per point), got "
+                              f"{len(value)}")
+        return tuple(tuple(r) for r in _vector_list(t, "rpy_deg", 3, count).tolist())
+    return (tuple(t.vector("rpy_deg", 3).tolist()),) * count
+
+
+def _pose_deg(robot: Robot, q_deg):
+    """(position [3] m, rpy-free rotation [3, 3]) of the tool at joint angles q_deg [n] (deg)."""
+    from trajax.cycle import pose_of
+
+    return pose_of(robot, np.radians(q_deg))
+
+
+def _waypoint_route(t: Table, robot: Robot, start_q, end_q) -> tuple:
+    """[route] kind = "waypoints": (points [W, 3], radii, rotations [W, 3, 3], rpy per point, WaypointRoute).
+    ``points`` lists every point but those given as joint angles (``start_q_deg`` / ``end_q_deg``)."""
+    from trajax.waypoints import make_waypoint_route
+
+    given = (start_q is not None) + (end_q is not None)
+    pts = _vector_list(t, "points", 3, 3 - given)
+    start = None if start_q is None else _pose_deg(robot, start_q)
+    rpy = _rpy_points(t, len(pts), DEFAULT_RPY_DEG if start is None else None)
+    # without rpy_deg the tool keeps the start's orientation (tool down when the start is a point)
+    rots = [rpy_to_matrix(r) for r in rpy] if rpy is not None else [start[1]] * len(pts)
+    pts_all = list(pts)
+    if start is not None:
+        pts_all.insert(0, start[0])
+        rots.insert(0, start[1])
+    if end_q is not None:
+        pos, rot = _pose_deg(robot, end_q)
+        pts_all.append(pos)
+        rots.append(rot)
+    radii = _radii(t, len(pts_all) - 2)
+    rots = np.array(rots)
+    same = all(np.max(np.abs(r - rots[0])) < 1e-15 for r in rots)
+    with config_key("route"):
+        route = make_waypoint_route(np.array(pts_all), np.array(radii), rots[0] if same else rots)
+    return np.array(pts_all), radii, rpy, route
+
+
+def _route(data, n_joints: int, robot: Robot | None = None) -> RouteSpec:
     t = Table(data, "route")
-    kind = t.string("kind", "line", ("line", "joint"))
+    kind = t.string("kind", "line", ROUTE_KINDS)
     if kind == "joint":
         q0 = t.vector("q_start_deg", n_joints)
         q1 = t.vector("q_end_deg", n_joints)
@@ -395,18 +500,57 @@ def _route(data, n_joints: int) -> RouteSpec:
             raise ConfigError("route.q_end_deg: must differ from route.q_start_deg (a joint move of length 0)")
         return RouteSpec(None, None, None, Branch(), None, kind="joint", q_start_deg=tuple(q0.tolist()),
                          q_end_deg=tuple(q1.tolist()))
-    start = t.vector("start", 3)
-    end = t.vector("end", 3)
-    rpy = t.vector("rpy_deg", 3, list(DEFAULT_RPY_DEG))
-    rpy_end = t.vector("rpy_deg_end", 3, None) if t.has("rpy_deg_end") else None
+    if kind == "joint_waypoints":
+        q = _vector_list(t, "q_deg", n_joints, 3)
+        t.finish()
+        return RouteSpec(None, None, None, Branch(), None, kind=kind, q_deg=tuple(map(tuple, q.tolist())))
+    start_q = t.vector("start_q_deg", n_joints) if t.has("start_q_deg") else None
+    end_q = t.vector("end_q_deg", n_joints) if t.has("end_q_deg") else None
     seed = t.vector("q_seed_deg", n_joints) if t.has("q_seed_deg") else None
+    if start_q is not None and seed is not None:
+        raise ConfigError("route.q_seed_deg: not used with route.start_q_deg (the path starts in that configuration)")
+    branch_given = t.has("branch")
     branch = _branch(t.raw("branch", {}))
+    if start_q is not None and branch_given:
+        raise ConfigError("route.branch: not used with route.start_q_deg (the configuration is the branch)")
+    tail = dict(q_seed_deg=None if seed is None else tuple(seed.tolist()),
+                start_q_deg=None if start_q is None else tuple(start_q.tolist()),
+                end_q_deg=None if end_q is None else tuple(end_q.tolist()))
+    if kind == "waypoints":
+        pts, radii, rpy, route = _waypoint_route(t, robot, start_q, end_q)
+        t.finish()
+        return RouteSpec(tuple(pts[0].tolist()), tuple(pts[-1].tolist()), None if rpy is None else rpy[0], branch,
+                         route, kind=kind,
+                         points=tuple(map(tuple, pts.tolist())), blend_radius=radii, rpy_points=rpy, **tail)
+    for key, joint_key in (("start", "start_q_deg"), ("rpy_deg", "start_q_deg"), ("end", "end_q_deg"),
+                           ("rpy_deg_end", "end_q_deg")):
+        if t.has(joint_key) and t.has(key):
+            raise ConfigError(f"route.{key}: not used with route.{joint_key} (its forward kinematics gives the pose)")
+    if start_q is not None:
+        start, rot = _pose_deg(robot, start_q)
+        rpy = None
+    else:
+        start, rot = t.vector("start", 3), None
+        rpy = t.vector("rpy_deg", 3, list(DEFAULT_RPY_DEG))
+    if end_q is not None:
+        end, rot_end = _pose_deg(robot, end_q)
+        rpy_end = None
+    else:
+        end, rot_end = t.vector("end", 3), None
+        rpy_end = t.vector("rpy_deg_end", 3, None) if t.has("rpy_deg_end") else None
     t.finish()
     with config_key("route"):
-        route = make_route(start, end, rpy, rpy_end)
-    return RouteSpec(tuple(start.tolist()), tuple(end.tolist()), tuple(rpy.tolist()), branch, route, kind="line",
-                     rpy_deg_end=None if rpy_end is None else tuple(rpy_end.tolist()),
-                     q_seed_deg=None if seed is None else tuple(seed.tolist()))
+        if start_q is None and end_q is None:
+            route = make_route(start, end, rpy, rpy_end)
+        else:
+            from trajax.cycle import line_from
+
+            rot = rpy_to_matrix(rpy) if rot is None else rot
+            rot_end = (rpy_to_matrix(rpy_end) if rpy_end is not None else None) if rot_end is None else rot_end
+            route = line_from(start, rot, end, rot_end)
+    return RouteSpec(tuple(np.asarray(start).tolist()), tuple(np.asarray(end).tolist()),
+                     None if rpy is None else tuple(rpy.tolist()), branch, route, kind="line",
+                     rpy_deg_end=None if rpy_end is None else tuple(rpy_end.tolist()), **tail)
 
 
 def _limits(value: Any) -> dict | None:
@@ -670,7 +814,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
                               f"{exc.start})") from None
     if data.get("moves") is not None:
         return _cycle_config(data, objective, kind, text, name, base_dir, robot_model, robot, warnings)
-    route = _route(data.get("route"), robot.n_joints)
+    route = _route(data.get("route"), robot.n_joints, robot)
     traj = _trajectory(data.get("trajectory"), kind)
     spec = _objective(objective, kind, traj)
     if kind == "sweep":

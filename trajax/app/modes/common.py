@@ -14,12 +14,13 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
-from trajax.app.errors import config_key
+from trajax.app.errors import ConfigError, config_key
 from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description, trajectory_columns, write_csv
 from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
 from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
                                position_limit_violation)
+from trajax.errors import TrajaxError
 from trajax.kinematics import chain_points, check_route_reachable, fk
 
 ANIMATION_FRAMES = 60
@@ -127,21 +128,58 @@ def dtype_of(cfg: RunConfig):
     return jnp.float32 if cfg.trajectory.precision == "float32" else jnp.float64
 
 
+# The multi-start IK of a run's route (``trajax.joint_path.StartSearch``), by id of the RouteSpec (kept with it),
+# for result.json's "ik_start".
+_IK_STARTS: dict = {}
+
+
+def ik_start_report(spec) -> dict | None:
+    """result.json's "ik_start" of a route whose start the multi-start IK found (None: no search ran)."""
+    hit = _IK_STARTS.get(id(spec))
+    return None if hit is None or hit[0] is not spec else hit[1]
+
+
 def joint_path_of(cfg: RunConfig, check: bool = True):
     """The move's joint path (float64) from the source that fits it: a joint-space line for
-    ``kind = "joint"``; for a Cartesian line the closed-form IK on PUMA-class arms (reachability checked
-    first), else the numerical IK from ``q_seed_deg`` (or the robot's zero), which reports where it cannot
-    follow the route."""
+    ``kind = "joint"``, the joint spline for ``kind = "joint_waypoints"``; for a Cartesian route (a line or
+    waypoints) the closed-form IK on PUMA-class arms (reachability checked first), else the numerical IK from
+    ``start_q_deg``, ``q_seed_deg`` or, with neither, the multi-start search (reported in result.json), which
+    says where it cannot follow the route. With ``end_q_deg`` the path must arrive in that configuration."""
+    from trajax.joint_path import branch_of, joint_spline_path, numerical_ik_start
+
     spec = cfg.route
     with config_key("route"):
         if spec.kind == "joint":
             return joint_line_path(cfg.robot, np.radians(spec.q_start_deg), np.radians(spec.q_end_deg))
-        if cfg.robot.ik_family == "puma":
-            if check:
-                check_route_reachable(cfg.robot, spec.route)
-            return closed_form_path(cfg.robot, spec.route, spec.branch)
-        seed = None if spec.q_seed_deg is None else np.radians(spec.q_seed_deg)
-        return numerical_ik_path(cfg.robot, spec.route, seed)
+        if spec.kind == "joint_waypoints":
+            return joint_spline_path(cfg.robot, np.radians(spec.q_deg))
+        start_q = None if spec.start_q_deg is None else np.radians(spec.start_q_deg)
+        try:
+            if cfg.robot.ik_family == "puma":
+                if check:
+                    check_route_reachable(cfg.robot, spec.route)
+                branch = spec.branch if start_q is None else branch_of(cfg.robot, spec.route, start_q)
+                path = closed_form_path(cfg.robot, spec.route, branch)
+            else:
+                seed = None if spec.q_seed_deg is None else np.radians(spec.q_seed_deg)
+                found = numerical_ik_start(cfg.robot, spec.route, seed, q_start=start_q)
+                path = found.path
+                if found.search is not None:
+                    _IK_STARTS.clear()
+                    _IK_STARTS[id(spec)] = (spec, found.search.to_json())
+        except TrajaxError as exc:  # the library's own field names (q_start, q_seed) as the config's keys
+            exc.field = {"q_start": "start_q_deg", "q_seed": "q_seed_deg"}.get(exc.field, exc.field)
+            msg = str(exc).replace("q_seed = ", "q_seed_deg = ").replace("q_start = ", "start_q_deg = ")
+            raise type(exc)(msg, field=exc.field) from None
+        if spec.end_q_deg is not None:
+            from trajax.cycle import path_end_configurations, wrapped
+
+            gap = wrapped(path_end_configurations(path)[1] - np.radians(spec.end_q_deg))
+            j = int(np.argmax(np.abs(gap)))
+            if abs(gap[j]) > 1e-6:
+                raise ConfigError(f"route.end_q_deg: the joint path arrives in another configuration (joint {j + 1} "
+                                  f"{np.degrees(gap[j]):+.3f} deg from it); give the end as a point instead")
+        return path
 
 
 class InfeasibleMove(Exception):
@@ -212,6 +250,7 @@ def base_result(cfg: RunConfig) -> dict:
         "robot": cfg.robot.name,
         "robot_model": cfg.robot_model,
         "route": cfg.route.to_json(),
+        **({"ik_start": ik_start_report(cfg.route)} if ik_start_report(cfg.route) is not None else {}),
         "profile": cfg.trajectory.profile,
         "samples": cfg.trajectory.samples,
         "precision": cfg.trajectory.precision,
