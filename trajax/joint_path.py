@@ -429,14 +429,31 @@ def _solve_poses(robot: Robot, position, rotation, q_seeds, tol, *, max_iter: in
     the Frobenius norm |R(q) - R*| [M] of each result's orientation error). The pose residual's rotation part
     vee(E - E^T) / 2 also vanishes where E = R*^T R(q) is a half turn, so a seed far from the solutions can
     converge to a pose turned by 180 deg; |R(q) - R*| tells those apart."""
-    res = jax.vmap(lambda q: _levenberg_marquardt(robot, position, rotation, q, tol, max_iter))(q_seeds)
+    def one(q):
+        far = _levenberg_marquardt(robot, position, rotation, q, tol, max_iter, full=True)
+        q = _newton(robot, far.q, position, rotation, _NEWTON_STEPS)  # the pose residual's own zero
+        return PoseSolve(q, jnp.linalg.norm(pose_residual(robot, q, position, rotation)), far.iterations)
+
+    res = jax.vmap(one)(q_seeds)
     turn = jax.vmap(lambda q: jnp.linalg.norm(fk(robot, q).rotation - rotation))(res.q)
     return res, turn
 
 
-def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter: int) -> PoseSolve:
-    """The iteration of ``solve_pose`` (traced by its compiled callers)."""
-    residual = lambda q: pose_residual(robot, q, position, rotation)
+def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter: int,
+                         full: bool = False) -> PoseSolve:
+    """The iteration of ``solve_pose`` (traced by its compiled callers). ``full``: on the residual
+    [p(q) - p*, R(q) - R*] [12] instead (its Jacobian by forward mode), which vanishes at the target pose
+    alone: from a seed far from every solution the pose residual's rotation part also leads to poses turned
+    by a half turn, where it vanishes too (of 256 seeds spread over the thesis robot's joint ranges 237 did)."""
+    if full:
+        def residual(q):
+            pose = fk(robot, q)
+            return jnp.concatenate([pose.position - position, (pose.rotation - rotation).ravel()])
+
+        jacobian = jax.jacfwd(residual)
+    else:
+        residual = lambda q: pose_residual(robot, q, position, rotation)
+        jacobian = lambda q: pose_residual_and_jacobian(robot, q, position, rotation).jac
     fractions = jnp.asarray(_LINE_SEARCH, q_seed.dtype)
 
     def unsolved(st):
@@ -445,7 +462,7 @@ def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter
 
     def iteration(st):
         it, q, f, norm, lam = st
-        jac = pose_residual_and_jacobian(robot, q, position, rotation).jac
+        jac = jacobian(q)
         step = -small_linalg.solve(jac.T @ jac + lam * jnp.eye(6, dtype=q.dtype), jac.T @ f)
         trials = q[None, :] + fractions[:, None] * step[None, :]
         f_trials = jax.vmap(residual)(trials)

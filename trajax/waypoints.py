@@ -4,32 +4,34 @@ spline that joins joint-space waypoints (one move, timed from rest to rest like 
 Cartesian waypoints (``make_waypoint_route``). Points P_0 .. P_{W-1} (world, m), segment directions
 u_i = (P_{i+1} - P_i) / L_i. Each inner point P_j gets a blend of radius r_j: the straight segments stop at
 A_j = P_j - r_j u_{j-1} and restart at B_j = P_j + r_j u_j, and between them runs the quintic Bezier curve
-with the control points
+with the control points (h_j in (0, 1/2], the spacing)
 
-    b_0 = P_j - r_j u_{j-1},  b_1 = P_j - (3/5) r_j u_{j-1},  b_2 = P_j - (1/5) r_j u_{j-1},
-    b_3 = P_j + (1/5) r_j u_j,  b_4 = P_j + (3/5) r_j u_j,     b_5 = P_j + r_j u_j,
+    b_0 = P_j - r_j u_{j-1},  b_1 = P_j - (1 - h_j) r_j u_{j-1},  b_2 = P_j - (1 - 2 h_j) r_j u_{j-1},
+    b_3 = P_j + (1 - 2 h_j) r_j u_j,  b_4 = P_j + (1 - h_j) r_j u_j,  b_5 = P_j + r_j u_j,
 
-in u = (s - s_A) / (2 r_j), u in [0, 1]. Why it is C2 in the path parameter s: b'(0) = 5 (b_1 - b_0) =
-2 r_j u_{j-1}, so dp/ds = b'(u) / (2 r_j) = u_{j-1}, the unit tangent of the straight part (whose s is arc
-length); b''(0) = 20 (b_2 - 2 b_1 + b_0) = 0 because b_0, b_1, b_2 are evenly spaced on one line, so
-d2p/ds2 = 0 = the straight part's, and the curvature |p' x p''| / |p'|^3 is 0 on both sides; the same holds at
-u = 1 with u_j. Position, tangent and curvature are therefore continuous (the third derivative jumps, as a
-jerk-free blend would need a septic). Every control point lies on the two segments within r_j of P_j, and
-the curve lies in their convex hull: the tool stays inside the ball of radius r_j about the corner and
-passes (3/16) r_j |u_j - u_{j-1}| from it at u = 1/2. The blend's parameter length is 2 r_j, the length of
-the polyline it replaces, so s runs over [0, sum_i L_i] and at P_j's place in the polyline (its cumulative
-length S_j) the blend is at its middle; for collinear segments the control points are evenly spaced, the
-blend is the straight line itself and s is exactly arc length. A radius must be > 0 (0 is a stop: it
-belongs in a cycle of moves) and <= half of each neighbouring segment (neighbouring blends never overlap).
+in u = (s - s_A) / l_j with the parameter length l_j = 5 h_j r_j. Why it is C2 in the path parameter s:
+b'(0) = 5 (b_1 - b_0) = 5 h_j r_j u_{j-1}, so dp/ds = b'(u) / l_j = u_{j-1}, the unit tangent of the straight
+part (whose s is arc length); b''(0) = 20 (b_2 - 2 b_1 + b_0) = 0 because b_0, b_1, b_2 are evenly spaced on
+one line, so d2p/ds2 = 0 = the straight part's, and the curvature |p' x p''| / |p'|^3 is 0 on both sides;
+the same holds at u = 1 with u_j. Position, tangent and curvature are therefore continuous (the third
+derivative jumps: a blend continuous in it too would need a septic). Every control point lies on the two
+segments within r_j of P_j and the curve lies in their convex hull, so the tool stays inside the ball of
+radius r_j about the corner. The spacing is free: h_j is the one of 81 in [0.1, 0.5] that gives the least
+peak curvature (``blend_spacing``; it depends on the corner's angle alone: about 0.33 at 30 deg, 0.3 at
+90 deg, 0.2 at 135 deg, with a peak curvature 1.2 to 1.4 times that of the circular arc tangent at A_j and
+B_j, and |dp/ds| within [1, 1.15] at 90 deg); collinear segments take h = 2/5, for which the control points
+are evenly spaced, the blend is the straight line itself and s is exactly arc length. A radius must be > 0
+(0 is a stop: it belongs in a cycle of moves) and <= half of each neighbouring segment (neighbouring blends
+never overlap).
 
 Every piece (straight or blend) is stored as a polynomial of degree 5 in the local parameter t = s - s_k
 (power basis, m): p(s) = sum_m c_km t^m. The piece is found by ``searchsorted`` on the knots (an integer,
 constant between knots), so p(s) is a polynomial of s that autodiff differentiates to any order.
 
 Orientation: one rotation for the whole path (fixed, returned exactly), or one per point interpolated by a
-natural cubic spline through the unit quaternions q_i (signs aligned, q_i . q_{i+1} >= 0) at the knots S_i,
-normalised: R(s) is the rotation of the unnormalised quaternion q(s) (R = the homogeneous quaternion matrix /
-|q|^2). q(s) is C2 in s, so the angular velocity and acceleration are continuous everywhere (at a blend and at
+natural cubic spline through the unit quaternions q_i (signs aligned, q_i . q_{i+1} >= 0) at the knots S_i
+(the ends, and the middle of each blend: the place nearest its point), normalised: R(s) is the rotation of
+the unnormalised quaternion q(s) (R = the homogeneous quaternion matrix / |q|^2). q(s) is C2 in s, so the angular velocity and acceleration are continuous everywhere (at a blend and at
 the orientation knots alike); R(S_i) = R_i exactly (to rounding).
 
 Joint-space waypoints (``natural_cubic``): q_0 .. q_{K-1} [n] at the chord-length knots sigma_k =
@@ -54,8 +56,10 @@ import numpy as np
 
 from trajax.errors import RouteError
 
-# The quintic blend's control points on the incoming (negative) and outgoing leg, in units of r (see above).
-BLEND_CONTROL = (-1.0, -0.6, -0.2, 0.2, 0.6, 1.0)
+# The candidate spacings h / r of the blend's control points (see above), and the curve parameters u at which
+# each candidate's curvature is sampled.
+_SPACINGS = np.linspace(0.1, 0.5, 81)
+_U = np.linspace(0.0, 1.0, 401)
 MIN_SEGMENT = 1e-9  # m: consecutive points closer than this are the same point
 # |u_in + u_out| below this: the path turns back on itself (the blend's speed would vanish at its middle).
 REVERSAL_TOL = 1e-6
@@ -69,6 +73,31 @@ def _bezier_to_power(ctrl: np.ndarray, span: float) -> np.ndarray:
         a = sum((-1) ** (m - k) * comb(m, k) * ctrl[k] for k in range(m + 1)) * comb(5, m)
         out[m] = a / span**m
     return out
+
+
+def blend_control(u_in, u_out, h) -> np.ndarray:
+    """The blend's control points [6, 3] about the corner (at the origin) in units of the radius, for the unit
+    directions u_in, u_out [3] and the spacing h (in units of r): -1, -1 + h, -1 + 2 h along -u_in and
+    1 - 2 h, 1 - h, 1 along u_out."""
+    return np.array([c * leg for c, leg in zip((-1.0, -1.0 + h, -1.0 + 2 * h, 1.0 - 2 * h, 1.0 - h, 1.0),
+                                               (u_in, u_in, u_in, u_out, u_out, u_out))])
+
+
+def blend_spacing(u_in, u_out) -> float:
+    """The spacing h / r in [0.1, 0.5] of the blend's control points that gives the least peak curvature
+    (r max_u kappa(u), sampled at 401 u), among 81 candidates: it depends on the corner's angle alone."""
+    if np.linalg.norm(np.asarray(u_in, float) - np.asarray(u_out, float)) < 1e-12:
+        return 0.4  # collinear: evenly spaced control points, the line itself at unit speed
+    u = _U[:, None]
+    best, best_h = np.inf, 0.4
+    for h in _SPACINGS:
+        b = blend_control(np.asarray(u_in, float), np.asarray(u_out, float), h)
+        d1 = sum(5 * comb(4, k) * (b[k + 1] - b[k]) * u**k * (1 - u) ** (4 - k) for k in range(5))
+        d2 = sum(20 * comb(3, k) * (b[k + 2] - 2 * b[k + 1] + b[k]) * u**k * (1 - u) ** (3 - k) for k in range(4))
+        kappa = np.linalg.norm(np.cross(d1, d2), axis=1) / np.linalg.norm(d1, axis=1) ** 3
+        if kappa.max() < best - 1e-12:
+            best, best_h = kappa.max(), float(h)
+    return best_h
 
 
 def _piece_eval(knots, coeffs, s):
@@ -172,7 +201,8 @@ class WaypointRoute:
 
     @property
     def length(self) -> jax.Array:
-        """() the path parameter's range [0, length] (m): the polyline's length."""
+        """() the path parameter's range [0, length] (m): the straight parts' lengths plus the blends'
+        parameter lengths 5 h_j r_j (the polyline's length where every h_j = 2/5)."""
         return self.knots[-1]
 
     @property
@@ -247,13 +277,12 @@ def make_waypoint_route(points, blend_radius, rotations) -> WaypointRoute:
         knots.append(knots[-1] + lengths[i] - rad[i] - rad[i + 1])
         if i < w - 2:
             rj = rad[i + 1]
-            legs = [u[i]] * 3 + [u[i + 1]] * 3
-            ctrl = np.array([p[i + 1] + c * rj * leg for c, leg in zip(BLEND_CONTROL, legs)])
-            coeffs.append(_bezier_to_power(ctrl, 2.0 * rj))
-            knots.append(knots[-1] + 2.0 * rj)
-    s_points = np.concatenate([[0.0], np.cumsum(lengths)])
+            h = blend_spacing(u[i], u[i + 1])
+            coeffs.append(_bezier_to_power(p[i + 1] + rj * blend_control(u[i], u[i + 1], h), 5.0 * h * rj))
+            knots.append(knots[-1] + 5.0 * h * rj)
     knots = np.asarray(knots)
-    knots[-1] = s_points[-1]  # the same number both ways (the sums differ by rounding)
+    # the points' places: the ends, and the middle of each blend (u = 1/2, nearest its corner)
+    s_points = np.concatenate([[0.0], 0.5 * (knots[1:-1:2] + knots[2::2]), [knots[-1]]])
     rots = np.asarray(rotations, float)
     turns = rots.ndim == 3
     if turns and rots.shape != (w, 3, 3):

@@ -1,12 +1,14 @@
 """The ``[[moves]]`` array of a run config: a work cycle of rest-to-rest moves instead of one ``[route]``.
 
-Each table is a move of any kind that [route] accepts (``kind = "line"`` or ``"joint"``) plus ``dwell_s``
+Each table is a move of any kind that [route] accepts (``kind = "line"``, ``"joint"``, ``"waypoints"`` or
+``"joint_waypoints"``: a waypoint path is one move, it stops only at its ends) plus ``dwell_s``
 (rest after the move, s, default 0) and, for ``kind = "evaluate"``, the move's own ``index_m`` and ``tf``.
 Rules: the first move needs its start (``start`` for a line, ``q_start_deg`` for a joint move); a later
 line's ``start`` (and ``rpy_deg``) default to the previous move's end pose, and its joint configuration is
 continued from the previous move's end (IK branch or seed carried across); a later joint move starts at the
 previous end's q (``q_start_deg`` may be given: it must be that q). Whether consecutive moves meet is
-checked when the joint paths are built (``trajax.app.modes.cycle``); a gap or a jump names the move.
+checked when the joint paths are built (``trajax.app.modes.cycle``); a gap or a jump names the move. A later
+waypoint move's ``points`` (``q_deg``) list every point (configuration) after its start, the previous end.
 
 Cycle settings besides the moves: ``[trajectory] cycle_time`` (s, the motion time, dwells excluded; required
 by kind = "energy", used by no other kind); [objective] ``method`` ("ga" or "exact" for energy,
@@ -44,6 +46,10 @@ class MoveSpec(NamedTuple):
     dwell_s: float
     index_m: float | None  # kind = "evaluate"
     tf: float | None  # kind = "evaluate", s
+    points: tuple | None = None  # (W', 3) m (waypoints): every point but a start given by the previous move
+    blend_radius: tuple | None = None  # (m,) one per inner point of the whole path, or one for all (waypoints)
+    rpy_points: tuple | None = None  # (W', 3) deg, one per point of ``points`` (waypoints; None: the start's)
+    q_deg: tuple | None = None  # (K', n) deg (joint_waypoints): every configuration but the previous end
 
     @property
     def label(self) -> str:
@@ -55,6 +61,12 @@ class MoveSpec(NamedTuple):
             v = getattr(self, key)
             if v is not None:
                 out[key] = list(v)
+        for key, name in (("points", "points"), ("rpy_points", "rpy_deg"), ("q_deg", "q_deg")):
+            v = getattr(self, key)
+            if v is not None:
+                out[name] = [list(r) for r in v]
+        if self.blend_radius is not None:
+            out["blend_radius"] = list(self.blend_radius)
         if self.branch is not None:
             out["branch"] = dict(self.branch._asdict())
         out["dwell_s"] = self.dwell_s
@@ -79,7 +91,7 @@ class CycleSpec(NamedTuple):
 
 def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     """Validate the [[moves]] array (a list of tables) of a config whose [objective] kind is ``kind``."""
-    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch
+    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch, _radii, _rpy_points, _vector_list
 
     if kind not in CYCLE_KINDS:
         raise ConfigError(f"moves: kind = \"{kind}\" does not run cycles (use {', '.join(CYCLE_KINDS)})")
@@ -89,11 +101,26 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     for i, d in enumerate(data, start=1):
         name = f"moves[{i}]"
         t = Table(d, name)
-        mkind = t.string("kind", "line", ("line", "joint"))
+        mkind = t.string("kind", "line", ("line", "joint", "waypoints", "joint_waypoints"))
         first = i == 1
         start = end = rpy = rpy_end = seed = q0 = q1 = None
         branch = None
-        if mkind == "joint":
+        extra = {}
+        if mkind == "joint_waypoints":  # a later move starts at the previous end: q_deg lists the rest
+            extra["q_deg"] = tuple(map(tuple, _vector_list(t, "q_deg", n_joints, 3 if first else 2).tolist()))
+        elif mkind == "waypoints":
+            pts = _vector_list(t, "points", 3, 3 if first else 2)
+            extra["points"] = tuple(map(tuple, pts.tolist()))
+            extra["blend_radius"] = _radii(t, len(pts) - (1 if not first else 2))
+            extra["rpy_points"] = _rpy_points(t, len(pts), DEFAULT_RPY_DEG if first else None)
+            if t.has("q_seed_deg"):
+                if not first:
+                    t.reject("q_seed_deg", "only the first move takes a seed (later moves continue from the "
+                                           "previous end configuration)")
+                seed = tuple(t.vector("q_seed_deg", n_joints).tolist())
+            if t.has("branch"):
+                branch = _branch(t.raw("branch"))
+        elif mkind == "joint":
             if first and not t.has("q_start_deg"):
                 raise ConfigError(f"{name}.q_start_deg: missing (required on the first move; a later joint move "
                                   "starts where the previous one ends)")
@@ -129,8 +156,8 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
             for key in ("index_m", "tf"):
                 t.reject(key, f"not used by kind = \"{kind}\" (only kind = \"evaluate\" takes a move's own {key})")
         t.finish(("start", "end", "rpy_deg", "rpy_deg_end", "q_seed_deg", "branch", "q_start_deg", "q_end_deg",
-                  "index_m", "tf", "dwell_s"))
-        out.append(MoveSpec(i, mkind, start, end, rpy, rpy_end, branch, seed, q0, q1, dwell, index_m, tf))
+                  "index_m", "tf", "dwell_s", "points", "blend_radius", "q_deg"))
+        out.append(MoveSpec(i, mkind, start, end, rpy, rpy_end, branch, seed, q0, q1, dwell, index_m, tf, **extra))
     return tuple(out)
 
 

@@ -50,7 +50,9 @@ def build_paths(cfg):
     paths, prev_q = [], None
     for mv in cfg.moves:
         with config_key(mv.label):
-            if mv.kind == "joint":
+            if mv.kind in ("waypoints", "joint_waypoints"):
+                path = _waypoint_move(robot, mv, prev_q)
+            elif mv.kind == "joint":
                 q0 = None if mv.q_start_deg is None else np.radians(mv.q_start_deg)
                 if prev_q is not None and q0 is not None:
                     gap = float(np.max(np.abs(C.wrapped(q0 - prev_q))))
@@ -93,6 +95,33 @@ def build_paths(cfg):
         if lim is not None:
             raise ConfigError(f"{mv.label}: {lim['note']}")
     return paths, meetings
+
+
+def _waypoint_move(robot, mv, prev_q):
+    """The joint path of a waypoint move: the first move's from its own points, a later one's from the previous
+    end (its pose, or its configuration, prepended to the move's points) and continued from its configuration."""
+    from trajax.joint_path import closed_form_path, joint_spline_path, numerical_ik_path
+    from trajax.kinematics import check_route_reachable
+    from trajax.waypoints import make_waypoint_route
+
+    if mv.kind == "joint_waypoints":
+        q = np.radians(mv.q_deg)
+        return joint_spline_path(robot, q if prev_q is None else np.vstack([prev_q, q]))
+    pts = np.asarray(mv.points)
+    rots = None if mv.rpy_points is None else [rpy_to_matrix(r) for r in mv.rpy_points]
+    if prev_q is not None:
+        pos, rot = C.pose_of(robot, prev_q)
+        pts = np.vstack([pos, pts])
+        rots = [rot] * len(pts) if rots is None else [rot, *rots]
+    rots = np.array(rots)
+    same = all(np.max(np.abs(r - rots[0])) < 1e-15 for r in rots)
+    route = make_waypoint_route(pts, np.array(mv.blend_radius), rots[0] if same else rots)
+    if prev_q is not None:
+        return C.continue_line(robot, route, prev_q, mv.branch)
+    if robot.ik_family == "puma":
+        check_route_reachable(robot, route)
+        return closed_form_path(robot, route, mv.branch or Branch())
+    return numerical_ik_path(robot, route, None if mv.q_seed_deg is None else np.radians(mv.q_seed_deg))
 
 
 def _point(ev, m, t) -> Point:
