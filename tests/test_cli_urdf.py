@@ -111,7 +111,7 @@ def check_csv_dynamics(robot, cols, n):
 
 
 # Run by this module (and not by tests/test_experiments.py, which checks that this list covers them).
-UR5_EXPERIMENTS = ("ur5_joint_energy", "ur5_joint_time", "ur5_line_energy", "ur5_line_time")
+UR5_EXPERIMENTS = ("ur5_joint_energy", "ur5_joint_time", "ur5_line_energy", "ur5_line_time", "ur5_waypoints")
 
 
 def experiment(name: str) -> str:
