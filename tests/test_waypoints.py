@@ -29,6 +29,7 @@ from trajax.waypoints import blend_control, blend_spans, make_waypoint_route
 
 ROBOT = builtin_robot()
 UR5 = Path(__file__).resolve().parent / "data" / "ur5.urdf"
+sample2 = jax.jit(lambda path, s: path.sample(s, 2))  # one program per path type and shape, shared by the tests
 CONTINUITY_TOL = 1e-9  # the two sides of a knot, one ulp apart in s: rounding of a degree-5 polynomial
 # Corners of 90, about 34 and about 120 deg, one out of the plane, and one radius per inner point.
 POINTS = np.array([[0.4, -0.15, 0.35], [0.4, -0.15, 0.5], [0.4, 0.05, 0.5], [0.3, 0.2, 0.45], [0.2, 0.05, 0.42]])
@@ -147,7 +148,7 @@ def test_joint_path_follows_the_geometric_path_closed_form(route):
     ends = np.sort(np.concatenate([knots, np.nextafter(knots, -np.inf)]))
     s = np.sort(np.concatenate([np.linspace(0.0, float(route.length), 41), ends]))
     path = closed_form_path(ROBOT, route)
-    pts = jax.jit(lambda p, x: p.sample(x, 2))(path, jnp.asarray(s))
+    pts = sample2(path, jnp.asarray(s))
     assert bool(pts.valid)
     pose = jax.vmap(lambda q: fk(ROBOT, q))(pts.q)
     np.testing.assert_allclose(pose.position, jax.vmap(lambda x: point(route, x))(pts.s), rtol=0, atol=1e-9)
@@ -156,6 +157,26 @@ def test_joint_path_follows_the_geometric_path_closed_form(route):
     for f in (pts.q, pts.dq, pts.ddq):
         f = np.asarray(f)[at]
         np.testing.assert_allclose(f[0::2], f[1::2], rtol=0, atol=CONTINUITY_TOL * max(1.0, np.abs(f).max()))
+
+
+def test_start_given_as_joint_angles_starts_the_path_there(route):
+    """start_q_deg: the route starts at fk of those angles and the closed-form path on their branch (elbow
+    down here) starts in that configuration."""
+    from trajax.app.modes.common import joint_path_of
+    from trajax.route import Branch
+
+    q0 = np.asarray(ik(ROBOT, Pose(route.start, route.rotation), Branch(1, -1, 1)))
+    text = ('[robot]\nmodel = "thesis"\n[route]\nkind = "waypoints"\n'
+            f"start_q_deg = {np.degrees(q0).tolist()}\npoints = {POINTS[1:].tolist()}\n"
+            f"blend_radius = {RADII.tolist()}\nrpy_deg = {[list(r) for r in RPY[1:]]}\n"
+            "[trajectory]\nindex_m = 1.8\ntf = 1.0\n")
+    cfg = parse_config(text)
+    np.testing.assert_allclose(cfg.route.route.start, POINTS[0], atol=1e-12)
+    path = joint_path_of(cfg)
+    assert path.branch == Branch(1, -1, 1)
+    s = jnp.linspace(0.0, 1.0, 53) * path.length  # the shape of the test above: the same program
+    np.testing.assert_allclose(sample2(path, s).q[0], q0, atol=1e-9)
+    assert cfg.route.to_json()["points"] == POINTS[1:].tolist()  # the config's own points, to rerun it
 
 
 def test_natural_spline_meets_its_defining_conditions():

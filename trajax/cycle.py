@@ -8,7 +8,8 @@ dynamics are independent and every cycle quantity separates over the moves:
   cycle time    T_cycle = sum_k t_k + sum_k dwell_k,
   feasibility   every move feasible (torque and speed ratios <= 1, thesis eq. 5.7).
 
-Blending through waypoints (moves that do not stop) is out of scope: it couples the moves' dynamics.
+A move may itself run through waypoints without stopping (``trajax.waypoints``: one joint path, one
+profile); blending one move into the next is out of scope: it would couple the moves' dynamics.
 
 Pieces:
 
