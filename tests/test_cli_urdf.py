@@ -198,7 +198,8 @@ def broken_urdf(tmp: Path, old: str, new: str) -> Path:
     ("mimic", "robot.model", "arm.urdf: joint 'wrist_2_joint' mimics joint 'wrist_1_joint': mimic joints are not"),
     ("effort", "robot.limits", "arm.urdf: joint 'elbow_joint': <limit effort> is zero: give limits['elbow_joint']"),
     ("seed", "route.q_seed_deg", "the numerical IK found no solution at the route's start from this seed"),
-    ("singular", "route", "the numerical IK cannot follow the route at s = 0.049"),
+    # the seed's solution meets the singularity; the multi-start IK finds one that follows and names it
+    ("singular", "route.q_seed_deg", "the numerical IK cannot follow the route at s = 0.049"),
 ])
 def test_bad_input_on_a_urdf_robot_is_one_line(tmp_path, capsys, case, key, message):
     text = LINE + EVALUATE
@@ -227,6 +228,8 @@ q_seed_deg = [17.0, -69.0, 86.0, -109.0, 10.0, 23.0]
     assert main([str(cfg), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"trajax: error: {key}: ") and message in err, err
+    if case == "singular":
+        assert "; q_seed_deg = [" in err and "follows the route" in err
     assert not out.exists()
 
 

@@ -264,12 +264,12 @@ def test_multi_start_finds_the_eight_closed_form_solutions():
         assert np.min(np.max(np.abs(wrap(found - c)), axis=1)) < 1e-8
 
 
-UR5_ROUTE = f"""
+UR5_ROUTE = f"""  # experiments/ur5_waypoints.toml's path (its programs shared with tests/test_cli_urdf.py's run of it)
 [robot]
 model = "{UR5.as_posix()}"
 [route]
 kind = "waypoints"
-points = [[0.45, -0.25, 0.10], [0.45, -0.25, 0.30], [0.45, 0.25, 0.30], [0.45, 0.25, 0.10]]
+points = [[0.45, -0.25, 0.10], [0.45, -0.25, 0.30], [0.50, 0.00, 0.35], [0.45, 0.25, 0.30], [0.45, 0.25, 0.10]]
 blend_radius = 0.05
 rpy_deg = [180.0, 0.0, 0.0]
 [trajectory]
@@ -347,3 +347,22 @@ def test_ur5_ik_failure_names_a_seed_that_works(ur5_run):
     text = str(info.value)
     value = np.radians(json.loads(text[text.index("q_seed = ") + 9:text.index("]") + 1]))
     assert numerical_ik_start(robot, route, value).search is None
+
+
+def test_a_cycle_move_through_joint_waypoints_starts_where_the_previous_ends():
+    """[[moves]]: a line, then a joint spline whose q_deg lists the configurations after its start (the line's
+    end configuration); the moves meet, and the spline passes through its waypoints."""
+    from trajax.app.modes.cycle import build_paths
+
+    text = ('[robot]\nmodel = "thesis"\n[[moves]]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n'
+            '[[moves]]\nkind = "joint_waypoints"\nq_deg = [[30, -70, 80, -100, -80, 20], [0, -60, 45, -90, -90, 0]]\n'
+            'dwell_s = 0.2\n[trajectory]\nsamples = 51\n[objective]\nkind = "time"\n')
+    cfg = parse_config(text)
+    assert [m.kind for m in cfg.moves] == ["line", "joint_waypoints"]
+    paths, meetings = build_paths(cfg)
+    spline = paths[1]
+    from trajax import cycle as C
+
+    np.testing.assert_allclose(spline.waypoints[0], C.path_end_configurations(paths[0])[1], atol=1e-12)
+    np.testing.assert_allclose(spline.waypoints[1:], np.radians(cfg.moves[1].q_deg), atol=1e-15)
+    assert len(meetings) == 1 and meetings[0].joint_gap < 1e-9

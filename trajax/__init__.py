@@ -7,7 +7,8 @@ bisection (minimum time). float64 by default: importing trajax enables ``jax_ena
 The public API (none of it imports the application, ``trajax.app``):
 
 * model: ``builtin_robot``, ``load_robot``, ``robot_from_dict``, ``Robot``; ``fk``, ``ik``, ``rnea`` ...
-* route and joint path: ``thesis_route``, ``make_route``, ``Branch``; ``closed_form_path``
+* route and joint path: ``thesis_route``, ``make_route``, ``Branch``; ``closed_form_path``; waypoints:
+  ``make_waypoint_route``, ``joint_spline_path``; the multi-start IK ``numerical_ik_start``, ``pose_solutions``
 * evaluators: ``make_population_evaluator`` (index_m [P], tf [P] -> Summary [P]), ``make_path_evaluator``,
   ``evaluate``, ``batch_summary``, ``tf_min``; objectives ``energy_objective``, ``ratio_objective``
 * the GA (thesis 3.1.1, 5.3) as ask/tell: the module ``trajax.ga`` (``init``, ``ask``, ``tell``, ``run``,
@@ -46,6 +47,8 @@ from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, octic  # noqa: E402
 from trajax.robot import Robot, builtin_robot, load_robot, load_robot_with_warnings, robot_from_dict  # noqa: E402
 from trajax.urdf import robot_to_urdf  # noqa: E402
 from trajax.route import Branch, Route, make_route, thesis_route  # noqa: E402
+from trajax.waypoints import WaypointRoute, make_waypoint_route  # noqa: E402
+from trajax.joint_path import JointSplinePath, joint_spline_path, numerical_ik_start, pose_solutions  # noqa: E402
 
 __all__ = [
     "batch_summary", "bisect_min_time", "BisectionResult", "BisectionStep", "Branch", "build_tables",
@@ -59,4 +62,6 @@ __all__ = [
     "PathPoints", "PathTables", "polish", "PolishResult", "Pose", "potential_energy", "ratio_objective", "rnea", "robot_to_urdf",
     "Robot", "robot_from_dict", "Route", "RouteError", "summarize", "Summary", "tf_min", "thesis_route",
     "to_bisection_result", "TrajaxError", "UnreachableError",
+    "WaypointRoute", "make_waypoint_route", "JointSplinePath", "joint_spline_path", "numerical_ik_start",
+    "pose_solutions",
 ]

@@ -209,6 +209,9 @@ class RouteSpec(NamedTuple):
             out = {"kind": "line", "start": list(self.start), "end": list(self.end),
                    "branch": dict(self.branch._asdict()),
                    "length_m": float(np.linalg.norm(np.subtract(self.end, self.start)))}
+            for key, given in (("start", self.start_q_deg), ("end", self.end_q_deg)):
+                if given is not None:  # the pose of the joint angles: the config gives those
+                    out.pop(key)
             if self.rpy_deg is not None:
                 out["rpy_deg"] = list(self.rpy_deg)
             if self.rpy_deg_end is not None:

@@ -17,10 +17,9 @@ from trajax.app.config import RunConfig
 from trajax.app.errors import ConfigError, config_key
 from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description, trajectory_columns, write_csv
 from trajax.evaluators.common import Summary
-from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
-from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
-                               position_limit_violation)
 from trajax.errors import TrajaxError
+from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
+from trajax.joint_path import closed_form_path, joint_line_path, position_limit_violation
 from trajax.kinematics import chain_points, check_route_reachable, fk
 
 ANIMATION_FRAMES = 60
