@@ -366,3 +366,23 @@ def test_a_cycle_move_through_joint_waypoints_starts_where_the_previous_ends():
     np.testing.assert_allclose(spline.waypoints[0], C.path_end_configurations(paths[0])[1], atol=1e-12)
     np.testing.assert_allclose(spline.waypoints[1:], np.radians(cfg.moves[1].q_deg), atol=1e-15)
     assert len(meetings) == 1 and meetings[0].joint_gap < 1e-9
+
+
+def test_line_given_by_joint_angles_must_arrive_in_its_end_configuration():
+    """start_q_deg and end_q_deg on a line: the poses are their forward kinematics; an end configuration on
+    the path's own branch is accepted, the wrist-flipped one (the same pose) is refused naming the key."""
+    from trajax.app.modes.common import joint_path_of
+    from trajax.route import Branch, make_route
+
+    q0 = np.asarray(ik(ROBOT, Pose(jnp.asarray([0.4, 0.0, 0.45]), jnp.asarray(rpy_to_matrix(RPY[0]))), Branch()))
+    end = make_route([0.4, 0.0, 0.45], [0.3, 0.1, 0.4], RPY[0])
+    on_branch = np.asarray(ik(ROBOT, Pose(end.end, end.rotation), Branch()))
+    flipped = np.asarray(ik(ROBOT, Pose(end.end, end.rotation), Branch(1, 1, -1)))
+    text = lambda q1: ('[robot]\nmodel = "thesis"\n[route]\n'
+                       f"start_q_deg = {np.degrees(q0).tolist()}\nend_q_deg = {np.degrees(q1).tolist()}\n"
+                       "[trajectory]\nindex_m = 1.8\ntf = 1.0\n")
+    cfg = parse_config(text(on_branch))
+    np.testing.assert_allclose(cfg.route.route.end, end.end, atol=1e-12)
+    joint_path_of(cfg)
+    with pytest.raises(ConfigError, match=r"^route\.end_q_deg: the joint path arrives in another configuration"):
+        joint_path_of(parse_config(text(flipped)))
