@@ -10,7 +10,8 @@ Sources (each a frozen pytree with a ``sample(s, order)`` method and a ``length`
     PUMA-class IK (``trajax.kinematics``); s is arc length in metres. q', q'', q''' by nested forward-mode
     differentiation of the IK (exact, no finite differences).
   * ``NumericalIKPath``: a Cartesian line through a numerical IK for any 6-joint chain (Levenberg-Marquardt
-    at the start from a seed, Newton continuation over the sorted samples, the s-derivatives by the
+    at the start from a seed, or a multi-start search over seeds spread over the joint ranges that keeps the
+    start configuration which follows the route best, ``search_start``; Newton continuation over the sorted samples, the s-derivatives by the
     implicit-function theorem on the pose residual, autodiff of the FK); s is arc length in metres.
   * ``JointLinePath``: a straight line in joint space q(s) = q0 + s (q1 - q0), s in [0, 1], any n.
   * ``JointSplinePath``: the natural cubic spline through joint waypoints (``trajax.waypoints``), s in [0, 1]
