@@ -46,7 +46,7 @@ nav:
       # Pages added with their features:
       - Exports: exports.md
       - 3-D viewer: viewer.md
-      # - Waypoint routes: waypoints.md
+      - Waypoint routes: waypoints.md
       # - Optimal timing: timing.md
       # - Robustness: robustness.md
   - Background:

@@ -300,6 +300,19 @@ tf = 1.0
 rate_hz = 500.0
 formats = ["csv", "ros2_yaml", "json"]
 """,
+    "waypoints": """
+[robot]
+model = "ur5"
+[route]
+kind = "waypoints"
+points = [[-0.58, 0.21, 0.30], [-0.47, -0.40, 0.30]]
+blend_radius = [0.05, 0.05]
+start_q_deg = [-30.0, -60.0, 100.0, -130.0, -90.0, 0.0]
+end_q_deg = [30.0, -60.0, 100.0, -130.0, -90.0, 0.0]
+[trajectory]
+index_m = 1.8
+tf = 1.0
+""",
     "exhaustive": _LINE + """
 [trajectory]
 tf = 1.0
