@@ -79,12 +79,14 @@ def run(tmp: Path, text: str, name: str = "c") -> tuple[Path, dict]:
 
 
 def read_csv(out: Path, n: int) -> dict[str, np.ndarray]:
+    """trajectory.csv by column (``tests.test_exports.read_trajectory``: q1, tau1, ... by joint number), its
+    joint columns named after the URDF's joints."""
+    from tests.test_exports import read_trajectory
+
     header = (out / "trajectory.csv").read_text().splitlines()[0].split(",")
-    expected = (["t", "s", "x", "y", "z"] + [f"{v}{j}" for v in ("q", "qd", "qdd", "tau") for j in range(1, n + 1)]
-                + ["P"])  # P: the bus power (W), the rigid-body power sum without drives
-    assert header == expected
-    data = np.loadtxt(out / "trajectory.csv", delimiter=",", skiprows=1)
-    return {name: data[:, i] for i, name in enumerate(header)}
+    joints = [h[2:-4] for h in header if h.startswith("q_") and h.endswith("_rad")]
+    assert len(joints) == n and header[:2] == ["t_s", "s_path"] and "P_W" in header  # P: the bus power (W)
+    return read_trajectory(out / "trajectory.csv")
 
 
 def stack(cols, name, n):
@@ -111,7 +113,7 @@ def check_csv_dynamics(robot, cols, n):
 
 
 # Run by this module (and not by tests/test_experiments.py, which checks that this list covers them).
-UR5_EXPERIMENTS = ("ur5_joint_energy", "ur5_joint_time", "ur5_line_energy", "ur5_line_time")
+UR5_EXPERIMENTS = ("ur5_joint_energy", "ur5_joint_time", "ur5_line_energy", "ur5_line_time", "ur5_waypoints")
 
 
 def experiment(name: str) -> str:
@@ -135,6 +137,7 @@ def test_ur5_line_rows_follow_the_route(ur5_line):
     assert result["kind"] == "energy" and result["evaluator"] == "path" and result["answer"] == "polish"
     robot = load_robot(UR5)
     cols = read_csv(out, 6)
+    assert {f"q_{n}_rad" for n in ("shoulder_pan_joint", "elbow_joint", "wrist_3_joint")} <= set(cols)  # URDF names
     q = jnp.asarray(stack(cols, "q", 6))
     pose = jax.vmap(lambda qi: fk(robot, qi))(q)
     route = make_route([0.5337, 0.3104, 0.1228], [0.40, 0.10, 0.30], (180.0, 0.0, -80.0), (170.0, 15.0, -60.0))
@@ -198,7 +201,8 @@ def broken_urdf(tmp: Path, old: str, new: str) -> Path:
     ("mimic", "robot.model", "arm.urdf: joint 'wrist_2_joint' mimics joint 'wrist_1_joint': mimic joints are not"),
     ("effort", "robot.limits", "arm.urdf: joint 'elbow_joint': <limit effort> is zero: give limits['elbow_joint']"),
     ("seed", "route.q_seed_deg", "the numerical IK found no solution at the route's start from this seed"),
-    ("singular", "route", "the numerical IK cannot follow the route at s = 0.049"),
+    # the seed's solution meets the singularity; the multi-start IK finds one that follows and names it
+    ("singular", "route.q_seed_deg", "the numerical IK cannot follow the route at s = 0.049"),
 ])
 def test_bad_input_on_a_urdf_robot_is_one_line(tmp_path, capsys, case, key, message):
     text = LINE + EVALUATE
@@ -227,6 +231,8 @@ q_seed_deg = [17.0, -69.0, 86.0, -109.0, 10.0, 23.0]
     assert main([str(cfg), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"trajax: error: {key}: ") and message in err, err
+    if case == "singular":
+        assert "; q_seed_deg = [" in err and "follows the route" in err
     assert not out.exists()
 
 

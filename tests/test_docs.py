@@ -104,7 +104,7 @@ def test_readme_links_resolve():
 
 
 # Lines of the README's expected output that vary from run to run (timings) or with --no-animation.
-_VARYING = ("animation.gif:", "evaluation", "wall time", "output")
+_VARYING = ("animation.gif:", "evaluation", "wall time", "output", "trajax [")
 
 
 def test_readme_expected_output_of_the_default_run(tmp_path, capsys, monkeypatch):
@@ -311,6 +311,27 @@ tf = 1.0
 [objective]
 kind = "energy"
 best_timing = false
+""",
+    "output": _LINE + """
+[trajectory]
+index_m = 1.8
+tf = 1.0
+[output]
+rate_hz = 500.0
+formats = ["csv", "ros2_yaml", "json"]
+""",
+    "waypoints": """
+[robot]
+model = "ur5"
+[route]
+kind = "waypoints"
+points = [[-0.58, 0.21, 0.30], [-0.47, -0.40, 0.30]]
+blend_radius = [0.05, 0.05]
+start_q_deg = [-30.0, -60.0, 100.0, -130.0, -90.0, 0.0]
+end_q_deg = [30.0, -60.0, 100.0, -130.0, -90.0, 0.0]
+[trajectory]
+index_m = 1.8
+tf = 1.0
 """,
     "exhaustive": _LINE + """
 [trajectory]

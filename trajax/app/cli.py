@@ -21,8 +21,25 @@ from trajax.errors import TrajaxError
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m trajax.run", description=__doc__.splitlines()[0],
+DESCRIPTION = ("Run one trajax config (TOML): evaluate a trajectory, or find the least-energy or minimum-time one "
+               "for a robot arm, and write the answer's files (result.json, trajectory.csv, figures).")
+
+
+def program_name(argv0: str | None = None) -> str:
+    """How the command was called, for its usage line: ``trajax`` (the installed script) or
+    ``python -m trajax.run``."""
+    name = Path(sys.argv[0] if argv0 is None else argv0).name
+    return "trajax" if name in ("trajax", "trajax.exe") else "python -m trajax.run"
+
+
+def help_description(doc: str) -> str:
+    """A script's ``--help`` description from its docstring: the first paragraph as one line, without reST
+    markup (double backticks)."""
+    return " ".join(doc.strip().split("\n\n")[0].split()).replace("``", "")
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog or program_name(), description=DESCRIPTION,
                                 epilog="exit status: 0 answer, 1 internal fault, 2 bad input")
     p.add_argument("config", nargs="?", help="run config (TOML); omitted: thesis route 1, evaluate mode")
     p.add_argument("--out", help="output directory (default ./trajax-out/<config name>/)")
@@ -35,6 +52,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--process-id", type=int, help="distributed: this process's id")
     p.add_argument("--no-animation", action="store_true",
                    help="skip animation.gif (about 1-2 s of a run; every kind that draws one)")
+    p.add_argument("--no-viewer", action="store_true",
+                   help="skip viewer.html, the 3-D viewer (0.2-1 s of a run; every kind that draws an animation)")
     p.add_argument("--debug", action="store_true", help="print the traceback of an error")
     p.add_argument("--no-cache", action="store_true",
                    help="do not use the persistent compilation cache (also TRAJAX_NO_CACHE=1; the folder is "
@@ -46,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _fail(args, code: int, message: str) -> int:
+    from trajax.app.progress import ACTIVITY
+
+    ACTIVITY.close()  # the error is the last line
     if getattr(args, "debug", False):
         traceback.print_exc()
     print(f"trajax: {message}", file=sys.stderr)
@@ -95,6 +117,9 @@ def _main(argv: list[str] | None) -> int:
         configure_host_devices(args.host_devices)  # before the first JAX computation
     except ValueError as exc:
         return _fail(args, EXIT_BAD_INPUT, f"error: {exc}")
+    from trajax.app.progress import ACTIVITY, stage
+
+    ACTIVITY.start(started)
     try:
         if args.distributed:  # before any JAX computation (loading a robot already makes arrays)
             from trajax.app.distributed import initialize_from_args
@@ -103,12 +128,14 @@ def _main(argv: list[str] | None) -> int:
         from trajax.app.config import load_config
         from trajax.app.modes import RunOptions, run
 
+        stage(f"config: reading {args.config or 'the default config'} and its robot")
         cfg = load_config(args.config, force=args.force)
         from trajax.app.plots import preload
 
         preload()  # matplotlib for the figures, imported while the run compiles
         out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
         run(cfg, out, RunOptions.from_args(args), started=started)
+        ACTIVITY.close()
     except KeyboardInterrupt:
         return _fail(args, EXIT_INTERRUPTED, "interrupted")
     except (ConfigError, TrajaxError) as exc:  # bad input (a library error not mapped to a key is one too)

@@ -28,7 +28,7 @@ from trajax.app.errors import ConfigError, config_key
 from trajax.optimisers.ga import GAConfig, validate_ga_config
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, PROFILES
 from trajax.robot import Robot, load_robot_with_warnings
-from trajax.route import Branch, Route, make_route
+from trajax.route import Branch, Route, make_route, rpy_to_matrix
 from trajax.sweep import SweepGrid
 
 _REQUIRED = object()
@@ -55,7 +55,8 @@ tf = 1.0
 kind = "evaluate"
 """
 
-TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish", "optimal")
+TOP_TABLES = ("robot", "route", "moves", "trajectory", "objective", "ga", "sweep", "polish", "output",
+              "optimal")
 KINDS = ("evaluate", "energy", "time", "exhaustive", "sweep")
 # The optional tables each kind reads; any other one present is an error (written once for every kind).
 KIND_TABLES = {"evaluate": (), "energy": ("ga", "polish", "optimal"), "time": ("ga", "polish", "optimal"),
@@ -102,7 +103,9 @@ class Table:
         self.used.add(key)
         if key not in self.data:
             if default is _REQUIRED:
-                raise ConfigError(f"{self.name}.{key}: missing (required)")
+                typo = difflib.get_close_matches(key, [k for k in self.data if k not in self.used], n=1, cutoff=0.6)
+                raise ConfigError(f"{self.name}.{key}: missing (required)" + (
+                    f"; {self.name}.{typo[0]} is not a key: did you mean {key}?" if typo else ""))
             return default
         return self.data[key]
 
@@ -176,29 +179,56 @@ class Table:
 # --------------------------------------------------------------------------- specs
 class RouteSpec(NamedTuple):
     """[route]: the move. kind "line": a straight Cartesian line of the tool point, with a fixed tool
-    orientation or one interpolated to ``rpy_deg_end``; kind "joint": a straight line in joint space."""
+    orientation or one interpolated to ``rpy_deg_end``; kind "joint": a straight line in joint space; kind
+    "waypoints": a Cartesian polyline through ``points`` with blended corners (``trajax.waypoints``); kind
+    "joint_waypoints": the natural cubic spline through the joint configurations ``q_deg``. A Cartesian
+    route's start (end) may be given as joint angles, ``start_q_deg`` (``end_q_deg``): the pose is their
+    forward kinematics, and the joint path starts in that configuration."""
 
-    start: tuple | None  # (3,) m, world frame (line)
-    end: tuple | None  # (3,) m (line)
+    start: tuple | None  # (3,) m, world frame (line, waypoints: the first point)
+    end: tuple | None  # (3,) m (line, waypoints: the last point)
     rpy_deg: tuple | None  # (3,) deg, R = Rz(yaw) Ry(pitch) Rx(roll); default (180, 0, 0): tool pointing down
     branch: Branch  # closed-form IK branch at the start (line, PUMA-class robots)
-    route: Route | None  # the library's route (line)
+    route: Route | None  # the library's route (line, waypoints)
     kind: str = "line"
     rpy_deg_end: tuple | None = None  # (3,) deg: the orientation at the end (line)
     q_seed_deg: tuple | None = None  # (n,) deg: the numerical IK's seed at the start (line, no closed form)
     q_start_deg: tuple | None = None  # (n,) deg (joint)
     q_end_deg: tuple | None = None  # (n,) deg (joint)
+    start_q_deg: tuple | None = None  # (n,) deg: the start as joint angles (line, waypoints)
+    end_q_deg: tuple | None = None  # (n,) deg: the end as joint angles (line, waypoints)
+    points: tuple | None = None  # (W, 3) m, every point of the path, those given as joint angles included
+    #                              (``to_json`` writes the config's, without them)
+    blend_radius: tuple | None = None  # (W - 2,) m (waypoints)
+    rpy_points: tuple | None = None  # (W', 3) deg, the orientation of each point given in ``points``
+    q_deg: tuple | None = None  # (K, n) deg (joint_waypoints)
 
     def to_json(self) -> dict:
         if self.kind == "joint":
             return {"kind": "joint", "q_start_deg": list(self.q_start_deg), "q_end_deg": list(self.q_end_deg)}
-        out = {"kind": "line", "start": list(self.start), "end": list(self.end), "rpy_deg": list(self.rpy_deg),
-               "branch": dict(self.branch._asdict()), "length_m": float(np.linalg.norm(
-                   np.subtract(self.end, self.start)))}
-        if self.rpy_deg_end is not None:
-            out["rpy_deg_end"] = list(self.rpy_deg_end)
-        if self.q_seed_deg is not None:
-            out["q_seed_deg"] = list(self.q_seed_deg)
+        if self.kind == "joint_waypoints":
+            return {"kind": self.kind, "q_deg": [list(q) for q in self.q_deg]}
+        if self.kind == "waypoints":
+            given = self.points[(self.start_q_deg is not None):len(self.points) - (self.end_q_deg is not None)]
+            out = {"kind": self.kind, "points": [list(p) for p in given],
+                   "blend_radius": list(self.blend_radius), "branch": dict(self.branch._asdict()),
+                   "length_m": float(self.route.length)}
+            if self.rpy_points is not None:
+                out["rpy_deg"] = [list(r) for r in self.rpy_points]
+        else:
+            out = {"kind": "line", "start": list(self.start), "end": list(self.end),
+                   "branch": dict(self.branch._asdict()),
+                   "length_m": float(np.linalg.norm(np.subtract(self.end, self.start)))}
+            for key, given in (("start", self.start_q_deg), ("end", self.end_q_deg)):
+                if given is not None:  # the pose of the joint angles: the config gives those
+                    out.pop(key)
+            if self.rpy_deg is not None:
+                out["rpy_deg"] = list(self.rpy_deg)
+            if self.rpy_deg_end is not None:
+                out["rpy_deg_end"] = list(self.rpy_deg_end)
+        for key in ("q_seed_deg", "start_q_deg", "end_q_deg"):
+            if getattr(self, key) is not None:
+                out[key] = list(getattr(self, key))
         return out
 
 
@@ -374,6 +404,11 @@ class RunConfig:
     moves: tuple | None = None  # [[moves]]: the cycle's MoveSpecs (trajax.app.cycle_config); route is None
     cycle: Any = None  # [[moves]]: the CycleSpec
     optimal: OptimalSpec | None = None  # energy, time: [optimal] (the best timing's cone program)
+    output: "OutputSpec" = None  # [output]; None: the defaults (OutputSpec())
+
+    def __post_init__(self):
+        if self.output is None:
+            object.__setattr__(self, "output", OutputSpec())
 
     def resolved(self) -> dict:
         """Every setting of this run, defaults filled in (written to result.json so that a run can be redone)."""
@@ -389,9 +424,45 @@ class RunConfig:
             out["ga"] = self.ga.to_json(self.kind)
         if self.polish is not None:
             out["polish"] = self.polish.to_json()
+        out["output"] = self.output.to_json()
         if self.optimal is not None:
             out["optimal"] = self.optimal.to_json()
         return out
+
+
+OUTPUT_FORMATS = ("csv", "ros2_yaml", "json")  # trajectory.csv, trajectory_ros2.yaml, trajectory.json
+
+
+class OutputSpec(NamedTuple):
+    """[output]: how the answer's trajectory is written (``trajax.app.exports``)."""
+
+    rate_hz: float | None = None  # Hz: rows every 1 / rate_hz s (the last one at the end); None: the samples
+    formats: tuple = ("csv",)  # a subset of OUTPUT_FORMATS
+
+    def to_json(self) -> dict:
+        return {"rate_hz": self.rate_hz, "formats": list(self.formats)}
+
+
+MAX_OUTPUT_RATE_HZ = 100_000.0
+
+
+def _output(data, kind: str) -> OutputSpec:
+    if data is not None and kind == "sweep":
+        raise ConfigError("output: this table is not used by kind = \"sweep\" (a sweep writes no trajectory)")
+    t = Table(data, "output")
+    rate = t.number("rate_hz", None, gt=0.0, le=MAX_OUTPUT_RATE_HZ, allow_none=True)
+    formats = t.raw("formats", ["csv"])
+    if (not isinstance(formats, list) or not formats or not all(isinstance(f, str) for f in formats)
+            or len(set(formats)) != len(formats)):
+        raise ConfigError(f"output.formats: expected a non-empty list of distinct names of "
+                          f"{', '.join(repr(f) for f in OUTPUT_FORMATS)}, got {formats!r}")
+    for f in formats:
+        if f not in OUTPUT_FORMATS:
+            near = difflib.get_close_matches(f, OUTPUT_FORMATS, n=1, cutoff=0.6)
+            raise ConfigError(f"output.formats: unknown format {f!r} (expected {', '.join(OUTPUT_FORMATS)})"
+                              + (f"; did you mean {near[0]!r}?" if near else ""))
+    t.finish()
+    return OutputSpec(rate, tuple(formats))
 
 
 # --------------------------------------------------------------------------- parsers
@@ -407,9 +478,90 @@ def _branch(value: Any) -> Branch:
     return Branch(**vals)
 
 
-def _route(data, n_joints: int) -> RouteSpec:
+ROUTE_KINDS = ("line", "joint", "waypoints", "joint_waypoints")
+
+
+def _vector_list(t: Table, key: str, width: int, least: int) -> np.ndarray:
+    """A list of ``least`` or more lists of ``width`` finite numbers: [K, width]."""
+    value = t.raw(key, None)
+    where = f"{t.name}.{key}"
+    if value is None:
+        raise ConfigError(f"{where}: missing (required)")
+    if not isinstance(value, list) or len(value) < least or not all(isinstance(v, list) for v in value):
+        raise ConfigError(f"{where}: expected a list of {least} or more lists of {width} numbers, got {value!r}")
+    rows = []
+    for i, row in enumerate(value):
+        if len(row) != width or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                        and math.isfinite(float(v)) for v in row):
+            raise ConfigError(f"{where}[{i}]: expected {width} finite numbers, got {row!r}")
+        rows.append([float(v) for v in row])
+    return np.array(rows)
+
+
+def _radii(t: Table, inner: int) -> tuple:
+    """blend_radius: one number (every inner point) or one per inner point (m)."""
+    value = t.raw("blend_radius", None)
+    if value is None:
+        raise ConfigError(f"{t.name}.blend_radius: missing (required: m, one value or one per inner point)")
+    if isinstance(value, list):
+        if len(value) != inner:
+            raise ConfigError(f"{t.name}.blend_radius: expected one value or {inner} (one per inner point), got "
+                              f"{len(value)}")
+        return tuple(t.vector("blend_radius", inner).tolist())
+    return (t.number("blend_radius"),) * inner
+
+
+def _rpy_points(t: Table, count: int, default) -> tuple | None:
+    """rpy_deg of a waypoint path: one orientation [3] (every point) or one per point [count, 3] (deg); None
+    when absent and ``default`` is None."""
+    value = t.raw("rpy_deg", None)
+    if value is None:
+        return None if default is None else (tuple(default),) * count
+    if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
+        if len(value) != count:
+            raise ConfigError(f"{t.name}.rpy_deg: expected one orientation or {count} (one per point), got "
+                              f"{len(value)}")
+        return tuple(tuple(r) for r in _vector_list(t, "rpy_deg", 3, count).tolist())
+    return (tuple(t.vector("rpy_deg", 3).tolist()),) * count
+
+
+def _pose_deg(robot: Robot, q_deg):
+    """(position [3] m, rpy-free rotation [3, 3]) of the tool at joint angles q_deg [n] (deg)."""
+    from trajax.cycle import pose_of
+
+    return pose_of(robot, np.radians(q_deg))
+
+
+def _waypoint_route(t: Table, robot: Robot, start_q, end_q) -> tuple:
+    """[route] kind = "waypoints": (points [W, 3], radii, rotations [W, 3, 3], rpy per point, WaypointRoute).
+    ``points`` lists every point but those given as joint angles (``start_q_deg`` / ``end_q_deg``)."""
+    from trajax.waypoints import make_waypoint_route
+
+    given = (start_q is not None) + (end_q is not None)
+    pts = _vector_list(t, "points", 3, 3 - given)
+    start = None if start_q is None else _pose_deg(robot, start_q)
+    rpy = _rpy_points(t, len(pts), DEFAULT_RPY_DEG if start is None else None)
+    # without rpy_deg the tool keeps the start's orientation (tool down when the start is a point)
+    rots = [rpy_to_matrix(r) for r in rpy] if rpy is not None else [start[1]] * len(pts)
+    pts_all = list(pts)
+    if start is not None:
+        pts_all.insert(0, start[0])
+        rots.insert(0, start[1])
+    if end_q is not None:
+        pos, rot = _pose_deg(robot, end_q)
+        pts_all.append(pos)
+        rots.append(rot)
+    radii = _radii(t, len(pts_all) - 2)
+    rots = np.array(rots)
+    same = all(np.max(np.abs(r - rots[0])) < 1e-15 for r in rots)
+    with config_key("route"):
+        route = make_waypoint_route(np.array(pts_all), np.array(radii), rots[0] if same else rots)
+    return np.array(pts_all), radii, rpy, route
+
+
+def _route(data, n_joints: int, robot: Robot | None = None) -> RouteSpec:
     t = Table(data, "route")
-    kind = t.string("kind", "line", ("line", "joint"))
+    kind = t.string("kind", "line", ROUTE_KINDS)
     if kind == "joint":
         q0 = t.vector("q_start_deg", n_joints)
         q1 = t.vector("q_end_deg", n_joints)
@@ -418,18 +570,57 @@ def _route(data, n_joints: int) -> RouteSpec:
             raise ConfigError("route.q_end_deg: must differ from route.q_start_deg (a joint move of length 0)")
         return RouteSpec(None, None, None, Branch(), None, kind="joint", q_start_deg=tuple(q0.tolist()),
                          q_end_deg=tuple(q1.tolist()))
-    start = t.vector("start", 3)
-    end = t.vector("end", 3)
-    rpy = t.vector("rpy_deg", 3, list(DEFAULT_RPY_DEG))
-    rpy_end = t.vector("rpy_deg_end", 3, None) if t.has("rpy_deg_end") else None
+    if kind == "joint_waypoints":
+        q = _vector_list(t, "q_deg", n_joints, 3)
+        t.finish()
+        return RouteSpec(None, None, None, Branch(), None, kind=kind, q_deg=tuple(map(tuple, q.tolist())))
+    start_q = t.vector("start_q_deg", n_joints) if t.has("start_q_deg") else None
+    end_q = t.vector("end_q_deg", n_joints) if t.has("end_q_deg") else None
     seed = t.vector("q_seed_deg", n_joints) if t.has("q_seed_deg") else None
+    if start_q is not None and seed is not None:
+        raise ConfigError("route.q_seed_deg: not used with route.start_q_deg (the path starts in that configuration)")
+    branch_given = t.has("branch")
     branch = _branch(t.raw("branch", {}))
+    if start_q is not None and branch_given:
+        raise ConfigError("route.branch: not used with route.start_q_deg (the configuration is the branch)")
+    tail = dict(q_seed_deg=None if seed is None else tuple(seed.tolist()),
+                start_q_deg=None if start_q is None else tuple(start_q.tolist()),
+                end_q_deg=None if end_q is None else tuple(end_q.tolist()))
+    if kind == "waypoints":
+        pts, radii, rpy, route = _waypoint_route(t, robot, start_q, end_q)
+        t.finish()
+        return RouteSpec(tuple(pts[0].tolist()), tuple(pts[-1].tolist()), None if rpy is None else rpy[0], branch,
+                         route, kind=kind,
+                         points=tuple(map(tuple, pts.tolist())), blend_radius=radii, rpy_points=rpy, **tail)
+    for key, joint_key in (("start", "start_q_deg"), ("rpy_deg", "start_q_deg"), ("end", "end_q_deg"),
+                           ("rpy_deg_end", "end_q_deg")):
+        if t.has(joint_key) and t.has(key):
+            raise ConfigError(f"route.{key}: not used with route.{joint_key} (its forward kinematics gives the pose)")
+    if start_q is not None:
+        start, rot = _pose_deg(robot, start_q)
+        rpy = None
+    else:
+        start, rot = t.vector("start", 3), None
+        rpy = t.vector("rpy_deg", 3, list(DEFAULT_RPY_DEG))
+    if end_q is not None:
+        end, rot_end = _pose_deg(robot, end_q)
+        rpy_end = None
+    else:
+        end, rot_end = t.vector("end", 3), None
+        rpy_end = t.vector("rpy_deg_end", 3, None) if t.has("rpy_deg_end") else None
     t.finish()
     with config_key("route"):
-        route = make_route(start, end, rpy, rpy_end)
-    return RouteSpec(tuple(start.tolist()), tuple(end.tolist()), tuple(rpy.tolist()), branch, route, kind="line",
-                     rpy_deg_end=None if rpy_end is None else tuple(rpy_end.tolist()),
-                     q_seed_deg=None if seed is None else tuple(seed.tolist()))
+        if start_q is None and end_q is None:
+            route = make_route(start, end, rpy, rpy_end)
+        else:
+            from trajax.cycle import line_from
+
+            rot = rpy_to_matrix(rpy) if rot is None else rot
+            rot_end = (rpy_to_matrix(rpy_end) if rpy_end is not None else None) if rot_end is None else rot_end
+            route = line_from(start, rot, end, rot_end)
+    return RouteSpec(tuple(np.asarray(start).tolist()), tuple(np.asarray(end).tolist()),
+                     None if rpy is None else tuple(rpy.tolist()), branch, route, kind="line",
+                     rpy_deg_end=None if rpy_end is None else tuple(rpy_end.tolist()), **tail)
 
 
 def _limits(value: Any) -> dict | None:
@@ -714,12 +905,14 @@ def parse_sweep(table_data, force: bool = False) -> SweepSpec:
 
 
 def parse_config(text: str, name: str = "default", base_dir: Path | None = None, *,
-                 force: bool = False) -> RunConfig:
-    """Parse and validate a run config (TOML text); ``force``: allow sweeps over 10^9 points."""
+                 force: bool = False, path: str | Path | None = None) -> RunConfig:
+    """Parse and validate a run config (TOML text); ``force``: allow sweeps over 10^9 points; ``path``: the
+    file it was read from (named by a syntax error)."""
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"config: not valid TOML: {exc}") from None
+        where = f"{str(path)!r} is " if path is not None else ""
+        raise ConfigError(f"config: {where}not valid TOML: {exc}") from None
     for key in data:
         if key not in TOP_TABLES:
             near = difflib.get_close_matches(key, TOP_TABLES, n=1, cutoff=0.6)
@@ -755,7 +948,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
                               f"{exc.start})") from None
     if data.get("moves") is not None:
         return _cycle_config(data, objective, kind, text, name, base_dir, robot_model, robot, warnings)
-    route = _route(data.get("route"), robot.n_joints)
+    route = _route(data.get("route"), robot.n_joints, robot)
     traj = _trajectory(data.get("trajectory"), kind)
     spec = _objective(objective, kind, traj)
     if kind == "sweep":
@@ -772,7 +965,8 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot,
                      route=route, trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
-                     robot_warnings=tuple(warnings), optimal=optimal)
+                     robot_warnings=tuple(warnings), output=_output(data.get("output"), kind),
+                     optimal=optimal)
 
 
 def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot_model, robot, warnings):
@@ -796,7 +990,8 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,
                      trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
-                     robot_warnings=tuple(warnings), moves=moves, cycle=cyc)
+                     robot_warnings=tuple(warnings), moves=moves, cycle=cyc,
+                     output=_output(data.get("output"), kind))
 
 
 def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
@@ -810,4 +1005,4 @@ def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ConfigError(f"config: {str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
-    return parse_config(text, path.stem, path.resolve().parent, force=force)
+    return parse_config(text, path.stem, path.resolve().parent, force=force, path=path)

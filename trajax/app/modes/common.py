@@ -4,6 +4,7 @@ animation), the answer point as reported, timings and the console table."""
 from __future__ import annotations
 
 import dataclasses
+import math
 import sys
 import time
 from typing import Callable
@@ -14,16 +15,17 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
-from trajax.app.errors import config_key
-from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description, trajectory_columns, write_csv
+from trajax.app.errors import ConfigError, config_key
+from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
+from trajax.app.progress import stage
 from trajax.evaluators.common import Summary
+from trajax.errors import TrajaxError
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
-from trajax.joint_path import (closed_form_path, joint_line_path, numerical_ik_path,
-                               position_limit_violation)
-from trajax.kinematics import chain_points, check_route_reachable, fk
+from trajax.joint_path import closed_form_path, joint_line_path, position_limit_violation
+from trajax.kinematics import check_route_reachable
 
 ANIMATION_FRAMES = 60
-ANIMATION_NOTE = f"animation.gif: drawing {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
+ANIMATION_NOTE = f"animation.gif: drawing up to {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -31,13 +33,15 @@ class RunOptions:
     """The command line's choices that are not part of the config."""
 
     animation: bool = True  # draw animation.gif (--no-animation: False)
+    viewer: bool = True  # write viewer.html (--no-viewer: False)
     resume: bool = False  # sweep: continue from saved chunks
     distributed: bool = False  # sweep: split over the processes of jax.distributed
     on_chunk: Callable | None = None  # sweep: called with each completed chunk's index (tests interrupt here)
 
     @classmethod
     def from_args(cls, args) -> "RunOptions":
-        return cls(animation=not getattr(args, "no_animation", False), resume=bool(getattr(args, "resume", False)),
+        return cls(animation=not getattr(args, "no_animation", False), viewer=not getattr(args, "no_viewer", False),
+                   resume=bool(getattr(args, "resume", False)),
                    distributed=bool(getattr(args, "distributed", False)), on_chunk=getattr(args, "on_chunk", None))
 
 
@@ -127,21 +131,62 @@ def dtype_of(cfg: RunConfig):
     return jnp.float32 if cfg.trajectory.precision == "float32" else jnp.float64
 
 
+# The multi-start IK of a run's route (``trajax.joint_path.StartSearch``), by id of the RouteSpec (kept with it),
+# for result.json's "ik_start".
+_IK_STARTS: dict = {}
+
+
+def ik_start_report(spec) -> dict | None:
+    """result.json's "ik_start" of a route whose start the multi-start IK found (None: no search ran)."""
+    hit = _IK_STARTS.get(id(spec))
+    return None if hit is None or hit[0] is not spec else hit[1]
+
+
 def joint_path_of(cfg: RunConfig, check: bool = True):
     """The move's joint path (float64) from the source that fits it: a joint-space line for
-    ``kind = "joint"``; for a Cartesian line the closed-form IK on PUMA-class arms (reachability checked
-    first), else the numerical IK from ``q_seed_deg`` (or the robot's zero), which reports where it cannot
-    follow the route."""
+    ``kind = "joint"``, the joint spline for ``kind = "joint_waypoints"``; for a Cartesian route (a line or
+    waypoints) the closed-form IK on PUMA-class arms (reachability checked first), else the numerical IK from
+    ``start_q_deg``, ``q_seed_deg`` or, with neither, the multi-start search (reported in result.json), which
+    says where it cannot follow the route. With ``end_q_deg`` the path must arrive in that configuration."""
+    from trajax.joint_path import branch_of, joint_spline_path, numerical_ik_start
+
     spec = cfg.route
+    stage("joint path: " + ("a joint-space line" if spec.kind == "joint" else
+                            "a joint-space spline" if spec.kind == "joint_waypoints" else
+                            "the closed-form IK along the route" if cfg.robot.ik_family == "puma" else
+                            "the numerical IK along the route (Newton continuation)"))
     with config_key("route"):
         if spec.kind == "joint":
             return joint_line_path(cfg.robot, np.radians(spec.q_start_deg), np.radians(spec.q_end_deg))
-        if cfg.robot.ik_family == "puma":
-            if check:
-                check_route_reachable(cfg.robot, spec.route)
-            return closed_form_path(cfg.robot, spec.route, spec.branch)
-        seed = None if spec.q_seed_deg is None else np.radians(spec.q_seed_deg)
-        return numerical_ik_path(cfg.robot, spec.route, seed)
+        if spec.kind == "joint_waypoints":
+            return joint_spline_path(cfg.robot, np.radians(spec.q_deg))
+        start_q = None if spec.start_q_deg is None else np.radians(spec.start_q_deg)
+        try:
+            if cfg.robot.ik_family == "puma":
+                if check:
+                    check_route_reachable(cfg.robot, spec.route)
+                branch = spec.branch if start_q is None else branch_of(cfg.robot, spec.route, start_q)
+                path = closed_form_path(cfg.robot, spec.route, branch)
+            else:
+                seed = None if spec.q_seed_deg is None else np.radians(spec.q_seed_deg)
+                found = numerical_ik_start(cfg.robot, spec.route, seed, q_start=start_q)
+                path = found.path
+                if found.search is not None:
+                    _IK_STARTS.clear()
+                    _IK_STARTS[id(spec)] = (spec, found.search.to_json())
+        except TrajaxError as exc:  # the library's own field names (q_start, q_seed) as the config's keys
+            exc.field = {"q_start": "start_q_deg", "q_seed": "q_seed_deg"}.get(exc.field, exc.field)
+            msg = str(exc).replace("q_seed = ", "q_seed_deg = ").replace("q_start = ", "start_q_deg = ")
+            raise type(exc)(msg, field=exc.field) from None
+        if spec.end_q_deg is not None:
+            from trajax.cycle import path_end_configurations, wrapped
+
+            gap = wrapped(path_end_configurations(path)[1] - np.radians(spec.end_q_deg))
+            j = int(np.argmax(np.abs(gap)))
+            if abs(gap[j]) > 1e-6:
+                raise ConfigError(f"route.end_q_deg: the joint path arrives in another configuration (joint {j + 1} "
+                                  f"{np.degrees(gap[j]):+.3f} deg from it); give the end as a point instead")
+        return path
 
 
 class InfeasibleMove(Exception):
@@ -180,6 +225,8 @@ def position_limit_note(robot, jpath) -> dict | None:
 
 def evaluate_answer(cfg: RunConfig, robot, jpath, shape: float, tf: float) -> EvalResult:
     """The full trajectory of an answer (direct evaluator); NaN/Inf here is an error, never an output."""
+    stage(f"evaluating the trajectory at index_m {shape:.6g}, tf {tf:.6g} s (direct evaluator, "
+          f"{cfg.trajectory.samples} samples; compiled on first use)")
     res = evaluate_jit(robot, jpath, jnp.asarray(shape, robot.mass.dtype), jnp.asarray(tf, robot.mass.dtype),
                        samples=cfg.trajectory.samples, profile=cfg.trajectory.profile)
     return _checked(jax.tree_util.tree_map(np.asarray, res))
@@ -212,17 +259,23 @@ def base_result(cfg: RunConfig) -> dict:
         "robot": cfg.robot.name,
         "robot_model": cfg.robot_model,
         "route": cfg.route.to_json(),
+        **({"ik_start": ik_start_report(cfg.route)} if ik_start_report(cfg.route) is not None else {}),
         "profile": cfg.trajectory.profile,
         "samples": cfg.trajectory.samples,
         "precision": cfg.trajectory.precision,
         "device": device_description(),
         "config": cfg.resolved(),
         **({"robot_warnings": list(cfg.robot_warnings)} if cfg.robot_warnings else {}),
+        **({} if cfg.robot.has_drives else {"energy_electrical_note": NO_DRIVES_NOTE}),
     }
 
 
+NO_DRIVES_NOTE = ("the robot has no drive model: energy_electrical_J is the positive mechanical work "
+                  "int max(tau . qd, 0) dt (no losses, nothing regenerated), not an electrical energy")
+
+
 def note(message: str) -> None:
-    """A progress line on stderr (next to the progress bars)."""
+    """A line on stderr that every run shows (next to the progress bars and stages)."""
     print(message, file=sys.stderr, flush=True)
 
 
@@ -242,17 +295,82 @@ def energy_report(robot, res: EvalResult) -> dict:
 
 
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True) -> dict:
-    """trajectory.csv, torques_speeds.png, power.png and (unless ``animation`` is False) animation.gif of one
-    trajectory. Returns its ``energy_report`` (result.json's ``energy_breakdown``)."""
+                 animation: bool = True, viewer: bool = True, *, shape: float, tf: float) -> dict:
+    """trajectory.csv (and the ``[output] formats``, at ``[output] rate_hz``: ``trajax.app.exports``),
+    torques_speeds.png, power.png and (unless ``animation`` / ``viewer`` is False) animation.gif and
+    viewer.html of the trajectory ``res`` at (shape, tf). Returns its ``energy_report`` (result.json's
+    ``energy_breakdown``)."""
+    from trajax.app import exports
+
+    title = infeasible_title(title, res.summary)
+    stage("writing " + ", ".join(exports.FILES[f] for f in cfg.output.formats) + ", torques_speeds.png, power.png")
     report = energy_report(robot, res)
-    write_csv(files.path("trajectory.csv"), trajectory_columns(res))
+    out = cfg.output
+    if out.rate_hz is not None:
+        stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s")
+    rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile)
+    exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))
-    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title)
+    plots.plot_power(files.path("power.png"), res.t, res.power, report, title=title, drives=robot.has_drives)
     if animation:
-        write_animation(files, robot, res.q, res.t, jpath, jpath, title)
+        write_animation(files, robot, res.q, res.t, title)
+    if viewer:
+        from trajax.app.viewer import write_run_viewer
+
+        write_run_viewer(files, cfg, robot, res.t, res.q, [jpath], title)
     return report
+
+
+LEAST_TF_GRID = 257  # index_m values the least feasible tf is taken over (the octic profile's shape range)
+
+
+def least_feasible_tf(cfg: RunConfig, robot, jpath, path_eval=None) -> tuple[float, float | None] | None:
+    """The least travel time meeting every limit on this move (s, rounded up to 0.1 ms) and the shape
+    parameter it is met at: the octic profile's minimum of ``tf_min`` over LEAST_TF_GRID values of index_m
+    (the path-dynamics tables, ``trajax.evaluators.path_tables.tf_min``), another profile's at its own
+    shape. None where no tf meets them (gravity alone exceeds a torque limit)."""
+    from trajax.evaluators.path_tables import make_path_evaluator
+    from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
+
+    traj = cfg.trajectory
+    stage("the least feasible tf of this move (path-dynamics tables)")
+    if path_eval is None:
+        path_eval = make_path_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
+    dtype = robot.mass.dtype
+    grid = (np.linspace(INDEX_M_MIN, INDEX_M_MAX, LEAST_TF_GRID) if traj.profile == "octic"
+            else np.array([traj.shape_value]))
+    tf = np.asarray(path_eval.tf_min(jnp.asarray(grid, dtype)), dtype=float)
+    if not np.isfinite(tf).any():
+        return None
+    i = int(np.nanargmin(np.where(np.isfinite(tf), tf, np.inf)))
+    return math.ceil(float(tf[i]) * 1e4) / 1e4, (float(grid[i]) if traj.shape_name else None)
+
+
+def least_tf_text(least) -> str:
+    """The sentence that says it (``least_feasible_tf``'s result)."""
+    if least is None:
+        return "no tf meets the limits on this move (gravity alone exceeds a torque limit)"
+    tf, shape = least
+    return f"the least feasible tf on this move is {tf:.4f} s" + ("" if shape is None else f" (index_m {shape:.4f})")
+
+
+def route_text(cfg: RunConfig) -> str:
+    """The move in a few words for figure titles: "line (0.4, 0, 0.5) -> (0.15, 0, 0.5) m" or "joint move
+    (q_start -> q_end deg)"."""
+    r = cfg.route
+    fmt = lambda v: "(" + ", ".join(f"{x:g}" for x in v) + ")"
+    if r.kind == "joint":
+        return f"joint move {fmt(r.q_start_deg)} -> {fmt(r.q_end_deg)} deg"
+    return f"line {fmt(r.start)} -> {fmt(r.end)} m"
+
+
+def infeasible_title(title: str, summary) -> str:
+    """``title`` with INFEASIBLE and the max ratio r when the trajectory exceeds a limit (or is not solved)."""
+    if bool(np.asarray(summary.feasible)):
+        return title
+    r = max(float(np.asarray(summary.max_torque_ratio)), float(np.asarray(summary.max_speed_ratio)))
+    return f"{title}: INFEASIBLE (max ratio r = {r:.4f} > 1)" if np.isfinite(r) else f"{title}: INFEASIBLE"
 
 
 def torque_label(robot) -> str:
@@ -260,23 +378,26 @@ def torque_label(robot) -> str:
     return "drive torque τ_d" if robot.has_drives else "joint torque"
 
 
-@jax.jit
-def _arm_frames(robot, q):
-    """The animation's chain points [F, K, 3] (m, world frame) and tool rotations [F, 3, 3] of q [F, n]: one
-    compiled call (op by op, its first call in a process compiled hundreds of small programs)."""
-    return jax.vmap(lambda qq: chain_points(robot, qq))(q), jax.vmap(lambda qq: fk(robot, qq).rotation)(q)
+def write_animation(files: OutputDir, robot, q, t, title: str = "") -> None:
+    """animation.gif: the arm at q [N, n] (times t [N] s) at up to ANIMATION_FRAMES frames evenly in time
+    (``plots.gif_frame_times``: real time where the GIF allows, the speed printed on it), the tool's whole
+    path (the one its samples trace: a joint move's is no straight line) thin under its trace so far, and the
+    tool frame's axes at each frame."""
+    from trajax.app.viewer import resample, stride_indices, world_poses
 
-
-def write_animation(files: OutputDir, robot, q, t, first_path, last_path, title: str) -> None:
-    """animation.gif: ANIMATION_FRAMES of the arm at q [N, n] (times t [N] s), the straight route drawn from
-    ``first_path``'s start to ``last_path``'s end (one move: the same path), the tool frame's axes at each frame."""
     note(ANIMATION_NOTE)
-    n = q.shape[0]
-    idx = np.unique(np.linspace(0, n - 1, min(n, ANIMATION_FRAMES)).round().astype(int))
-    pts, tool = (np.asarray(x) for x in _arm_frames(robot, jnp.asarray(np.asarray(q)[idx])))
-    plots.animate_arm(files.path("animation.gif"), pts, np.asarray(first_path.tool_position(0.0)),
-                      np.asarray(last_path.tool_position(last_path.length)), max_frames=ANIMATION_FRAMES,
-                      title=title, t=np.asarray(t)[idx], tool_rotations=tool)
+    t, q = np.asarray(t, float), np.asarray(q, float)
+    times, delay, speed = plots.gif_frame_times(t, max_frames=ANIMATION_FRAMES)
+    shown = resample(t, q, times)
+    # the frames and the tool's path (every sample, up to 120 of them) in one call of the viewer's program
+    poses = world_poses(robot, np.concatenate([shown, q[stride_indices(len(t), 120)]]))
+    tool_xyz = np.asarray(robot.tool_xyz, float)
+    tips = np.einsum("fij,j->fi", poses[:, -1, :, :3], tool_xyz) + poses[:, -1, :, 3]
+    f = len(times)
+    pts = np.concatenate([poses[:f, :, :, 3], tips[:f, None]], axis=1)  # base, frames {1}..{n}, tool
+    rotations = poses[:f, -1, :, :3] @ np.asarray(robot.tool_rot, float)
+    plots.animate_arm(files.path("animation.gif"), pts, tips[f:], fps=1.0 / delay, max_frames=ANIMATION_FRAMES,
+                      title=title, t=times, tool_rotations=rotations, speed=speed)
 
 
 def print_table(rows: list[tuple[str, str]]) -> None:

@@ -30,9 +30,10 @@ import numpy as np
 from trajax import cycle as C
 from trajax.app import plots
 from trajax.app.errors import ConfigError, config_key
-from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, position_limit_note, print_table,
+from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, note, position_limit_note, print_table,
                                      search_clock, torque_label, write_animation)
-from trajax.app.outputs import device_description, trajectory_columns, write_csv
+from trajax.app.outputs import device_description
+from trajax.app.progress import stage
 from trajax.errors import TrajaxError
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
@@ -47,10 +48,13 @@ def build_paths(cfg):
     from trajax.kinematics import check_route_reachable
 
     robot = cfg.robot
+    stage(f"cycle: the joint paths of {len(cfg.moves)} moves (IK along each line, continued from the last)")
     paths, prev_q = [], None
     for mv in cfg.moves:
         with config_key(mv.label):
-            if mv.kind == "joint":
+            if mv.kind in ("waypoints", "joint_waypoints"):
+                path = _waypoint_move(robot, mv, prev_q)
+            elif mv.kind == "joint":
                 q0 = None if mv.q_start_deg is None else np.radians(mv.q_start_deg)
                 if prev_q is not None and q0 is not None:
                     gap = float(np.max(np.abs(C.wrapped(q0 - prev_q))))
@@ -93,6 +97,33 @@ def build_paths(cfg):
         if lim is not None:
             raise ConfigError(f"{mv.label}: {lim['note']}")
     return paths, meetings
+
+
+def _waypoint_move(robot, mv, prev_q):
+    """The joint path of a waypoint move: the first move's from its own points, a later one's from the previous
+    end (its pose, or its configuration, prepended to the move's points) and continued from its configuration."""
+    from trajax.joint_path import closed_form_path, joint_spline_path, numerical_ik_path
+    from trajax.kinematics import check_route_reachable
+    from trajax.waypoints import make_waypoint_route
+
+    if mv.kind == "joint_waypoints":
+        q = np.radians(mv.q_deg)
+        return joint_spline_path(robot, q if prev_q is None else np.vstack([prev_q, q]))
+    pts = np.asarray(mv.points)
+    rots = None if mv.rpy_points is None else [rpy_to_matrix(r) for r in mv.rpy_points]
+    if prev_q is not None:
+        pos, rot = C.pose_of(robot, prev_q)
+        pts = np.vstack([pos, pts])
+        rots = [rot] * len(pts) if rots is None else [rot, *rots]
+    rots = np.array(rots)
+    same = all(np.max(np.abs(r - rots[0])) < 1e-15 for r in rots)
+    route = make_waypoint_route(pts, np.array(mv.blend_radius), rots[0] if same else rots)
+    if prev_q is not None:
+        return C.continue_line(robot, route, prev_q, mv.branch)
+    if robot.ik_family == "puma":
+        check_route_reachable(robot, route)
+        return closed_form_path(robot, route, mv.branch or Branch())
+    return numerical_ik_path(robot, route, None if mv.q_seed_deg is None else np.radians(mv.q_seed_deg))
 
 
 def _point(ev, m, t) -> Point:
@@ -149,46 +180,35 @@ def energy_totals(cfg, points, hold) -> dict:
     return out
 
 
-def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold) -> list:
-    """trajectory.csv, torques_speeds.png, animation.gif of the whole cycle (direct evaluator per move; a dwell
-    is one more row at its end: the end configuration held, qd = qdd = 0, the holding torque and bus power of
-    ``hold``, the moves' ``trajax.cycle.Holding``)."""
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold, viewer=True) -> list:
+    """trajectory.csv (and the ``[output]`` formats and rate, ``trajax.app.exports.cycle_rows``: each move by
+    the direct evaluator, each dwell as rows holding the end configuration with ``hold``'s torque and bus
+    power), torques_speeds.png, animation.gif and viewer.html of the whole cycle. Returns the moves' EvalResults."""
+    from trajax.app import exports
+
     results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
-    cols, t0, bounds = {}, 0.0, []
-    parts = []
-    for k, (mv, res) in enumerate(zip(cfg.moves, results)):
-        c = trajectory_columns(res)
-        c["t"] = c["t"] + t0
-        c = {"move": np.full(res.t.size, mv.number, float), **c}
-        parts.append(c)
-        t0 += float(res.t[-1])
-        bounds.append(t0)
-        if mv.dwell_s > 0:  # the rest: the end sample held (q fixed, qd = qdd = 0, tau = the holding torque)
-            rest = {key: v[-1:].copy() for key, v in c.items()}
-            rest["t"] = rest["t"] + mv.dwell_s
-            for j in range(robot.n_joints):
-                rest[f"qd{j + 1}"][:] = rest[f"qdd{j + 1}"][:] = 0.0
-                rest[f"tau{j + 1}"][:] = hold[k].torque[j]
-            if "P" in rest:
-                rest["P"][:] = hold[k].power
-            parts.append(rest)
-            t0 += mv.dwell_s
-            bounds.append(t0)
-    for key in parts[0]:
-        cols[key] = np.concatenate([p[key] for p in parts])
-    write_csv(files.path("trajectory.csv"), cols)
-    n = robot.n_joints
-    tau = np.stack([cols[f"tau{j + 1}"] for j in range(n)], 1)
-    qd = np.stack([cols[f"qd{j + 1}"] for j in range(n)], 1)
-    fig = plots.build_torques_speeds(cols["t"], tau, qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
+    out = cfg.output
+    stage("writing " + ", ".join(exports.FILES[f] for f in out.formats) + ", torques_speeds.png")
+    dwells = [mv.dwell_s for mv in cfg.moves]
+    if out.rate_hz is not None:
+        stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s over the cycle")
+    rows = exports.cycle_rows(robot, paths, index_m, tf, dwells, results, hold, rate_hz=out.rate_hz,
+                              profile=cfg.trajectory.profile)
+    exports.write_trajectory(files, robot, rows, out.formats)
+    spans, t0 = [], 0.0  # (move number, start, end of motion, end of dwell) s
+    for mv, t in zip(cfg.moves, tf):
+        spans.append((mv.number, t0, t0 + float(t), t0 + float(t) + mv.dwell_s))
+        t0 += float(t) + mv.dwell_s
+    fig = plots.build_torques_speeds(rows.t, rows.tau, rows.qd, np.asarray(robot.tau_max), np.asarray(robot.qd_max),
                                      title=title, torque_label=torque_label(robot))
-    for ax in fig.axes:
-        for b in bounds[:-1]:
-            ax.axvline(b, color="0.4", lw=0.8, ls=":", gid="move boundary")
+    plots.mark_cycle(fig, spans)
     plots.save_figure(fig, files.path("torques_speeds.png"))
     if animation:
-        q = np.stack([cols[f"q{j + 1}"] for j in range(n)], 1)
-        write_animation(files, robot, q, cols["t"], paths[0], paths[-1], title)
+        write_animation(files, robot, rows.q, rows.t, title)
+    if viewer:
+        from trajax.app.viewer import cycle_segments, write_run_viewer
+
+        write_run_viewer(files, cfg, robot, rows.t, rows.q, paths, title, cycle_segments(cfg.moves, results))
     return results
 
 
@@ -222,11 +242,17 @@ def run(cfg, files, opts):
     robot = cfg.robot
     traj = cfg.trajectory
     # evaluate needs no tables (the direct evaluator per move)
+    if cfg.kind != "evaluate":
+        stage(f"cycle: path-dynamics tables of {len(paths)} moves")
     cycle = None if cfg.kind == "evaluate" else C.make_cycle_evaluator(robot, paths, samples=traj.samples)
     dwells = [m.dwell_s for m in cfg.moves]
     hold = holdings(robot, paths)
     head = _head(cfg, meetings)
     fn = {"evaluate": _evaluate, "time": _time, "energy": _energy, "sweep": _sweep}[cfg.kind]
+    what = {"evaluate": "evaluating each move", "sweep": "the least energy against the cycle time",
+            "time": f"the minimum cycle time ({getattr(cfg.objective, 'method', cfg.cycle.method)})",
+            "energy": f"the least energy at motion time {traj.cycle_time} s ({cfg.cycle.method})"}[cfg.kind]
+    stage(f"cycle: {what}")
     t_start = search_clock()  # the moves' paths and tables are set-up; the searches (and their compiles) follow
     doc = fn(cfg, files, opts, robot, paths, cycle, dwells, hold)
     doc["search_s"] = time.perf_counter() - t_start
@@ -252,7 +278,7 @@ def _evaluate(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mv.index_m for mv in cfg.moves]
     t = [mv.tf for mv in cfg.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t, f"{cfg.name}: cycle of {len(paths)} moves",
-                                 opts.animation, hold)
+                                 opts.animation, hold, viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax evaluate: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, direct evaluator")
@@ -286,7 +312,8 @@ def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     m = [mt.index_m for mt in ct.moves]
     t = [mt.tf for mt in ct.moves]
     results = write_cycle_answer(files, cfg, robot, paths, m, t,
-                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold)
+                                 f"{cfg.name}: minimum cycle time {ct.cycle_time:.4f} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(m, t, results)]
     tot = _totals(cfg, points, dwells, hold)
     print(f"trajax time: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, {ct.method}")
@@ -334,7 +361,8 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
         return {**doc, "note": msg}
     split = res.split
     results = write_cycle_answer(files, cfg, robot, paths, split.index_m, split.tf,
-                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold)
+                                 f"{cfg.name}: least energy at motion time {total:g} s", opts.animation, hold,
+                                 viewer=opts.viewer)
     points = [Point.of(mk, tk, r.summary) for mk, tk, r in zip(split.index_m, split.tf, results)]
     ref = equal_split_reference(cycle, total)
     mg = res.marginals

@@ -15,9 +15,9 @@ import numpy as np
 from trajax.app import plots
 from trajax.app.config import RunConfig
 from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, print_table,
-                                     search_clock, write_answer)
+                                     route_text, search_clock, write_answer)
 from trajax.app.outputs import OutputDir, write_npz
-from trajax.app.progress import Progress
+from trajax.app.progress import Progress, stage
 from trajax.evaluators.dense_grid import grid_chunk
 from trajax.evaluators.population import make_grid_evaluator, make_population_evaluator, resolve_evaluator
 from trajax.exact import EXHAUSTIVE_TOTALS, default_exhaustive_grid, exhaustive_search
@@ -57,6 +57,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
     robot, jpath = model_and_path(cfg)
     evaluator = resolve_evaluator(traj.evaluator, "exhaustive")
     t0 = time.perf_counter()  # the search "with compile": the tables, the chunk program, the evaluation
+    stage(f"exhaustive: the {evaluator} evaluator's program (tables and compile) for the index_m grid")
     chunk = spec.chunk
     if evaluator == "path":  # the grid is dense and sorted: one polynomial per block of neighbours
         population_eval = make_grid_evaluator(robot, jpath, target=spec.target, samples=traj.samples,
@@ -83,11 +84,14 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> ExhaustiveRun:
               target=np.array(spec.target), tf=np.array(traj.tf), config=np.array(cfg.source))
     if np.any(ok):
         plots.plot_exhaustive(files.path("exhaustive.png"), res.index_m[ok], res.values[ok], res.best_index_m,
-                              res.best_value, ylabel="energy (J)" if spec.target == "energy" else "max ratio r")
+                              res.best_value, ylabel="energy (J)" if spec.target == "energy" else "max ratio r",
+                              title=f"{cfg.name}: exhaustive search over index_m at tf = {traj.tf:g} s\n"
+                                    f"{route_text(cfg)}, {cfg.robot.name}")
     if answer_res is not None:
         answer = answer.with_breakdown(write_answer(
             files, cfg, robot, jpath, answer_res, title=f"{cfg.name}: exhaustive best index_m = "
-            f"{res.best_index_m:.6f}", animation=opts.animation))
+            f"{res.best_index_m:.6f}", animation=opts.animation, viewer=opts.viewer,
+            shape=res.best_index_m, tf=traj.tf))
     print(f"trajax exhaustive: {cfg.name} ({robot.name}), target {spec.target}, tf = {traj.tf:g} s, "
           f"{grid.size:,} trajectories of {traj.samples} samples ({evaluator} evaluator)")
     unit = f" {UNITS[spec.target]}" if UNITS[spec.target] else ""

@@ -21,11 +21,12 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
-from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, model_and_path, note,
-                                     print_table, search_clock, write_answer)
+from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer, least_feasible_tf,
+                                     least_tf_text, model_and_path, note, print_table, search_clock,
+                                     write_answer)
 from trajax.app.modes.optimal import best_timing_report
 from trajax.app.outputs import OutputDir
-from trajax.app.progress import Progress
+from trajax.app.progress import Progress, stage
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
 from trajax.optimisers.bisection import to_bisection_result
 from trajax.optimisers.trajectory_ga import compile_ga_bisection, ga_search
@@ -167,6 +168,8 @@ def compile_search(cfg: RunConfig, robot, jpath, objective: str, evaluator: str)
         return ga_search(robot, jpath, key, jnp.asarray(tf, dtype), jnp.asarray(max_generations, jnp.int32),
                          **static)
 
+    stage(f"compiling the GA search ({cfg.ga.config.population} trajectories per generation, {evaluator} "
+          "evaluator; loaded from the cache when compiled before)")
     t0 = time.perf_counter()
     jax.block_until_ready(call(jax.random.PRNGKey(0), 1.0, 0))
     return call, time.perf_counter() - t0
@@ -177,6 +180,7 @@ def _path(cfg, robot, jpath):
     from trajax.evaluators.path_tables import PathEvaluator
     from trajax.optimisers.trajectory_ga import route_tables
 
+    stage("path-dynamics tables of the route")
     return PathEvaluator(route_tables(robot, jpath), robot, cfg.trajectory.samples, cfg.trajectory.profile)
 
 
@@ -184,6 +188,7 @@ def _exact(cfg, path, tf=None):
     """The exact optimum (ExactResult), or the library's reason (str) when no genome is feasible."""
     from trajax.exact import NoFeasibleTrajectory, exact_min_energy, exact_min_time
 
+    stage(f"exact: the objective on all 2^{cfg.ga.config.bits} genomes")
     bar = Progress(f"exact min {'energy' if cfg.kind == 'energy' else 'time'}")
     bits = cfg.ga.config.bits  # the GA's genome grid: [ga] bits (default 20)
     try:
@@ -218,7 +223,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimiseRun:
         answer = evaluate_answer(cfg, robot, jpath, result.answer.shape, result.answer.tf)
         what = {"polish": "polished", "least-violating": "least-violating"}.get(result.answer_source, "")
         report = write_answer(files, cfg, robot, jpath, answer,
-                              title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation)
+                              title=_title(cfg, result.answer, what).replace(":  ", ": "), animation=opts.animation,
+                              viewer=opts.viewer, shape=result.answer.shape, tf=result.answer.tf)
         result = dataclasses.replace(result, answer=result.answer.with_breakdown(report),
                                      best_timing=best_timing_report(cfg, robot, jpath, result.answer))
     return result
@@ -239,6 +245,7 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     if steps == 0 or not ga.feasible:
         return None, None
     samples, profile = cfg.trajectory.samples, cfg.trajectory.profile
+    stage(f"polish: {steps} gradient steps from the GA's index_m")
     t0 = time.perf_counter()
     x0 = jnp.asarray(ga.shape, jnp.float64)
     limits = tables_robot(robot)  # robots of one joint count share the polish programs
@@ -254,10 +261,20 @@ def _polish(cfg, robot, jpath, path, ga: Point):
     new_value = point.energy(_energy_model(cfg)) if cfg.kind == "energy" else new_tf
     better = point.feasible and new_value <= ga_value
     rec = Polished(steps, x, new_tf, new_value, ga.shape, ga.tf, ga_value, bool(better), time.perf_counter() - t0)
-    word = "energy" if cfg.kind == "energy" else "tf"
-    print(f"  polish ({steps} gradient steps): index_m {ga.shape:.9f} -> {x:.9f}, {word} {ga_value:.9f} -> "
-          f"{new_value:.9f}" + (" (the answer)" if better else " (kept the GA answer)"))
     return rec, point
+
+
+def _print_polish_and_certificate(kind: str, polished: Polished | None, cert: dict | None) -> None:
+    """The polish's and the certificate's lines, under the run's header."""
+    if polished is not None:
+        word = "energy" if kind == "energy" else "tf"
+        print(f"  polish ({polished.steps} gradient steps): index_m {polished.ga_index_m:.9f} -> "
+              f"{polished.index_m:.9f}, {word} {polished.ga_value:.9f} -> {polished.value:.9f}"
+              + (" (the answer)" if polished.used else " (kept the GA answer)"))
+    if cert is not None and "exact" in cert:
+        ex, gaps = cert["exact"], cert["ga_gaps"]
+        print(f"  certificate: exact index_m {ex['index_m']:.9f}, value {ex['value']:.9f}; GA gaps: "
+              f"index_m {gaps['index_m_gap']:+.3e}, tf {gaps['tf_gap']:+.3e} s, value {gaps['value_gap']:+.3e}")
 
 
 def _certify(cfg, path, ga: Point):
@@ -270,8 +287,6 @@ def _certify(cfg, path, ga: Point):
         return {"note": ex}
     value = ga.energy(_energy_model(cfg)) if cfg.kind == "energy" else ga.tf
     cert = certificate(ex, ga.shape, ga.tf, value)
-    print(f"  certificate: exact index_m {ex.index_m:.9f}, value {ex.value:.9f}; GA gaps: "
-          f"index_m {cert.index_m_gap:+.3e}, tf {cert.tf_gap:+.3e} s, value {cert.value_gap:+.3e}")
     return {"exact": _exact_fields(ex), "ga_gaps": dict(cert._asdict())}
 
 
@@ -291,6 +306,7 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     tf = cfg.trajectory.tf
     objective = "energy_electrical" if _energy_model(cfg) == "electrical" else "energy"
     call, compile_s = compile_search(cfg, robot, jpath, objective, evaluator)
+    stage(f"GA search at tf = {tf:g} s: up to {cfg.ga.config.max_generations} generations (one compiled call)")
     t0 = search_clock()
     res = jax.block_until_ready(call(jax.random.PRNGKey(cfg.ga.seed), tf, cfg.ga.config.max_generations))
     search_s = time.perf_counter() - t0
@@ -306,10 +322,12 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     cert = _certify(cfg, path, ga) if path is not None else None
     msg = None
     if not answer.feasible:
-        msg = ("INFEASIBLE: no feasible trajectory at this tf; the answer is the least-violating one "
-               f"(max ratio r = {answer.ratio:.4f})")
+        least = least_feasible_tf(cfg, robot, jpath, path)
+        msg = (f"INFEASIBLE: no feasible trajectory at tf = {tf:g} s ({least_tf_text(least)}); the answer is the "
+               f"least-violating one (max ratio r = {answer.ratio:.4f})")
     print(f"trajax energy: {cfg.name} ({robot.name}), tf = {tf:g} s, {cfg.trajectory.samples} samples, "
           f"{evaluator} evaluator")
+    _print_polish_and_certificate(cfg.kind, polished, cert)
     if msg:
         print(f"  {msg}")
     ga_label = "GA"
@@ -319,8 +337,10 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
         ("index_m", _beside(ga_label, answer, ga, lambda v: f"{v:.6f}", lambda p: p.shape)),
         ("energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_J)
          + ("" if _energy_model(cfg) == "thesis" else "  (eq. 5.2)")),
-        ("electrical energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J", lambda p: p.energy_electrical_J)
-         + ("  (minimised)" if _energy_model(cfg) == "electrical" else "")),
+        *([("electrical energy", _beside(ga_label, answer, ga, lambda v: f"{v:.6f} J",
+                                         lambda p: p.energy_electrical_J)
+            + ("  (minimised)" if _energy_model(cfg) == "electrical" else "  (at the drives' bus)"))]
+          if robot.has_drives else []),
         ("max torque ratio", f"{answer.max_torque_ratio:.6f} (joint {answer.max_torque_joint})"),
         ("max speed ratio", f"{answer.max_speed_ratio:.6f} (joint {answer.max_speed_joint})"),
         ("feasible", str(answer.feasible)),
@@ -338,10 +358,14 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     generation; the same answers and history as the Python ``bisect_min_time`` loop, tests/test_optimise.py)."""
     spec = cfg.objective
     key = jax.random.PRNGKey(cfg.ga.seed)
+    stage(f"compiling the GA + bisection ({cfg.ga.config.population} trajectories per generation, up to "
+          f"{spec.max_steps} bisection steps; loaded from the cache when compiled before)")
     run_search, compile_s = compile_ga_bisection(
         robot, jpath, key, spec.tf_hi, tf_lo=spec.tf_lo, tol_tf=spec.tol_tf, tol_r=spec.tol_r,
         max_steps=spec.max_steps, tf_max_cap=spec.tf_max_cap, generations=spec.generations,
         ga_cfg=cfg.ga.config, samples=cfg.trajectory.samples, profile=cfg.trajectory.profile, evaluator=evaluator)
+    stage(f"GA + bisection on tf in [{spec.tf_lo:g}, {spec.tf_hi:g}] s: up to {spec.max_steps} steps of up to "
+          f"{spec.generations} generations (one compiled call)")
     t0 = search_clock()
     compiled = jax.block_until_ready(run_search())
     search_s = time.perf_counter() - t0
@@ -363,23 +387,27 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     cert = _certify(cfg, path, ga) if path is not None else None
 
     # the perturbation block (thesis Tables 6.7, 6.8) around the answer, on the search's evaluator
+    stage("the perturbation block around the answer")
     population_eval = make_population_evaluator(robot, jpath, samples=cfg.trajectory.samples,
                                                 profile=cfg.trajectory.profile, evaluator=evaluator)
     d = PERTURBATION
     pairs = [(min(answer.shape + d, INDEX_M_MAX), answer.tf), (max(answer.shape - d, INDEX_M_MIN), answer.tf),
              (answer.shape, answer.tf + d), (answer.shape, answer.tf - d)]
     s = population_eval(jnp.asarray([p[0] for p in pairs]), jnp.asarray([p[1] for p in pairs]))
-    perturb = {name: Point.of(m, t, s, i).to_json()
-               for i, (name, (m, t)) in enumerate(zip(("index_m_plus", "index_m_minus", "tf_plus", "tf_minus"),
-                                                       pairs))}
+    perturb = {}
+    for i, (name, (m, t)) in enumerate(zip(("index_m_plus", "index_m_minus", "tf_plus", "tf_minus"), pairs)):
+        if m == answer.shape and t == answer.tf:  # index_m at a bound of its range: no step that way
+            side = "upper" if name == "index_m_plus" else "lower"
+            perturb[name] = {"note": f"the answer's index_m is at the {side} bound of its range"}
+        else:
+            perturb[name] = Point.of(m, t, s, i).to_json()
 
     history = [dict(step._asdict()) for step in bis.history]
-    steps = [{"tf": h["tf"], "ratio": h["r"], "feasible": h["feasible"], "tf_lo": h["tf_lo"], "tf_hi": h["tf_hi"]}
-             for h in history]
-    if source == "polish":  # the polished answer as the search's last point, so its best feasible tf is the answer
-        steps.append({"tf": answer.tf, "ratio": answer.ratio, "feasible": True, "tf_lo": steps[-1]["tf_lo"],
-                      "tf_hi": answer.tf})
-    plots.plot_search_time(files.path("search_time.png"), steps)
+    steps = [{"tf": h["tf"], "ratio": h["r"], "feasible": h["feasible"], "tf_lo": h["tf_lo"], "tf_hi": h["tf_hi"],
+              "phase": h["phase"]} for h in history]
+    # the polished answer is starred beside the steps (not a step), so that its best feasible tf is the answer
+    plots.plot_search_time(files.path("search_time.png"), steps,
+                           {"tf": answer.tf, "ratio": answer.ratio} if source == "polish" else None)
     plots.plot_convergence(files.path("convergence.png"), np.asarray(ga_run.history_best),
                            np.asarray(ga_run.history_mean), ylabel="max ratio r",
                            title=f"{cfg.name}: GA at tf = {bis.tf:.6f} s (the run behind the GA answer)")
@@ -395,6 +423,7 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
 
     print(f"trajax time: {cfg.name} ({robot.name}), {cfg.trajectory.samples} samples, {evaluator} evaluator, "
           f"bracket [{spec.tf_lo:g}, {spec.tf_hi:g}] s")
+    _print_polish_and_certificate(cfg.kind, polished, cert)
     if not answer.feasible:
         print(f"  {msg}")
     binding, joint = answer.binding
@@ -404,13 +433,14 @@ def _run_time(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
             ("tf_min", _beside(label, answer, ga, lambda v: f"{v:.6f} s", lambda p: p.tf)),
             ("max ratio r", f"{answer.ratio:.6f} ({binding}, joint {joint})"),
             ("energy", f"{answer.energy_J:.6f} J"), ("feasible", str(answer.feasible)),
-            ("stopped by", f"{bis.criterion} after {bis.steps} bisection steps"
-                           + (f", tf doubled {bis.doubled}x" if bis.doubled else "")),
+            ("stopped by", f"{bis.criterion} after {bis.steps} bisection steps (GA calls: the initial tf"
+                           + (f", {bis.doubled} doubling(s)" if bis.doubled else "") + f" and the {bis.steps} steps)"),
             ("GA runs", f"{calls} ({totals['generations']} generations, {totals['evaluations']} evaluations)"),
             ("GA search", f"{search_s:.3f} s (+ {compile_s:.2f} s compile)"),
             ("perturbed answer", "max ratio r at")]
     for name, p in perturb.items():
-        rows.append((f"  {name}", f"index_m {p['index_m']:.6f}, tf {p['tf']:.6f} s: r = {p['ratio']:.6f}"))
+        rows.append((f"  {name}", p["note"] if "note" in p else
+                     f"index_m {p['index_m']:.6f}, tf {p['tf']:.6f} s: r = {p['ratio']:.6f}"))
     print_table(rows)
     return OptimiseRun(cfg, "ga-bisection", evaluator, answer, source, Timing(search_s, compile_s),
                        ga_answer=ga if source != "ga" else None, ga=ga_run, ga_totals=totals, bisection=bisection,
@@ -433,7 +463,8 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
         print_table([("index_m", f"{ex.index_m:.9f}"),
                      ("tf" if cfg.kind == "energy" else "tf_min", f"{ex.tf:.9f} s"),
                      ("energy", f"{point.energy_J:.9f} J"),
-                     ("electrical energy", f"{point.energy_electrical_J:.9f} J"),
+                     *([("electrical energy", f"{point.energy_electrical_J:.9f} J (at the drives' bus)")]
+                       if robot.has_drives else []),
                      ("max torque ratio", f"{point.max_torque_ratio:.9f} (joint {point.max_torque_joint})"),
                      ("max speed ratio", f"{point.max_speed_ratio:.9f} (joint {point.max_speed_joint})"),
                      ("feasible", str(point.feasible)), ("exact search", f"{search_s:.2f} s (incl. compile)")])
@@ -451,6 +482,8 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
                          evaluate_answer(cfg, robot, jpath, scan.best_index_m, tf).summary)
         msg = (f"INFEASIBLE: {ex}; the answer is the least-violating trajectory on {grid.size:,} genomes at "
                f"tf = {tf:g} s (max ratio r = {point.ratio:.6f}, violation {point.ratio - 1.0:.6f})")
+        if cfg.kind == "energy":
+            msg += f"; {least_tf_text(least_feasible_tf(cfg, robot, jpath, path))}"
     else:
         msg = f"INFEASIBLE: {ex}; no trajectory without unreachable or non-finite samples"
     print(f"trajax {cfg.kind} (exact): {cfg.name}")
