@@ -60,6 +60,30 @@ def test_least_energy_run_writes_every_output(tmp_path, capsys):
     assert "above the best timing of this path" in text
 
 
+def test_a_controller_rate_samples_the_optimal_timing_exactly(tmp_path):
+    """[output] rate_hz with profile = "optimal": rows every 1 / rate_hz s of the cone program's time scaling,
+    the last on its end; at the times the run's own uniform samples share (5 ms apart here), the same joint
+    angles and torques as trajectory.csv without a rate."""
+    base = OPTIMAL.format(tf="tf = 1.0", kind="energy", intervals=K, extra="")
+    code, plain = _run(tmp_path, base, "plain")
+    assert code == 0
+    code, rated = _run(tmp_path, base + "[output]\nrate_hz = 400\n", "rated")
+    assert code == 0
+    a = np.genfromtxt(plain / "trajectory.csv", delimiter=",", names=True)
+    b = np.genfromtxt(rated / "trajectory.csv", delimiter=",", names=True)
+    duration = json.loads((rated / "result.json").read_text())["duration_s"]
+    assert np.all(np.diff(b["t_s"]) > 0) and b["t_s"][-1] == pytest.approx(duration, abs=1e-12)
+    assert np.diff(b["t_s"])[:-1] == pytest.approx(1 / 400, abs=1e-12)
+    # every second row at 400 Hz is a 200 Hz sample: the same times but for the shift (T - 1 s) i / 200, with
+    # T within 1e-7 of 1 s (the motion ends by tf: optimal_timing rescales an overshoot of the solver's
+    # tolerance), which moves q by < 3e-6 rad and qd by < 3e-4 rad/s (decelerations reach 2,500 rad/s^2); the
+    # torques jump with the piecewise-constant acceleration and are not compared across that shift
+    shared = b[::2][:a.shape[0]]
+    assert 1.0 - 1e-7 < duration <= 1.0 + 1e-12
+    for name, atol in (("q_joint2_rad", 3e-6), ("q_joint5_rad", 3e-6), ("qd_joint3_rad_s", 3e-4)):
+        np.testing.assert_allclose(shared[name][:-1], a[name][:shared.shape[0] - 1], rtol=0, atol=atol)
+
+
 def test_least_time_run(tmp_path):
     code, out = _run(tmp_path, OPTIMAL.format(tf="", kind="time", intervals=K, extra=""))
     assert code == 0

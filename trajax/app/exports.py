@@ -81,22 +81,28 @@ def _of_result(res, t_offset=0.0) -> Rows:
                 np.asarray(res.qdd), np.asarray(res.tau), np.asarray(res.power))
 
 
-def _at(robot, path, shape, tf, t, profile) -> Rows:
-    """The direct evaluator at the move's own times t [M] s (``evaluate_at``)."""
-    from trajax.evaluators.direct import evaluate_at
+def _at(robot, path, shape, tf, t, profile, scaling=None) -> Rows:
+    """The direct evaluator at the move's own times t [M] s (``evaluate_at``; ``trajectory_at`` of the time
+    scaling ``scaling`` where one is given instead of a profile)."""
+    from trajax.evaluators.direct import evaluate_at, trajectory_at
+    from trajax.scaling import Trajectory
 
-    res, valid = evaluate_at(robot, path, shape, tf, t, profile=profile)
+    if scaling is not None:
+        res, valid = trajectory_at(robot, Trajectory(path, scaling), t)
+    else:
+        res, valid = evaluate_at(robot, path, shape, tf, t, profile=profile)
     if not bool(valid):
         raise NonFiniteOutput("trajectory.csv: a sample at the output rate is unreachable")
     return _of_result(jax.tree_util.tree_map(np.asarray, res))
 
 
-def move_rows(robot, path, shape: float, tf: float, res, *, rate_hz: float | None, profile: str) -> Rows:
+def move_rows(robot, path, shape: float | None, tf: float, res, *, rate_hz: float | None, profile: str,
+              scaling=None) -> Rows:
     """One move's rows: ``res``'s samples (the answer's EvalResult), or the direct evaluator every
-    1 / rate_hz s."""
+    1 / rate_hz s (of the profile at (shape, tf), or of the time scaling ``scaling`` of duration tf)."""
     if rate_hz is None:
         return _of_result(res)
-    return _at(robot, path, shape, tf, rate_times(tf, rate_hz), profile)
+    return _at(robot, path, shape, tf, rate_times(tf, rate_hz), profile, scaling)
 
 
 def _concat(parts: list[Rows]) -> Rows:

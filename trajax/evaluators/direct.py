@@ -30,8 +30,8 @@ from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
 from trajax.joint_path import path_points, sample_path
-from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
+from trajax.scaling import ProfileScaling, Trajectory, uniform_times
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
 from trajax.xla_options import jit as xla_jit
 
@@ -129,21 +129,18 @@ def evaluate(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES,
     return _dynamics(robot, _states(path, shape, tf, samples, profile), tf)
 
 
-@functools.partial(jax.jit, static_argnames=("profile",))
-def _evaluate_at(robot: Robot, path, shape, tf, t, profile: str):
-    u = jnp.clip(t / tf, 0.0, 1.0)
-    prof = profile_fn(profile, u, shape)
-    length = path.length
-    sd, sdd = length * prof.dsigma / tf, length * prof.ddsigma / tf**2
-    st = _chain(path, t, sd, sdd, sample_path(path, length * prof.sigma, 2, None))
+@jax.jit
+def _trajectory_at(robot: Robot, traj: Trajectory, t):
+    sc = traj.scaling.sample(jnp.clip(t, 0.0, traj.duration))
+    st = _chain(traj.path, t, sc.sd, sc.sdd, sample_path(traj.path, sc.s, 2, None))
     tau = drive_torque(robot, jax.vmap(lambda a, b, c: rnea(robot, a, b, c))(st.q, st.qd, st.qdd), st.qd, st.qdd)
     return EvalResult(st.t, st.s, st.position, st.q, st.qd, st.qdd, tau, None, bus_power(robot, tau, st.qd)), st.valid
 
 
-def evaluate_at(robot: Robot, path, shape, tf, t, *, profile: str = "octic") -> tuple[EvalResult, jnp.ndarray]:
-    """One trajectory at the given times t [M] s (sorted ascending, in [0, tf]; a time past tf is the rest at
-    the end): exactly what ``evaluate`` computes at a sample (the profile at u = t / tf, the joint path at
-    s = L sigma(u), eq. 2.28, RNEA and the drive terms), not interpolated. Returns (EvalResult with
+def trajectory_at(robot: Robot, traj: Trajectory, t) -> tuple[EvalResult, jnp.ndarray]:
+    """A trajectory (``trajax.scaling.Trajectory``: any joint path and time scaling) at the given times t [M]
+    s (sorted ascending, >= 0; a time past its duration is the rest at the end): the scaling at t, the joint
+    path at s(t), eq. 2.28, RNEA and the drive terms at every time, not interpolated. Returns (EvalResult with
     ``summary=None``: t [M], s [M], position [M, 3], q, qd, qdd, tau [M, n], power [M] W; valid: () bool,
     every time's sample reachable).
 
@@ -152,15 +149,44 @@ def evaluate_at(robot: Robot, path, shape, tf, t, *, profile: str = "octic") -> 
     times of similar length share one compiled program."""
     t = np.asarray(t, dtype=float)
     if t.ndim != 1 or t.size == 0 or np.any(np.diff(t) < 0) or t[0] < 0:
-        raise ValueError("evaluate_at: t must be a non-empty ascending array of times >= 0")
+        raise ValueError("trajectory_at: t must be a non-empty ascending array of times >= 0")
     size = max(64, 1 << int(np.ceil(np.log2(t.size + 1))))
     padded = np.concatenate([[0.0], t, np.full(size - t.size - 1, t[-1])])
-    dtype = robot.mass.dtype
-    res, valid = _evaluate_at(robot, path, jnp.asarray(shape, dtype), jnp.asarray(tf, dtype),
-                              jnp.asarray(padded, dtype), profile)
+    res, valid = _trajectory_at(robot, traj, jnp.asarray(padded, robot.mass.dtype))
     cut = lambda a: None if a is None else a[1:t.size + 1]
     return res._replace(**{k: cut(getattr(res, k)) for k in ("t", "s", "position", "q", "qd", "qdd", "tau",
                                                              "power")}), valid
+
+
+def evaluate_at(robot: Robot, path, shape, tf, t, *, profile: str = "octic") -> tuple[EvalResult, jnp.ndarray]:
+    """``trajectory_at`` of the profile's trajectory (shape, tf) on ``path``: what ``evaluate`` computes at a
+    sample (the profile at u = t / tf, the joint path at s = L sigma(u)), at any times t [M] s."""
+    dtype = robot.mass.dtype
+    scaling = ProfileScaling(jnp.asarray(path.length, dtype), jnp.asarray(shape, dtype), jnp.asarray(tf, dtype),
+                             profile)
+    return trajectory_at(robot, Trajectory(path, scaling), t)
+
+
+def trajectory_states(traj: Trajectory, t) -> JointStates:
+    """The joint states of a trajectory at sorted times t [N] (compiled: the scaling, the joint path at s(t)
+    by ``path_points``, the chain rule)."""
+    t = jnp.asarray(t, jnp.result_type(traj.path.length))
+    sc = _scaling_at(traj.scaling, t)
+    pts = path_points(traj.path, sc.s)
+    return states_at(traj.path, t, sc.sd, sc.sdd, pts._replace(dddq=None))
+
+
+@jax.jit
+def _scaling_at(scaling, t):
+    return scaling.sample(t)
+
+
+def evaluate_trajectory(robot: Robot, traj: Trajectory, *, samples: int = DEFAULT_SAMPLES) -> EvalResult:
+    """Any trajectory (joint path + time scaling, ``trajax.scaling``) sampled at N times uniform in [0, T] and
+    evaluated in full: RNEA at every sample, the drive torques, eq. 5.2, E_elec and the limits, as
+    ``evaluate_jit``. The reference evaluation of a timing that is not a profile (``trajax.timing``)."""
+    duration = jnp.asarray(traj.duration, robot.mass.dtype)
+    return evaluate_states(robot, trajectory_states(traj, uniform_times(duration, samples)), duration)
 
 
 def summarize(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> Summary:

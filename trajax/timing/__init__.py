@@ -1,9 +1,11 @@
-"""Time scalings and the best timing of a path: ``scaling`` (the seam: profile and free-form scalings,
-``Trajectory``, ``evaluate_trajectory``), ``optimal`` (least time and least energy over every time scaling, by
-a cone program), ``conic`` (the cone-program builder and its optimality check)."""
+"""The best timing of a path: ``optimal`` (least time and least energy over every time scaling, by a cone
+program), ``conic`` (the cone-program builder and its optimality check). The scalings and trajectories it
+produces are ``trajax.scaling``'s, evaluated by ``trajax.evaluators.direct`` (re-exported here)."""
 
+from trajax.evaluators.direct import evaluate_trajectory, trajectory_at, trajectory_states
+from trajax.scaling import GridScaling, ProfileScaling, ScalingSample, Trajectory
 from trajax.timing.optimal import OBJECTIVES, OptimalTiming, PathDynamics, TimingError, optimal_timing, path_dynamics
-from trajax.timing.scaling import GridScaling, ProfileScaling, ScalingSample, Trajectory, evaluate_trajectory
 
 __all__ = ["OBJECTIVES", "GridScaling", "OptimalTiming", "PathDynamics", "ProfileScaling", "ScalingSample",
-           "TimingError", "Trajectory", "evaluate_trajectory", "optimal_timing", "path_dynamics"]
+           "TimingError", "Trajectory", "evaluate_trajectory", "optimal_timing", "path_dynamics", "trajectory_at",
+           "trajectory_states"]

@@ -12,7 +12,7 @@ affine in (a, b) but for the viscous term C sqrt(b).
 
 Discretisation: K intervals of width h = L / K, nodes s_k = k h. b is a variable at the nodes, a is constant
 on each interval (so b is linear in s there, b_{k+1} = b_k + 2 h a_k, and the time scaling is exact:
-``trajax.timing.scaling.GridScaling``). The path tables are evaluated at 2 K + 1 points (the nodes and the
+``trajax.scaling.GridScaling``). The path tables are evaluated at 2 K + 1 points (the nodes and the
 interval midpoints: exact there, not interpolated). Torque limits hold at both ends of every interval (the
 acceleration jumps at a node), speed limits at the nodes and midpoints, each with a relative margin of
 ``LIMIT_MARGIN``. Integrals over an interval use Simpson's rule in s (ends and midpoint). Second-order cones give the time:
@@ -58,7 +58,7 @@ from trajax.errors import RouteError, TrajaxError
 from trajax.evaluators.path_tables import build_tables, columns, drive_column
 from trajax.robot import Robot
 from trajax.timing.conic import KKT, Affine, ConeProgram, kkt_residuals
-from trajax.timing.scaling import GridScaling
+from trajax.scaling import GridScaling
 
 OBJECTIVES = ("time", "thesis", "electrical")
 DEFAULT_INTERVALS = 1000
@@ -419,6 +419,7 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
         raise ValueError(f"the end path speeds must be >= 0, got {sd_start!r} and {sd_end!r}")
     if path_jerk_max is not None and not path_jerk_max > 0.0:
         raise ValueError(f"path_jerk_max must be > 0, got {path_jerk_max!r}")
+    duration_bound = duration
     t0 = _time.perf_counter()
     pd = dynamics if dynamics is not None else path_dynamics(robot, path, intervals)
     K = (pd.s.shape[0] - 1) // 2
@@ -474,6 +475,12 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
     sd = np.sqrt(b_nodes)
     duration = float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:])))  # GridScaling.duration, in numpy
+    if objective != "time" and duration > duration_bound:
+        # the duration bound holds to the solver's tolerance (~1e-8 relative): speeding the motion up by that
+        # factor makes it end by the bound exactly, well inside the limits' margin
+        b_nodes = b_nodes * (duration / duration_bound) ** 2
+        sd = np.sqrt(b_nodes)
+        duration = float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:])))
     scaling = GridScaling(jnp.asarray(s_nodes), jnp.asarray(b_nodes))
     value = float(sol.objective)
     return OptimalTiming(True, scaling, value=value, duration=duration,

@@ -295,10 +295,12 @@ def energy_report(robot, res: EvalResult) -> dict:
 
 
 def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult, title: str = "",
-                 animation: bool = True, viewer: bool = True, *, shape: float, tf: float) -> dict:
+                 animation: bool = True, viewer: bool = True, *, shape: float | None, tf: float,
+                 scaling=None) -> dict:
     """trajectory.csv (and the ``[output] formats``, at ``[output] rate_hz``: ``trajax.app.exports``),
     torques_speeds.png, power.png and (unless ``animation`` / ``viewer`` is False) animation.gif and
-    viewer.html of the trajectory ``res`` at (shape, tf). Returns its ``energy_report`` (result.json's
+    viewer.html of the trajectory ``res`` at (shape, tf) (or of the time scaling ``scaling``, duration tf).
+    Returns its ``energy_report`` (result.json's
     ``energy_breakdown``)."""
     from trajax.app import exports
 
@@ -308,7 +310,8 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     out = cfg.output
     if out.rate_hz is not None:
         stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s")
-    rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile)
+    rows = exports.move_rows(robot, jpath, shape, tf, res, rate_hz=out.rate_hz, profile=cfg.trajectory.profile,
+                             scaling=scaling)
     exports.write_trajectory(files, robot, rows, out.formats)
     plots.plot_torques_speeds(files.path("torques_speeds.png"), res.t, res.tau, res.qd, np.asarray(robot.tau_max),
                               np.asarray(robot.qd_max), title=title, torque_label=torque_label(robot))

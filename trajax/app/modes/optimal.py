@@ -152,7 +152,8 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimalRun:
         m, tf, value = octic_best
         octic = {"index_m": m, "tf": tf, "value": value, "above_best_percent": _above(value, sampled_value)}
     title = f"{cfg.name}: optimal timing, {what}, T = {answer.duration:.6f} s"
-    report = write_answer(files, cfg, robot, jpath, res, title=title, animation=opts.animation)
+    report = write_answer(files, cfg, robot, jpath, res, title=title, animation=opts.animation, viewer=opts.viewer,
+                          shape=None, tf=answer.duration, scaling=answer.scaling)
     point = point.with_breakdown(report)
     octic_scaling = None if octic_best is None else (octic_best[0], octic_best[1])
     timing_plots.plot_path_speed(files.path("path_speed.png"), answer.scaling, float(jpath.length), octic_scaling,

@@ -11,10 +11,11 @@ Scalings (frozen pytrees with ``duration`` and ``sample(t)``):
     b_k = s_dot(s_k)^2 at the nodes and a constant path acceleration a_k = (b_{k+1} - b_k) / (2 (s_{k+1} - s_k))
     on each interval (so b is linear in s there). It is exact in time: on interval k, which lasts
     dt_k = 2 (s_{k+1} - s_k) / (sqrt(b_k) + sqrt(b_{k+1})), s(t_k + r) = s_k + sqrt(b_k) r + a_k r^2 / 2.
-    The convex optimal timings of ``trajax.timing.optimal`` are of this form.
+    The convex optimal timings of ``trajax.timing`` are of this form.
 
-``evaluate_trajectory`` samples a trajectory at N times uniform in [0, T] and runs the direct evaluator's
-dynamics (RNEA at every sample, the drive terms, eq. 5.2, the limits): the reference evaluation of any timing.
+``trajax.evaluators.direct.evaluate_trajectory`` samples a trajectory at N times uniform in [0, T] and runs the
+direct evaluator's dynamics (RNEA at every sample, the drive terms, eq. 5.2, the limits): the reference
+evaluation of any timing; ``trajectory_at`` evaluates it at any given times (a controller's period).
 
 Units: s in the path's unit (m along a Cartesian line, 1 for a joint line), t in s.
 """
@@ -27,11 +28,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from trajax.evaluators.common import DEFAULT_SAMPLES
-from trajax.evaluators.direct import EvalResult, JointStates, evaluate_states, states_at
-from trajax.joint_path import path_points
 from trajax.profiles import profile as profile_fn
-from trajax.robot import Robot
 
 
 class ScalingSample(NamedTuple):
@@ -103,8 +100,9 @@ jax.tree_util.register_dataclass(GridScaling, data_fields=["s", "b"], meta_field
 
 
 class Trajectory(NamedTuple):
-    """A joint path (``trajax.joint_path``) and a time scaling over it: q(s(t)). ``sample(t)`` at sorted
-    times t [N] gives the joint states (compiled; any N, e.g. a controller's period)."""
+    """A joint path (``trajax.joint_path``) and a time scaling over it: q(s(t)), t in [0, duration]. Sampled
+    and evaluated at any times by ``trajax.evaluators.direct`` (``trajectory_states``, ``evaluate_trajectory``,
+    ``trajectory_at``)."""
 
     path: object
     scaling: ProfileScaling | GridScaling
@@ -113,26 +111,7 @@ class Trajectory(NamedTuple):
     def duration(self) -> jax.Array:
         return self.scaling.duration
 
-    def sample(self, t) -> JointStates:
-        t = jnp.asarray(t, jnp.result_type(self.path.length))
-        sc = _scaling_at(self.scaling, t)
-        pts = path_points(self.path, sc.s)
-        return states_at(self.path, t, sc.sd, sc.sdd, pts._replace(dddq=None))
-
-
-@jax.jit
-def _scaling_at(scaling, t) -> ScalingSample:
-    return scaling.sample(t)
-
 
 def uniform_times(duration, samples: int):
     """t_i = i T / (N - 1) [N]."""
     return jnp.linspace(0.0, 1.0, samples, dtype=jnp.result_type(duration)) * duration
-
-
-def evaluate_trajectory(robot: Robot, trajectory: Trajectory, *, samples: int = DEFAULT_SAMPLES) -> EvalResult:
-    """The trajectory sampled at N times uniform in [0, T] and evaluated in full by the direct evaluator
-    (RNEA at every sample; drive torques, eq. 5.2, E_elec and the limits as ``trajax.evaluators.evaluate``)."""
-    duration = jnp.asarray(trajectory.duration, robot.mass.dtype)
-    st = trajectory.sample(uniform_times(duration, samples))
-    return evaluate_states(robot, st, duration)
