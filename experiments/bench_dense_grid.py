@@ -26,6 +26,9 @@ sys.path.insert(0, str(HERE))
 import numpy as np  # noqa: E402
 
 from _machine import cpu_model  # noqa: E402
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 
 def _best(fn, repeats: int) -> float:

@@ -40,6 +40,8 @@ from trajax.optimisers.bisection import bisect_min_time, to_bisection_result  # 
 from trajax.optimisers.ga import GAConfig  # noqa: E402
 from trajax.optimisers.trajectory_ga import ga_bisect_min_time, ga_search  # noqa: E402
 
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
+
 TIME = dict(tf_lo=0.2, tol_tf=1e-3, tol_r=1e-3, max_steps=40, tf_max_cap=60.0)
 GENERATIONS = 20
 

@@ -7,10 +7,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import trajax  # noqa: F401  (float64)
+import trajax
 from trajax.dynamics import rnea
 from trajax.kinematics import fk
 from trajax.robot import load_robot
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 
 def best_time(fn, args, repeats):

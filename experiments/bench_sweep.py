@@ -36,6 +36,9 @@ sys.path.insert(0, str(HERE.parent))
 import numpy as np  # noqa: E402
 
 from trajax.app.devices import configure_host_devices  # noqa: E402
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 
 def main(argv=None) -> int:

@@ -136,7 +136,9 @@ from trajax.evaluators import path_tables  # noqa: E402
 from trajax.robot import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
-jax.config.update("jax_enable_x64", True)
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 # Compile times are only measured in a process that compiles: the persistent compilation cache is off here
 # unless TRAJAX_CACHE_DIR is set explicitly (the test suite does, so that its smoke run reuses the programs the
 # suite compiled); the JSON and the header say which.

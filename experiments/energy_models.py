@@ -28,7 +28,9 @@ from pathlib import Path
 
 import jax
 
-jax.config.update("jax_enable_x64", True)
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402

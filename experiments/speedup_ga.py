@@ -36,6 +36,9 @@ from trajax.optimisers.trajectory_ga import ga_search  # noqa: E402
 from trajax.app.outputs import device_description, write_json  # noqa: E402
 from trajax.robot import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 summarize_jit = jax.jit(summarize, static_argnames=("samples", "profile"))
 

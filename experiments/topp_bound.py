@@ -21,7 +21,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 OUT = Path(__file__).parent / "out"
 

@@ -15,9 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-import trajax  # noqa: F401  (float64)
+import trajax
 from trajax.robot import builtin_robot
 from trajax.urdf import matrix_rpy, robot_to_urdf
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 DATA = Path(__file__).resolve().parents[1] / "tests" / "data"
 

@@ -19,7 +19,12 @@ from typing import Iterator
 
 import jax
 
-jax.config.update("jax_enable_x64", True)
+import trajax
+
+# As a user does (README): float64 and the library's XLA options, before the first JAX computation. The
+# GA pins (tests/data/ga_pins.json) are bit for bit under these options; the command-line subprocesses the
+# tests start inherit XLA_FLAGS and call trajax.configure() themselves.
+trajax.configure()
 # One persistent compilation cache for the whole test run, in a fresh temporary folder (never the user's):
 # the pytest workers and the command-line subprocesses the tests start read the programs another one already
 # compiled, as a user's second run does. The first process to import this file creates the folder; the

@@ -301,7 +301,9 @@ def test_a_traced_call_with_closed_over_arguments_runs_in_the_callers_program(ao
 LAPACK_CHILD = r"""
 import sys
 import numpy as np
-import trajax  # noqa: F401  (float64)
+import trajax
+
+trajax.configure()  # float64, as a user does
 import jax.numpy as jnp
 from trajax import aot
 
@@ -402,7 +404,10 @@ TWO_DEVICES = r"""
 import json, sys
 import jax, jax.numpy as jnp, numpy as np
 from jax.sharding import NamedSharding, PartitionSpec
+import trajax
 from trajax import aot
+
+trajax.configure()
 
 aot.set_cache_dir(sys.argv[1])
 

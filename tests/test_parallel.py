@@ -74,6 +74,8 @@ _TWO_DEVICES = textwrap.dedent("""
     import sys
     from trajax.app.devices import configure_host_devices
     assert configure_host_devices(2) == 2
+    import trajax
+    trajax.configure()  # float64, as a user does
     import jax, jax.numpy as jnp, numpy as np
     from trajax.evaluators.sharding import shard_batched
     assert len(jax.local_devices()) == 2, jax.local_devices()

@@ -581,9 +581,30 @@ def _calls_lapack(compiled) -> bool:
 
 
 def _initialize_lapack() -> None:
-    from jax._src.lax import linalg
+    """Load JAX's CPU LAPACK routines: JAX's private ``initialize_lapack`` when it has one, else (public) by
+    lowering a 1 x 1 linear solve, which loads them as any lowering of a LAPACK operation does."""
+    init = _private_lapack_init()
+    if init is not None:
+        try:
+            init()
+            return
+        except Exception:
+            pass
+    _lower_a_solve()
 
-    linalg.initialize_lapack()
+
+def _private_lapack_init():
+    try:
+        from jax._src.lax import linalg
+
+        return linalg.initialize_lapack
+    except Exception:  # ImportError, AttributeError: another JAX
+        return None
+
+
+def _lower_a_solve() -> None:
+    eye = jax.ShapeDtypeStruct((1, 1), np.float32)
+    jax.jit(jax.numpy.linalg.solve).lower(eye, eye)
 
 
 def _store(path: Path, compiled) -> None:

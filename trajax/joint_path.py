@@ -31,6 +31,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax import small_linalg
+from trajax.precision import require_float64
 from trajax.aot import persistent_jit
 from trajax.batching import pad_rows
 from trajax.errors import ModelError, RouteError
@@ -168,6 +169,7 @@ def closed_form_path(robot: Robot, route: Route, branch: Branch = Branch()) -> C
     Raises ``NoClosedFormIK`` when the robot's geometry is outside the PUMA class. Works on traced robots and
     routes (inside ``jit``) too.
     """
+    require_float64("closed_form_path")
     from trajax.kinematics import require_closed_form
 
     require_closed_form(robot)
@@ -213,6 +215,7 @@ jax.tree_util.register_dataclass(JointLinePath, data_fields=["robot", "q_start",
 
 def joint_line_path(robot: Robot, q_start, q_end) -> JointLinePath:
     """The joint-space line from q_start [n] to q_end [n] (rad). Raises RouteError on a bad shape."""
+    require_float64("joint_line_path")
     q_start = jnp.asarray(q_start, jnp.float64)
     q_end = jnp.asarray(q_end, jnp.float64)
     n = robot.n_joints
@@ -468,6 +471,7 @@ def numerical_ik_path(robot: Robot, route: Route, q_seed=None, *, check_samples:
     ``check_samples`` nodes to check it: raises RouteError naming the path position where the solver cannot
     follow (no convergence, a singular Jacobian, a jump). Needs n = 6.
     """
+    require_float64("numerical_ik_path")
     n = robot.n_joints
     if n != 6:
         raise ModelError(f"robot {robot.name!r}: a Cartesian route needs 6 joints, the robot has {n}")

@@ -40,6 +40,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from trajax.precision import require_float64
 from trajax.errors import ModelError
 
 BUILTIN_DIR = Path(__file__).parent / "robots"
@@ -284,6 +285,7 @@ def make_robot(*, name: str, joint_rot, joint_xyz, axis, theta_offset, mass, com
     IK). ``gravity`` here is already in frame {0}. Inertias are not checked here (the loaders check them
     with the link's name). ``drives``: optional drive parameters (``check_drives``; absent: no drives).
     """
+    require_float64(f"loading robot {name!r}")
     f64 = lambda x: np.asarray(x, dtype=np.float64)
     joint_rot, joint_xyz, axis = f64(joint_rot), f64(joint_xyz), f64(axis)
     n = joint_rot.shape[0] if joint_rot.ndim == 3 else 0

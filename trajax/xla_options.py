@@ -18,9 +18,14 @@ slower with them (38,000 -> 26,000 trajectories/s).
   whose samples iterate (the numerical IK: ``solves_ik``) is first solved at the samples by a program of
   its own with ``ELEMENTAL`` (``trajax.joint_path.solve_path``: at level 0 its sequential Newton steps ran
   twice as long), which the one-shot program then takes as an argument.
-- ``use_elemental_by_default()`` (called by ``import trajax``) makes the elemental emitters the process's
-  default for every other program (``XLA_FLAGS``), when JAX's backend has not started yet, XLA_FLAGS does not
-  choose already and ``TRAJAX_XLA_DEFAULTS`` is not set.
+- ``use_elemental_by_default()`` (called by ``trajax.configure()``, which the command line calls; never at
+  import) makes the elemental emitters the process's default for every other program (``XLA_FLAGS``), when
+  JAX's backend has not started yet, XLA_FLAGS does not choose already and ``TRAJAX_XLA_DEFAULTS`` is not set.
+
+Two private JAX queries are used, each behind a public fallback (``tests/test_precision.py`` runs both
+paths): whether JAX's backend has started (``backends_started``; unknown: XLA_FLAGS is left alone, as it
+could no longer take effect) and whether a trace is active (``tracing``; unknown: tracers among the
+arguments decide).
 
 Values: the two emitters contract multiply-adds differently, so a program's last bits (about 1e-16
 relative) depend on its emitter, never on the device count. The option is a field of XLA's debug options
@@ -69,21 +74,47 @@ def use_elemental_by_default() -> bool:
     flags = os.environ.get("XLA_FLAGS", "")
     if _OPTION in flags:
         return False
-    try:
-        from jax._src import xla_bridge
-
-        if xla_bridge.backends_are_initialized():
-            return False
-    except Exception:  # a JAX without this (private) query: do not guess
+    if backends_started() is not False:  # started, or unknown: the flags would not (surely) take effect
         return False
     os.environ["XLA_FLAGS"] = f"{flags} --{_OPTION}=false".strip()
     return True
 
 
-try:  # JAX's own answer to "is a trace active?" (private: absent from some versions)
-    from jax._src.core import trace_state_clean as _trace_state_clean
-except ImportError:  # pragma: no cover - another JAX
-    _trace_state_clean = None
+def _backends_query():
+    """JAX's private ``backends_are_initialized`` (None on a JAX without it)."""
+    try:
+        from jax._src import xla_bridge
+
+        return xla_bridge.backends_are_initialized
+    except Exception:  # ImportError, AttributeError: another JAX
+        return None
+
+
+_BACKENDS_STARTED = _backends_query()
+
+
+def backends_started() -> bool | None:
+    """Whether JAX's backend has started (XLA has read ``XLA_FLAGS``); None when JAX cannot be asked (the
+    private query is missing: the caller must not guess)."""
+    if _BACKENDS_STARTED is None:
+        return None
+    try:
+        return bool(_BACKENDS_STARTED())
+    except Exception:
+        return None
+
+
+def _trace_query():
+    """JAX's private answer to "is no trace active?" (None on a JAX without it)."""
+    try:
+        from jax._src.core import trace_state_clean
+
+        return trace_state_clean
+    except Exception:  # ImportError: another JAX
+        return None
+
+
+_trace_state_clean = _trace_query()
 
 
 def tracing(args=()) -> bool:

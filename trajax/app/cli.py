@@ -17,6 +17,7 @@ from trajax.app.cache import enable_compilation_cache
 from trajax.app.devices import configure_host_devices
 from trajax.app.errors import ConfigError, InternalError
 from trajax.errors import TrajaxError
+from trajax.precision import configure
 
 EXIT_OK, EXIT_INTERNAL, EXIT_BAD_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -90,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     started = time.perf_counter()
     args = build_parser().parse_args(argv)
+    configure()  # float64 and the library's XLA options, before the first JAX computation
     enable_compilation_cache(disabled=args.no_cache)  # before the first compilation of the process
     try:
         configure_host_devices(args.host_devices)  # before the first JAX computation

@@ -41,6 +41,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
+from trajax.precision import require_float64
 from trajax.aot import persistent_jit, persistent_value
 from trajax.batching import pad_rows
 from trajax.drives import bus_power, coulomb_sign
@@ -173,6 +174,7 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     Hermite coefficients. With ``trajax.aot``'s cache on, the tables of a robot and
     path already built under the same library and platform are read back instead (``persistent_value``:
     the same bits; a warm start then loads none of these programs)."""
+    require_float64("build_tables")
     return _build_tables(robot, path, grid=grid)
 
 
@@ -961,4 +963,5 @@ class PathEvaluator:
 def make_path_evaluator(robot: Robot, path, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
                         grid: int = DEFAULT_GRID) -> PathEvaluator:
     """Build the joint path's tables once and return the population evaluator on them."""
+    require_float64("make_path_evaluator")
     return PathEvaluator(build_tables(robot, path, grid=grid), robot, samples, profile)

@@ -13,6 +13,7 @@ from typing import Callable
 import jax
 import jax.numpy as jnp
 
+from trajax.precision import require_float64
 from trajax.batching import pad_rows
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary
@@ -45,6 +46,7 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
     not computed); the direct evaluator computes every field whatever it says.
     """
+    require_float64("make_population_evaluator")
     if evaluator == "direct":
         fn = functools.partial(batch_summary, robot, path, samples=samples, profile=profile)
         traced = functools.partial(vmapped_summary, samples=samples, profile=profile)
