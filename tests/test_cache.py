@@ -134,12 +134,13 @@ kind = "evaluate"
 TIMINGS = ("wall_s", "search_s")  # evaluate mode's timings: the only keys that differ between runs
 
 
-def _cli(cfg: Path, out: Path, env_extra: dict, tmp_path: Path) -> None:
+def _cli(cfg: Path, out: Path, env_extra: dict, tmp_path: Path) -> str:
     env = {k: v for k, v in os.environ.items() if k not in (cache.ENV_DIR, cache.ENV_OFF, "JAX_COMPILATION_CACHE_DIR")}
     env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "xdg"), JAX_PLATFORMS="cpu", **env_extra)
     proc = subprocess.run([sys.executable, "-m", "trajax.run", str(cfg), "--no-animation", "--out", str(out)],
                           env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
+    return proc.stderr
 
 
 def _answer(out: Path) -> tuple[bytes, dict]:
@@ -339,9 +340,9 @@ def test_a_stored_program_with_lapack_calls_runs_first_in_a_new_process(tmp_path
                                rtol=1e-14)
 
 
-def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):
-    """A cache is an optimisation: an entry that cannot be read is ignored (the program is compiled again and
-    stored whole), silently."""
+def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder, caplog):
+    """A cache is an optimisation: an entry that fails its check is a miss (the program is compiled again and
+    stored whole), with one warning on the library's logger (it prints nothing itself)."""
     import jax.numpy as jnp
 
     from trajax import aot
@@ -350,9 +351,96 @@ def test_a_damaged_entry_falls_back_and_is_rewritten(aot_folder):
     want = _bits(_tiny_fn()(x, 2.0, k=2))
     (entry,) = _files(aot_folder)
     entry.write_bytes(b"not an executable")
-    assert _bits(_tiny_fn()(x, 2.0, k=2)) == want
-    assert aot.stats["fallback"] == 1 and aot.stats["compiled"] == 2
+    with caplog.at_level("WARNING", logger="trajax.aot"):
+        assert _bits(_tiny_fn()(x, 2.0, k=2)) == want
+    assert aot.stats["corrupt"] == 1 and aot.stats["compiled"] == 2
+    assert [r.levelname for r in caplog.records] == ["WARNING"] and entry.name in caplog.records[0].getMessage()
     assert _bits(_tiny_fn()(x, 2.0, k=2)) == want and aot.stats["loaded"] == 1  # rewritten whole
+
+
+def test_a_sealed_entry_reads_back_only_whole_and_under_its_own_key():
+    """``unseal`` gives the payload back only when nothing changed: a flipped bit anywhere (magic, key,
+    checksum, payload), a truncated or emptied entry, or an entry sealed under another key is None."""
+    from trajax.aot import seal, unseal
+
+    key, other = "ab" * 32, "cd" * 32
+    payload = bytes(range(256)) * 40
+    data = seal(key, payload)
+    assert unseal(data, key) == payload and unseal(seal(key, b""), key) == b""
+    assert unseal(data, other) is None and unseal(seal(other, payload), key) is None
+    for i in [0, 5, 12, 13, 40, 76, 77, 100, 108, 109, len(data) // 2, len(data) - 1]:
+        for bit in (0x01, 0x80):
+            flipped = bytearray(data)
+            flipped[i] ^= bit
+            assert unseal(bytes(flipped), key) is None, (i, bit)
+    for cut in (0, 1, 108, 109, len(data) - 1):
+        assert unseal(data[:cut], key) is None, cut
+    assert unseal(data + b"\0", key) is None
+
+
+ENERGY_201 = """
+[robot]
+model = "thesis"
+[route]
+start = [0.4, 0.0, 0.5]
+end = [0.15, 0.0, 0.5]
+[trajectory]
+samples = 201
+tf = 1.0
+[objective]
+kind = "energy"
+[ga]
+population = 20
+max_generations = 5
+[polish]
+steps = 2
+"""
+
+
+def _flip_bits(folder: Path, every: int = 1000) -> dict:
+    """Flip one bit per ``every`` bytes of every cache entry under ``folder``; {kind: entries damaged}."""
+    kinds: dict = {}
+    for p in _files(folder):
+        kind = p.suffix if p.suffix in (".jaxval", ".jaxexe") else "jax" if p.name.endswith("-cache") else None
+        if kind is None:
+            continue
+        b = bytearray(p.read_bytes())
+        for i in range(every // 2, len(b), every):
+            b[i] ^= 0x10
+        p.write_bytes(bytes(b))
+        kinds[kind] = kinds.get(kind, 0) + 1
+    return kinds
+
+
+def test_bit_flips_in_every_kind_of_entry_give_the_no_cache_answer(tmp_path):
+    """Route 1, 201 samples, kind = "energy": one bit flipped per 1,000 bytes of every entry (the stored path
+    tables, the executables, JAX's own entries), then the same config again with that cache: exit 0 with the
+    bytes of ``--no-cache`` (trajectory.csv, result.json but for its timings), one warning line per damaged
+    entry of trajax's and the entries rewritten whole (a third run reads them without a warning)."""
+    cfg = tmp_path / "e.toml"
+    cfg.write_text(ENERGY_201)
+    folder = tmp_path / "jaxcache"
+    env = {cache.ENV_DIR: str(folder)}
+    _cli(cfg, tmp_path / "nocache", {cache.ENV_OFF: "1"}, tmp_path)
+    _cli(cfg, tmp_path / "cold", env, tmp_path)
+    kinds = _flip_bits(folder)
+    assert kinds.get(".jaxval", 0) >= 1 and kinds.get(".jaxexe", 0) >= 5 and kinds.get("jax", 0) >= 1, kinds
+    stderr = _cli(cfg, tmp_path / "damaged", env, tmp_path)
+    damaged = [ln for ln in stderr.splitlines() if "failed its integrity check" in ln]
+    assert len(damaged) >= kinds[".jaxval"] + 5 and all(ln.startswith("trajax: warning: ") for ln in damaged)
+    assert any(".jaxval" in ln for ln in damaged) and "Traceback" not in stderr
+    want = _energy_answer(tmp_path / "nocache")
+    assert _energy_answer(tmp_path / "damaged") == want
+    assert "integrity" not in _cli(cfg, tmp_path / "again", env, tmp_path)
+    assert _energy_answer(tmp_path / "again") == want
+
+
+def _energy_answer(out: Path) -> tuple[bytes, dict]:
+    doc = json.loads((out / "result.json").read_text())
+    for key in ("wall_s", "search_s", "compile_s"):
+        doc.pop(key, None)
+    doc["polish"].pop("wall_s", None)
+    return (out / "trajectory.csv").read_bytes(), doc
 
 
 def test_a_claimed_entry_is_waited_for_and_a_stale_claim_taken_over(aot_folder, tmp_path, monkeypatch):

@@ -33,6 +33,14 @@ argument leaf (for pure functions of concrete arrays whose result is costly to c
 path tables). The result is the one the function computed in the process that stored it, under the same
 library source, platform and configuration, so it is the same bits a call would give.
 
+Integrity: every entry on disk (an executable or a value) is sealed: a header holding the entry's full key
+digest (sha256 of the platform fingerprint and the key) and a BLAKE2b-256 checksum of that digest and the
+payload, verified on every read before anything is unpickled. An entry that fails (a flipped bit, a
+truncated or emptied file, an entry of another key under this name) is a miss: the program or value is
+computed again and the entry overwritten; the failure is logged once per entry on the ``trajax.aot`` logger
+(``logging.WARNING``; the library installs no handler and never prints: the command line shows it as one
+``trajax: warning:`` line on stderr). A stored value can therefore never change an answer.
+
 Off by default: ``set_cache_dir(folder)`` turns it on for the process (the command line does, in
 ``trajax.app.cache``; ``None`` turns it off). Entries are trusted code, like JAX's cache: the folder must
 not be writable by other users. Each library version gets its own subfolder; the oldest beyond
@@ -47,7 +55,9 @@ import dataclasses
 import enum
 import functools
 import hashlib
+import hmac
 import inspect
+import logging
 import marshal
 import os
 import pickle
@@ -66,17 +76,24 @@ import numpy as np
 from trajax.xla_options import jit as xla_jit
 from trajax.xla_options import tracing
 
-FORMAT = 3  # of the entries on disk: a new value orphans the old ones
+FORMAT = 4  # of the entries on disk: a new value orphans the old ones (4: sealed entries)
 KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
 SUFFIX = ".jaxexe"
 VALUE_SUFFIX = ".jaxval"  # a stored result (``persistent_value``)
 
 _STATE: dict = {"folder": None, "fingerprint": None, "source": None}
 
+logger = logging.getLogger(__name__)  # an entry that fails its checks (WARNING); shown by the application
+logger.addHandler(logging.NullHandler())  # the library prints nothing of its own (no "last resort" output)
+
+# A sealed entry: MAGIC, the key digest (64 ASCII hex digits), the checksum (32 bytes), the payload.
+_MAGIC = b"trajax-aot\0" + bytes([FORMAT])
+_KEY_LEN, _SUM_LEN = 64, 32
+
 # What this process did, for the benchmark and the tests: "loaded" (from disk; "load_s" seconds), "compiled"
 # (traced, lowered, compiled and stored; "compile_s" seconds), "memory" (reused in this process), "uncacheable"
 # (plain jit: a tracer or an unkeyable argument), "fallback" (an entry could not be written, read, loaded or
-# called: plain jit)
+# called: plain jit), "corrupt" (an entry that failed its checksum or key check: a miss, overwritten)
 stats: collections.Counter = collections.Counter()
 
 
@@ -196,15 +213,15 @@ class PersistentJit:
         try:
             if jax.process_count() > 1:  # a program over several processes' devices: plain jit
                 return None
-            path = _entry_path(folder, self._name, key)
+            path, digest = _entry_path(folder, self._name, key)
         except Exception:
             stats["fallback"] += 1
             return None
         t0 = time.perf_counter()
-        loaded = _load(path)
+        loaded = _load(path, digest)
         claim = None if loaded is not None else _claim(path)
         if loaded is None and claim is None:  # another live process is compiling this entry: wait for it
-            loaded = _wait_for(path)
+            loaded = _wait_for(path, digest)
             if loaded is None:
                 claim = _claim(path)
         if loaded is not None:
@@ -219,7 +236,7 @@ class PersistentJit:
             except Exception:  # let plain jit raise the real error, if there is one
                 stats["fallback"] += 1
                 return None
-            _store(path, compiled)
+            _store(path, digest, compiled)
         finally:
             if claim is not None:
                 with contextlib.suppress(OSError):
@@ -256,16 +273,16 @@ class PersistentValue:
         if folder is None or tracing((args, kwargs)) or jax.process_count() > 1:
             return self._fun(*args, **kwargs)
         try:
-            path = _entry_path(folder, self._name, self._key(args, kwargs), VALUE_SUFFIX)
+            path, digest = _entry_path(folder, self._name, self._key(args, kwargs), VALUE_SUFFIX)
         except Exception:  # _Uncacheable, or an argument without bytes to hash
             stats["uncacheable"] += 1
             return self._fun(*args, **kwargs)
-        out = _load_value(path)
+        out = _load_value(path, digest)
         if out is not None:
             stats["values_loaded"] += 1
             return out
         out = self._fun(*args, **kwargs)
-        _store_value(path, out)
+        _store_value(path, digest, out)
         return out
 
     def _key(self, args, kwargs) -> tuple:
@@ -287,25 +304,24 @@ def _storable(x) -> bool:
             and x.sharding.device_set == {jax.devices()[0]})
 
 
-def _store_value(path: Path, out) -> None:
+def _store_value(path: Path, digest: str, out) -> None:
     try:
         leaves, _ = jax.tree_util.tree_flatten(out)
         if not all(_storable(x) for x in leaves):
             stats["fallback"] += 1
             return
         host = jax.tree_util.tree_map(np.asarray, out)
-        _write_entry(path, pickle.dumps((FORMAT, host, [(x.dtype.str, x.shape, x.weak_type) for x in leaves]),
-                                        protocol=pickle.HIGHEST_PROTOCOL))
+        _write_entry(path, digest, pickle.dumps((FORMAT, host, [(x.dtype.str, x.shape, x.weak_type) for x in leaves]),
+                                                protocol=pickle.HIGHEST_PROTOCOL))
     except Exception:
         stats["fallback"] += 1
 
 
-def _load_value(path: Path):
-    """The result stored at ``path`` as arrays on the default device, or None (absent, unreadable, or not
-    the arrays it recorded)."""
-    try:
-        data = path.read_bytes()
-    except OSError:
+def _load_value(path: Path, digest: str):
+    """The result stored at ``path`` as arrays on the default device, or None (absent, unreadable, failing
+    its seal, or not the arrays it recorded)."""
+    data = _read_sealed(path, digest)
+    if data is None:
         return None
     try:
         fmt, host, described = pickle.loads(data)
@@ -459,10 +475,12 @@ def _fingerprint() -> str:
     return _STATE["fingerprint"]
 
 
-def _entry_path(folder: Path, name: str, key: tuple, suffix: str = SUFFIX) -> Path:
+def _entry_path(folder: Path, name: str, key: tuple, suffix: str = SUFFIX) -> tuple[Path, str]:
+    """(the entry's path, its full key digest: 64 hex digits, sealed into the entry)."""
     fp = _fingerprint()
     digest = hashlib.sha256(repr((fp, key)).encode()).hexdigest()
-    return folder / f"v{FORMAT}-{fp[:16]}" / f"{name.rsplit('.', 1)[-1].lstrip('_')}-{digest[:40]}{suffix}"
+    return (folder / f"v{FORMAT}-{fp[:16]}" / f"{name.rsplit('.', 1)[-1].lstrip('_')}-{digest[:40]}{suffix}",
+            digest)
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -532,25 +550,25 @@ def _claim_is_stale(lock: Path) -> bool:
     return False
 
 
-def _wait_for(path: Path):
+def _wait_for(path: Path, digest: str):
     """The entry another process is compiling, once it is stored; None when its claim ends without one, goes
     stale or lasts longer than CLAIM_WAIT_S."""
     lock = _claim_path(path)
     deadline = time.monotonic() + CLAIM_WAIT_S
     while time.monotonic() < deadline:
         if path.exists():
-            return _load(path)
+            return _load(path, digest)
         if not lock.exists() or _claim_is_stale(lock):
-            return _load(path)
+            return _load(path, digest)
         time.sleep(_CLAIM_POLL_S)
     return None
 
 
-def _load(path: Path):
-    """The Compiled stored at ``path``, or None (absent, unreadable, or not loadable here)."""
-    try:
-        data = path.read_bytes()
-    except OSError:
+def _load(path: Path, digest: str):
+    """The Compiled stored at ``path``, or None (absent, unreadable, failing its seal, or not loadable
+    here)."""
+    data = _read_sealed(path, digest)
+    if data is None:
         return None
     try:
         from jax.experimental.serialize_executable import deserialize_and_load
@@ -607,21 +625,62 @@ def _lower_a_solve() -> None:
     jax.jit(jax.numpy.linalg.solve).lower(eye, eye)
 
 
-def _store(path: Path, compiled) -> None:
+def _store(path: Path, digest: str, compiled) -> None:
     try:
         from jax.experimental.serialize_executable import serialize
 
         blob, in_tree, out_tree = serialize(compiled)
         device_ids = [d.id for d in compiled.runtime_executable().local_devices()]
-        _write_entry(path, pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids, _calls_lapack(compiled)),
-                                        protocol=pickle.HIGHEST_PROTOCOL))
+        _write_entry(path, digest, pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids, _calls_lapack(compiled)),
+                                                protocol=pickle.HIGHEST_PROTOCOL))
     except Exception:
         stats["fallback"] += 1
 
 
-def _write_entry(path: Path, data: bytes) -> None:
-    """Write an entry atomically (a concurrent reader sees the whole entry or none); the first entry of a new
-    library version prunes the old versions."""
+def _checksum(digest: bytes, payload: bytes) -> bytes:
+    return hashlib.blake2b(digest + payload, digest_size=_SUM_LEN).digest()
+
+
+def seal(digest: str, payload: bytes) -> bytes:
+    """The bytes on disk of ``payload`` stored under the key digest ``digest`` (64 hex digits)."""
+    key = digest.encode("ascii")
+    if len(key) != _KEY_LEN:
+        raise ValueError(f"a key digest has {_KEY_LEN} hex digits, got {len(key)}")
+    return _MAGIC + key + _checksum(key, payload) + payload
+
+
+def unseal(data: bytes, digest: str) -> bytes | None:
+    """The payload of sealed ``data`` when its header names ``digest`` and its checksum holds, else None."""
+    key = digest.encode("ascii")
+    head = len(_MAGIC) + _KEY_LEN + _SUM_LEN
+    if len(data) < head or not data.startswith(_MAGIC):
+        return None
+    stored_key = data[len(_MAGIC):len(_MAGIC) + _KEY_LEN]
+    stored_sum = data[len(_MAGIC) + _KEY_LEN:head]
+    payload = data[head:]
+    if stored_key != key or not hmac.compare_digest(stored_sum, _checksum(key, payload)):
+        return None
+    return payload
+
+
+def _read_sealed(path: Path, digest: str) -> bytes | None:
+    """The verified payload of the entry at ``path``; None when it is absent or fails (then logged once)."""
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    payload = unseal(data, digest)
+    if payload is None:
+        stats["corrupt"] += 1
+        logger.warning("cache entry %s failed its integrity check (%d bytes); computed again and overwritten",
+                       path, len(data))
+    return payload
+
+
+def _write_entry(path: Path, digest: str, payload: bytes) -> None:
+    """Write a sealed entry atomically (a concurrent reader sees the whole entry or none); the first entry of
+    a new library version prunes the old versions."""
+    data = seal(digest, payload)
     new_version = not path.parent.exists()
     path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=path.suffix)

@@ -17,6 +17,11 @@ stable entry points (the path tables, the GA, the answer's evaluation ...) under
 so that a second run skips Python tracing and lowering too; ``--no-cache`` / ``TRAJAX_NO_CACHE`` turn it off
 as well.
 
+Every entry of the executable cache is sealed with a checksum of its payload and key, verified on every read
+(``trajax.aot``): a damaged entry is a miss (computed again and overwritten), never a value, and the command
+line says so in one ``trajax: warning:`` line on stderr (``show_warnings``). JAX's own entries are JAX's:
+it checks them as it reads them (a damaged one is compiled again).
+
 Call it once, before the first compilation of the process. JAX reads the folder when it first compiles;
 later changes of the folder in the same process are not picked up. The cache is trusted code: it must not be
 writable by other users (the folder is created with mode 0700).
@@ -24,7 +29,11 @@ writable by other users (the folder is created with mode 0700).
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
+import sys
+import warnings
 from pathlib import Path
 
 import jax
@@ -35,6 +44,44 @@ ENV_DIR = "TRAJAX_CACHE_DIR"
 ENV_OFF = "TRAJAX_NO_CACHE"
 _TRUE = {"1", "true", "yes", "on"}
 EXECUTABLES = "executables"  # the subfolder of trajax.aot's whole compiled programs
+
+
+class _OneLine(logging.Handler):
+    """One ``trajax: warning: ...`` line per record on ``stream``, or on the stderr of the moment."""
+
+    def __init__(self, stream=None):
+        super().__init__(logging.WARNING)
+        self.stream = stream
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            stream = self.stream if self.stream is not None else sys.stderr
+            stream.write("trajax: warning: " + " ".join(record.getMessage().split()) + "\n")
+            stream.flush()
+        except Exception:  # a closed stream: a warning is never a reason to fail
+            pass
+
+
+def _one_line_warning(message, category, filename, lineno, file=None, line=None) -> None:
+    stream = file if file is not None else sys.stderr
+    with contextlib.suppress(Exception):
+        stream.write(f"trajax: warning: {category.__name__}: {' '.join(str(message).split())}\n")
+
+
+def show_warnings(stream=None) -> logging.Handler:
+    """Show the library's warnings (the ``trajax`` loggers: a cache entry that failed its check) as one
+    ``trajax: warning: ...`` line each on ``stream`` (default: stderr), and Python warnings of the process
+    (JAX's, reading a damaged entry of its own cache) as one such line each too. Installed once; returns the
+    handler. For the command line only: a library leaves the host's display of warnings alone."""
+    warnings.showwarning = _one_line_warning
+    root = logging.getLogger("trajax")
+    for h in root.handlers:
+        if isinstance(h, _OneLine):
+            return h
+    handler = _OneLine(stream)
+    root.addHandler(handler)
+    root.setLevel(logging.WARNING)
+    return handler
 
 
 def cache_dir() -> Path:

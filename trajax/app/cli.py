@@ -13,7 +13,7 @@ import time
 import traceback
 from pathlib import Path
 
-from trajax.app.cache import enable_compilation_cache
+from trajax.app.cache import enable_compilation_cache, show_warnings
 from trajax.app.devices import configure_host_devices
 from trajax.app.errors import ConfigError, InternalError
 from trajax.errors import TrajaxError
@@ -92,6 +92,7 @@ def _main(argv: list[str] | None) -> int:
     started = time.perf_counter()
     args = build_parser().parse_args(argv)
     configure()  # float64 and the library's XLA options, before the first JAX computation
+    show_warnings()  # the library's warnings (a damaged cache entry) as one line each on stderr
     enable_compilation_cache(disabled=args.no_cache)  # before the first compilation of the process
     try:
         configure_host_devices(args.host_devices)  # before the first JAX computation
