@@ -295,3 +295,77 @@ def test_sweep_config_errors_name_the_key(tmp_path, capsys):
     config = _bad_config(tmp_path, "chunks = 8")
     assert run_cli.main([str(config), "--out", str(tmp_path / "o")]) == 2
     assert "sweep.chunks: unknown key; did you mean chunk?" in capsys.readouterr().err
+
+
+def _damage(path, how: str) -> None:
+    """Damage a saved .npz as a crash or a disk would: cut it in half, empty it, or flip one bit inside the
+    bytes of its energies (caught by the zip's CRC-32 and the chunk's checksum), or in its zip directory."""
+    data = bytearray(path.read_bytes())
+    if how == "truncated":
+        data = data[: len(data) // 2]
+    elif how == "emptied":
+        data = bytearray()
+    elif how == "flipped":
+        with np.load(path) as z:
+            energy = z["energy_J"].tobytes()
+        at = bytes(data).index(energy) + len(energy) // 2
+        data[at] ^= 0x04
+    elif how == "flipped_directory":
+        data[bytes(data).rindex(b"PK\x01\x02") + 16] ^= 0x01  # the last member's CRC-32 in the zip directory
+    path.write_bytes(bytes(data))
+
+
+@pytest.mark.parametrize("how", ["truncated", "emptied", "flipped", "flipped_directory"])
+def test_resume_recomputes_a_damaged_chunk_with_a_note(tiny, tmp_path, capsys, tiny_sweep, how):
+    """A sweep stopped after two chunks, one saved chunk damaged, then --resume: the damaged chunk is
+    computed again (one note naming it), the intact one loaded, and sweep.npz is the uninterrupted sweep's
+    bit for bit; a damaged manifest is replaced with a note too."""
+    config = tiny_sweep.write_config(tmp_path)
+    out = tmp_path / "out"
+    _interrupt(tiny_sweep, config, out, 1)
+    _damage(out / ".sweep_chunks" / "chunk_000001.npz", how)
+    (out / ".sweep_chunks" / "manifest.json").write_text('{"hash": "abc')  # cut short by the crash
+    capsys.readouterr()
+    result = tiny_sweep.run_mode(config, out, "--resume")
+    err = capsys.readouterr().err
+    assert "saved chunk chunk_000001.npz is damaged" in err and "manifest.json is damaged" in err, err
+    assert result["loaded_from_chunks"] == 8 and result["computed"] == 12
+    resumed = tiny_sweep.load_npz(out / "sweep.npz")
+    for k in tiny_sweep.ARRAYS:
+        assert np.array_equal(resumed[k], tiny[1][k]), k
+
+
+@pytest.mark.parametrize("how", ["truncated", "flipped"])
+def test_resume_recomputes_a_damaged_finished_sweep(tiny, tmp_path, capsys, tiny_sweep, how):
+    """--resume over a finished sweep.npz that was damaged afterwards: a note, then the whole sweep computed
+    again (exit 0), the uninterrupted sweep's bits."""
+    config = tiny_sweep.write_config(tmp_path)
+    out = tmp_path / "out"
+    tiny_sweep.run_mode(config, out)
+    _damage(out / "sweep.npz", how)
+    capsys.readouterr()
+    assert run_cli.main([str(config), "--out", str(out), "--resume", "--no-animation"]) == 0
+    assert "sweep.npz is damaged" in capsys.readouterr().err
+    resumed = tiny_sweep.load_npz(out / "sweep.npz")
+    for k in tiny_sweep.ARRAYS:
+        assert np.array_equal(resumed[k], tiny[1][k]), k
+
+
+def test_a_chunk_whose_values_fail_their_checksum_is_computed_again(tmp_path, capsys):
+    """A chunk rewritten whole (a valid zip, the right hash and range) with one value changed: the values'
+    own checksum refuses it."""
+    from trajax.app.outputs import write_npz
+    from trajax.app.sweep_store import ChunkStore
+    from trajax.sweep import RESULT_FIELDS
+
+    store = ChunkStore(tmp_path, "h" * 64)
+    values = {k: np.arange(4.0) for k in RESULT_FIELDS}
+    store.save(3, 24, 28, values)
+    assert all(np.array_equal(v, values[k]) for k, v in store.load(3, 24, 28).items())
+    with np.load(store.path(3)) as z:
+        kept = {k: z[k] for k in z.files}
+    kept["energy_J"] = kept["energy_J"] + np.array([0.0, 0.0, 1e-12, 0.0])
+    write_npz(store.path(3), **kept)
+    capsys.readouterr()
+    assert store.load(3, 24, 28) is None
+    assert "values fail their checksum" in capsys.readouterr().err

@@ -7,6 +7,12 @@ folder together with a manifest holding a hash of everything that determines the
 branch, profile, samples, precision, evaluator, grid, C); a resume loads the chunks whose hash matches and
 computes the rest.
 
+A resume heals itself: a saved chunk that cannot be read whole and right (truncated, emptied, a flipped bit
+caught by the zip's CRC-32 or by the chunk's own BLAKE2b checksum of its values, another sweep's, another
+range) is computed again, with one note on stderr; an unreadable manifest is replaced (each chunk carries the
+sweep's hash itself); a damaged finished ``sweep.npz`` is recomputed from the chunks or from scratch
+(``read_finished``). Nothing a damaged file holds can reach the answer, and none is an internal error.
+
 Units: index_m dimensionless in [35/24, 35/16], tf s, energy J, ratios dimensionless; joints 1-based.
 """
 
@@ -14,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -66,11 +73,44 @@ def grid_hash(cfg: RunConfig, spec: SweepSpec, chunk: int, evaluator: str) -> st
     return h.hexdigest()
 
 
+def values_check(values: dict) -> str:
+    """BLAKE2b-256 (hex) of a chunk's result arrays: names, dtypes, shapes and bytes, in name order."""
+    h = hashlib.blake2b(digest_size=32)
+    for k in sorted(values):
+        a = np.ascontiguousarray(np.asarray(values[k]))
+        h.update(f"{k}\0{a.dtype.str}\0{a.shape}\0".encode() + a.tobytes())
+    return h.hexdigest()
+
+
+def _note(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _problem(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    return f"{type(exc).__name__}: {text}" if text else type(exc).__name__
+
+
+def read_finished(path: Path, digest: str, fields=RESULT_FIELDS) -> dict | None:
+    """The flat arrays of a finished ``sweep.npz`` when it is whole and this very sweep's (same hash), else
+    None; a file that exists but cannot be read (truncated, emptied, a flipped bit) gets a note."""
+    if not path.is_file():
+        return None
+    try:
+        with np.load(path) as z:
+            if str(z["hash"]) != digest:
+                return None
+            return {k: z[k].ravel() for k in fields}
+    except Exception as exc:  # BadZipFile, EOFError, zlib.error, ValueError, KeyError, OSError ...
+        _note(f"sweep: {path} is damaged ({_problem(exc)}): not reused, the sweep is computed again")
+        return None
+
+
 class ChunkStore:
     """Saved chunks of one sweep: ``<folder>/chunk_<c>.npz`` (c zero-padded to 6 digits) + ``manifest.json``.
 
-    Every chunk file carries the hash and its flat range, and is written atomically, so a chunk file is either
-    whole and right or ignored.
+    Every chunk file carries the hash, its flat range and a checksum of its values (``values_check``), and is
+    written atomically, so a chunk file is either whole and right or computed again (with a note).
     """
 
     def __init__(self, folder: Path, digest: str):
@@ -85,9 +125,12 @@ class ChunkStore:
         manifest = self.folder / "manifest.json"
         if manifest.is_file():
             try:
-                old = json.loads(manifest.read_text()).get("hash")
-            except (OSError, ValueError):
-                old = None
+                old = json.loads(manifest.read_text())
+                old = old.get("hash") if isinstance(old, dict) else None
+            except (OSError, ValueError) as exc:  # damaged: the chunks' own hashes still decide
+                _note(f"sweep: {manifest} is damaged ({_problem(exc)}): replaced; each saved chunk is checked "
+                      "against this sweep's hash")
+                return
             if old != self.digest:
                 raise ConfigError(f"--resume: the saved chunks in {self.folder} belong to a different sweep "
                                   "(config, grid, precision or chunk changed); rerun without --resume")
@@ -110,21 +153,29 @@ class ChunkStore:
         return discarded
 
     def load(self, c: int, lo: int, hi: int) -> dict | None:
+        """Chunk ``c``'s values when its file is whole and right; None (computed again) otherwise."""
         p = self.path(c)
         if not p.is_file():
             return None
         try:
             with np.load(p) as z:
                 if str(z["hash"]) != self.digest or int(z["lo"]) != lo or int(z["hi"]) != hi:
-                    return None
-                return {k: z[k] for k in RESULT_FIELDS}
-        except (OSError, ValueError, KeyError):
-            return None  # a damaged file is recomputed
+                    why = "another sweep's or another range"
+                else:
+                    values = {k: z[k] for k in RESULT_FIELDS}
+                    if str(z["check"]) == values_check(values):
+                        return values
+                    why = "its values fail their checksum"
+        except Exception as exc:  # BadZipFile (a bad CRC-32, a truncated file), EOFError (empty), zlib.error ...
+            why = _problem(exc)
+        _note(f"sweep: saved chunk {p.name} is damaged ({why}): computing it again")
+        return None
 
     def save(self, c: int, lo: int, hi: int, values: dict) -> None:
         from trajax.app.outputs import write_npz
 
-        write_npz(self.path(c), hash=np.array(self.digest), lo=np.array(lo), hi=np.array(hi), **values)
+        write_npz(self.path(c), hash=np.array(self.digest), lo=np.array(lo), hi=np.array(hi),
+                  check=np.array(values_check(values)), **values)
 
     def remove(self, chunks: range) -> None:
         for c in chunks:

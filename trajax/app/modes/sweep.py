@@ -36,7 +36,7 @@ from trajax.app.modes.common import (Timing, base_result, dtype_of, model_and_pa
                                      search_clock)
 from trajax.app.outputs import OutputDir, device_description, write_npz
 from trajax.app.progress import Progress
-from trajax.app.sweep_store import ChunkStore, effective_chunk, grid_hash
+from trajax.app.sweep_store import ChunkStore, effective_chunk, grid_hash, read_finished
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
 from trajax.sweep import (RESULT_FIELDS, SWEEP_TOTALS, SweepResult, best_feasible, empty_result, process_range,
                           run_sweep)
@@ -89,17 +89,8 @@ class SweepPart:
 
 
 def _finished(out: Path, digest: str):
-    """The arrays of ``out/sweep.npz`` when it is this very sweep's (same hash), else None."""
-    path = out / "sweep.npz"
-    if not path.is_file():
-        return None
-    try:
-        with np.load(path) as z:
-            if str(z["hash"]) != digest:
-                return None
-            return {k: z[k].ravel() for k in RESULT_FIELDS}
-    except (OSError, ValueError, KeyError, EOFError):
-        return None
+    """The arrays of ``out/sweep.npz`` when it is this very sweep's (same hash) and whole, else None."""
+    return read_finished(out / "sweep.npz", digest)
 
 
 def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
