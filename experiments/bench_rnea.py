@@ -10,7 +10,7 @@ import numpy as np
 import trajax
 from trajax.dynamics import rnea
 from trajax.kinematics import fk
-from trajax.robot import load_robot
+from trajax.parsers import load_robot
 
 trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 

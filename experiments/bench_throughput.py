@@ -133,7 +133,7 @@ from trajax.evaluators.sharding import shard_batched  # noqa: E402
 from trajax.app.plots import plot_speedup  # noqa: E402
 from trajax.evaluators.population import make_population_evaluator  # noqa: E402
 from trajax.evaluators import path_tables  # noqa: E402
-from trajax.robot import builtin_robot  # noqa: E402
+from trajax.parsers import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
 import trajax  # noqa: E402

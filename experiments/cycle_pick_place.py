@@ -39,7 +39,7 @@ UR5_SEED_DEG = (0.0, -100.0, 100.0, -90.0, -90.0, 0.0)  # a tool-down configurat
 
 def ur5_config(samples: int) -> str:
     """The cycle's shape (lift 0.1 m, transfer, lower, return) about the UR5's tool pose at UR5_SEED_DEG."""
-    from trajax.robot import load_robot
+    from trajax.parsers import load_robot
 
     robot = load_robot("ur5")
     p0, _ = C.pose_of(robot, np.radians(UR5_SEED_DEG))

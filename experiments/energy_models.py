@@ -41,7 +41,8 @@ from trajax.evaluators.path_tables import make_path_evaluator  # noqa: E402
 from trajax.exact import NoFeasibleTrajectory, exact_min_energy  # noqa: E402
 from trajax.joint_path import closed_form_path, joint_line_path  # noqa: E402
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN  # noqa: E402
-from trajax.robot import builtin_robot, drive_parameters, with_drives  # noqa: E402
+from trajax.robot import drive_parameters, with_drives
+from trajax.parsers import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
 ETAS = (0.0, 0.8)

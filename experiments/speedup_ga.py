@@ -34,7 +34,7 @@ from trajax.objectives import energy_terms  # noqa: E402
 from trajax.optimisers import ga  # noqa: E402
 from trajax.optimisers.trajectory_ga import ga_search  # noqa: E402
 from trajax.app.outputs import device_description, write_json  # noqa: E402
-from trajax.robot import builtin_robot  # noqa: E402
+from trajax.parsers import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 import trajax  # noqa: E402
 

@@ -69,7 +69,7 @@ def main() -> None:
     from trajax.evaluators.path_tables import make_path_evaluator
     from trajax.joint_path import closed_form_path
     from trajax.profiles import octic
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])

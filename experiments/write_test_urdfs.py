@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 import trajax
-from trajax.robot import builtin_robot
+from trajax.parsers import builtin_robot
 from trajax.urdf import matrix_rpy, robot_to_urdf
 
 trajax.configure()  # float64 and the library's XLA options (trajax.precision)

@@ -70,7 +70,7 @@ ROUTES = (1, 2, 3)
 
 @pytest.fixture(scope="session")
 def robot():
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
 
     return builtin_robot("thesis")
 

@@ -584,7 +584,7 @@ def test_path_tables_are_read_back_bit_for_bit_and_keyed_by_value(aot_folder):
     from trajax import aot
     from trajax.evaluators.path_tables import build_tables
     from trajax.joint_path import closed_form_path
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     robot = builtin_robot()

@@ -23,7 +23,8 @@ import pytest
 from trajax.dynamics import kinetic_energy, potential_energy, rnea
 from trajax.errors import ModelError
 from trajax.kinematics import Pose, chain_points, fk, ik, link_frames
-from trajax.robot import BUILTIN_DIR, builtin_robot, make_robot, robot_from_dict
+from trajax.robot import make_robot
+from trajax.parsers import BUILTIN_DIR, builtin_robot, robot_from_dict
 from trajax.route import Branch
 
 _SAME = 1e-12  # general form vs the DH formulas: the same arithmetic up to a few roundings

@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 from trajax.dynamics import potential_energy, rnea
-from trajax.robot import builtin_robot, load_robot
+from trajax.parsers import builtin_robot, load_robot
 from trajax.route import make_route, orientation, point
 from trajax.run import main
 

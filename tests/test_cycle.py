@@ -309,7 +309,7 @@ def test_holding_a_configuration_costs_the_copper_loss_against_gravity(robot):
     the gradient of the potential energy (an identity), and the bus power is sum_i R_i (tau_i / (N_i k_t_i))^2
     by hand from the robot's drive constants; without drives (the thesis robot) holding costs nothing."""
     from trajax.dynamics import potential_energy, rnea
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
 
     puma = builtin_robot("puma560")
     q = np.radians([10.0, -30.0, 40.0, 15.0, 20.0, -5.0])

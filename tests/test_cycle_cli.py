@@ -48,7 +48,7 @@ def test_a_cycle_move_reproduces_the_single_route_and_dwells_hold_against_gravit
     import jax.numpy as jnp
 
     from trajax.dynamics import rnea
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
 
     code, single = _run(tmp_path, "single", PUMA + "[route]\n" + MOVE1 + TRAJ + "index_m = 1.8\ntf = 1.0\n")
     assert code == 0

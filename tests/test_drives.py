@@ -19,7 +19,8 @@ from trajax.evaluators.path_tables import (DEFAULT_GRID, build_tables, largest_f
 from trajax.objectives import energy_terms
 from trajax.optimisers.trajectory_ga import OBJECTIVES
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, octic
-from trajax.robot import robot_from_dict, with_drives
+from trajax.robot import with_drives
+from trajax.parsers import robot_from_dict
 from trajax.run import main
 
 N_FULL = 1001  # samples everywhere (evaluate_jit's reference count in the suite: one drive program for all)
@@ -99,7 +100,7 @@ def test_bad_drive_values_name_joint_and_key(drive, top, message):
 
 
 def test_bad_drive_value_exits_2_with_one_line(tmp_path, capsys):
-    from trajax.robot import BUILTIN_DIR
+    from trajax.parsers import BUILTIN_DIR
 
     parts = (BUILTIN_DIR / "thesis.toml").read_text().split("[[joints]]")
     parts[2] = parts[2].rstrip("\n") + "\n[joints.drive]\nviscous = -0.5\n\n"
@@ -293,7 +294,7 @@ def test_objectives_select_the_energy_model(drive_robot, drive_tables):
 
 
 def test_evaluate_run_reports_both_energies_and_the_breakdown(tmp_path, drive_robot, paths):
-    from trajax.robot import BUILTIN_DIR
+    from trajax.parsers import BUILTIN_DIR
 
     text = (BUILTIN_DIR / "thesis.toml").read_text()
     parts = text.split("[[joints]]")

@@ -13,7 +13,7 @@ from hypothesis import strategies as st
 
 from trajax.dynamics import gravity_torque, kinetic_energy, mass_matrix, potential_energy, rnea
 from trajax.pinocchio_model import build_model
-from trajax.robot import BUILTIN_DIR, builtin_robot, robot_from_dict
+from trajax.parsers import BUILTIN_DIR, builtin_robot, robot_from_dict
 
 ROBOT = builtin_robot()
 _REL = 1e-10  # float64: the two formulations differ only by round-off

@@ -7,7 +7,7 @@ import pytest
 from trajax.dynamics import kinetic_energy, potential_energy
 from trajax.joint_path import closed_form_path
 from trajax.evaluators.direct import evaluate_jit
-from trajax.robot import builtin_robot
+from trajax.parsers import builtin_robot
 from trajax.route import make_route
 
 ROBOT = builtin_robot()

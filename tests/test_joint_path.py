@@ -16,7 +16,7 @@ from trajax.evaluators import batch_summary, evaluate_jit, make_path_evaluator
 from trajax.joint_path import (IK_SINGULAR_SIGMA, IK_TOLERANCE, NumericalIKPath, closed_form_path,
                                joint_line_path, numerical_ik_path, pose_residual,
                                pose_residual_and_jacobian, solve_pose)
-from trajax.robot import builtin_robot, load_robot
+from trajax.parsers import builtin_robot, load_robot
 from trajax.route import make_route, rotation_log, rpy_to_matrix, thesis_route
 from trajax.xla_options import ONE_SHOT
 

@@ -14,7 +14,7 @@ from trajax.optimisers.bisection import bisect_min_time
 from trajax.optimisers.ga import GAConfig
 from trajax.optimisers.trajectory_ga import ga_search
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
-from trajax.robot import builtin_robot
+from trajax.parsers import builtin_robot
 from trajax.route import thesis_route
 
 ROBOT = builtin_robot()

@@ -92,7 +92,7 @@ _TWO_DEVICES = textwrap.dedent("""
     import json
     from trajax.optimisers.ga import GAConfig
     from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.joint_path import closed_form_path
     from trajax.route import thesis_route
     res = ga_search(builtin_robot(), closed_form_path(builtin_robot(), thesis_route(3)), jax.random.PRNGKey(7),
@@ -158,7 +158,7 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, 
     from trajax.joint_path import closed_form_path
     from trajax.optimisers.ga import GAConfig
     from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     two = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("GA "))[3:])

@@ -116,7 +116,7 @@ def test_tables_robot_keys_robots_of_one_joint_count_alike_with_the_same_values(
     from pathlib import Path
 
     from trajax.evaluators.path_tables import tables_robot
-    from trajax.robot import load_robot
+    from trajax.parsers import load_robot
 
     ur5 = load_robot(Path(__file__).resolve().parent / "data" / "ur5.urdf")
     assert (robot.ik_family, robot.z_axes) != (ur5.ik_family, ur5.z_axes)

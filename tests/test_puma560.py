@@ -16,7 +16,7 @@ import pytest
 
 from trajax.drives import drive_torque
 from trajax.dynamics import rnea
-from trajax.robot import builtin_robot
+from trajax.parsers import builtin_robot
 
 import roboticstoolbox as rtb  # a test dependency (the oracle): missing, the module errors instead of skipping
 

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from trajax.errors import ModelError
-from trajax.robot import BUILTIN_DIR, builtin_robot, check_inertia, robot_from_dict
+from trajax.robot import check_inertia
+from trajax.parsers import BUILTIN_DIR, builtin_robot, robot_from_dict
 
 BUILTIN = tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text())
 

@@ -57,7 +57,7 @@ def test_evaluate_profiles(tmp_path, profile, shape):
 
 
 def test_robot_file_relative_to_config(tmp_path):
-    from trajax.robot import BUILTIN_DIR
+    from trajax.parsers import BUILTIN_DIR
 
     (tmp_path / "arms").mkdir()
     (tmp_path / "arms" / "mine.toml").write_text((BUILTIN_DIR / "thesis.toml").read_text())
@@ -98,7 +98,7 @@ def test_missing_config_file(tmp_path, capsys):
 
 
 def test_bad_robot_file_names_the_file_and_key(tmp_path, capsys):
-    from trajax.robot import BUILTIN_DIR
+    from trajax.parsers import BUILTIN_DIR
 
     text = (BUILTIN_DIR / "thesis.toml").read_text().replace("mass = 2.691", "mass = -2.691")
     (tmp_path / "arm.toml").write_text(text)

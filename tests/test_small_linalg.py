@@ -7,7 +7,7 @@ import numpy as np
 
 from trajax import small_linalg
 from trajax.joint_path import CONTINUATION_CHUNK, NumericalIKPath, _continue, _solve_pose
-from trajax.robot import builtin_robot
+from trajax.parsers import builtin_robot
 from trajax.route import thesis_route
 
 solve = jax.jit(jax.vmap(small_linalg.solve))

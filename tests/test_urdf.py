@@ -16,7 +16,7 @@ import pytest
 from trajax.dynamics import rnea
 from trajax.errors import ModelError
 from trajax.kinematics import fk
-from trajax.robot import builtin_robot, load_robot, load_robot_with_warnings
+from trajax.parsers import builtin_robot, load_robot, load_robot_with_warnings
 from trajax.urdf import robot_from_urdf_string, robot_to_urdf
 
 DATA = Path(__file__).parent / "data"
@@ -99,7 +99,7 @@ def test_ur5_urdf_layout_is_the_published_standard_dh():
 def test_round_trip_through_urdf_keeps_rotations_offsets_and_limits(tmp_path):
     import tomllib
 
-    from trajax.robot import BUILTIN_DIR, robot_from_dict
+    from trajax.parsers import BUILTIN_DIR, robot_from_dict
 
     data = tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text())
     data.update(base_rpy_deg=[0.0, 0.0, 30.0], tool_xyz=[0.0, 0.01, 0.1], tool_rpy_deg=[0.0, 90.0, 0.0])

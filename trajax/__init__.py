@@ -52,7 +52,8 @@ from trajax.optimisers.ga import GAConfig, GAResult, GAState  # noqa: E402
 from trajax.optimisers.polish import PolishResult, polish  # noqa: E402
 from trajax.optimisers.trajectory_ga import ga_bisect_min_time, ga_search  # noqa: E402
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, octic  # noqa: E402
-from trajax.robot import Robot, builtin_robot, load_robot, load_robot_with_warnings, robot_from_dict  # noqa: E402
+from trajax.robot import Robot
+from trajax.parsers import builtin_robot, load_robot, load_robot_with_warnings, robot_from_dict  # noqa: E402
 from trajax.precision import configure  # noqa: E402
 from trajax.urdf import robot_from_urdf, robot_from_urdf_string, robot_to_urdf  # noqa: E402
 from trajax.route import Branch, Route, make_route, thesis_route  # noqa: E402

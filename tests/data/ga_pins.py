@@ -90,7 +90,7 @@ def run_trajectory_case(name: str):
     from trajax.joint_path import closed_form_path
     from trajax.optimisers.ga import GAConfig
     from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
     objective, route_no, tf, seed, mg = TRAJECTORY_CASES[name]
     robot = builtin_robot()

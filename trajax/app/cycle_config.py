@@ -22,6 +22,8 @@ from typing import NamedTuple
 import numpy as np
 
 from trajax.app.errors import ConfigError
+from trajax.app.toml_table import DEFAULT_RPY_DEG, Table
+from trajax.app.toml_table import branch as _branch
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch
 
@@ -79,8 +81,6 @@ class CycleSpec(NamedTuple):
 
 def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     """Validate the [[moves]] array (a list of tables) of a config whose [objective] kind is ``kind``."""
-    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch
-
     if kind not in CYCLE_KINDS:
         raise ConfigError(f"moves: kind = \"{kind}\" does not run cycles (use {', '.join(CYCLE_KINDS)})")
     if not isinstance(data, list) or not data or not all(isinstance(d, dict) for d in data):
@@ -136,8 +136,6 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
 
 def parse_cycle_objective(objective, sweep_data, kind: str) -> CycleSpec:
     """[objective] (and [sweep] for kind = "sweep") of a cycle."""
-    from trajax.app.config import Table
-
     method = "-"
     t_steps = objective.number("t_steps", 512, integer=True, ge=8)
     index_m_num = objective.number("index_m_num", 257, integer=True, ge=2)

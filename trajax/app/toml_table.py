@@ -1,0 +1,130 @@
+"""Typed, checked access to the tables of a TOML run config (``trajax.app.config`` and
+``trajax.app.cycle_config`` both read their tables through it): a bad value is a ``ConfigError`` naming the
+key, an unknown key names the nearest valid one.
+
+Integer keys: every integer is at most ``INT_MAX`` = 2^31 - 1 unless its key states a tighter range, so that
+no size a config gives can overflow the 32-bit integers of a compiled program.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from typing import Any
+
+import numpy as np
+
+from trajax.app.errors import ConfigError
+from trajax.route import Branch
+
+_REQUIRED = object()
+INT_MAX = 2**31 - 1  # the largest integer any key takes (a tighter ``le`` may apply)
+
+DEFAULT_RPY_DEG = (180.0, 0.0, 0.0)  # the tool pointing straight down (z_tool = -z_world)
+
+
+def _unknown(where: str, key: str, valid) -> ConfigError:
+    near = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
+    return ConfigError(f"{where}.{key}: unknown key" + (f"; did you mean {near[0]}?" if near else ""))
+
+
+class Table:
+    """Typed, checked access to one TOML table; ``finish()`` rejects the keys nobody asked for."""
+
+    def __init__(self, data: Any, name: str):
+        if data is None:
+            data = {}
+        if not isinstance(data, dict):
+            raise ConfigError(f"{name}: expected a table, got {type(data).__name__}")
+        self.data = data
+        self.name = name
+        self.used: set[str] = set()
+
+    def has(self, key: str) -> bool:
+        return key in self.data
+
+    def _get(self, key: str, default: Any) -> Any:
+        self.used.add(key)
+        if key not in self.data:
+            if default is _REQUIRED:
+                raise ConfigError(f"{self.name}.{key}: missing (required)")
+            return default
+        return self.data[key]
+
+    def number(self, key: str, default: Any = _REQUIRED, *, gt=None, ge=None, lt=None, le=None,
+               integer: bool = False, allow_none: bool = False):
+        value = self._get(key, default)
+        if value is None and allow_none:
+            return None
+        where = f"{self.name}.{key}"
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if integer:
+            if isinstance(value, float) and not value.is_integer():
+                raise ConfigError(f"{where}: expected an integer, got {value!r}")
+            value = int(value)
+        else:
+            value = float(value)
+            if not math.isfinite(value):
+                raise ConfigError(f"{where}: must be finite, got {value}")
+        for bound, ok, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
+                                (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<=")):
+            if bound is not None and not ok(value, bound):
+                raise ConfigError(f"{where}: must be {word} {bound}, got {value}")
+        return value
+
+    def string(self, key: str, default: Any = _REQUIRED, choices=None) -> str:
+        value = self._get(key, default)
+        where = f"{self.name}.{key}"
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        if choices is not None and value not in choices:
+            raise ConfigError(f"{where}: expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
+        return value
+
+    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
+        value = self._get(key, default)
+        if not isinstance(value, bool):
+            raise ConfigError(f"{self.name}.{key}: expected true or false, got {value!r}")
+        return value
+
+    def vector(self, key: str, n: int, default: Any = _REQUIRED) -> np.ndarray:
+        value = self._get(key, default)
+        where = f"{self.name}.{key}"
+        if not isinstance(value, (list, tuple)) or len(value) != n:
+            raise ConfigError(f"{where}: expected a list of {n} numbers, got {value!r}")
+        out = []
+        for i, v in enumerate(value):
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
+                raise ConfigError(f"{where}[{i}]: expected a finite number, got {v!r}")
+            out.append(float(v))
+        return np.array(out)
+
+    def table(self, key: str) -> "Table":
+        return Table(self._get(key, {}), f"{self.name}.{key}")
+
+    def raw(self, key: str, default: Any = None) -> Any:
+        return self._get(key, default)
+
+    def reject(self, key: str, why: str) -> None:
+        """``key`` is a valid key elsewhere but not here: say so and why."""
+        if key in self.data:
+            raise ConfigError(f"{self.name}.{key}: {why}")
+
+    def finish(self, also_valid=()) -> None:
+        """Refuse the keys nobody read; suggest the nearest valid key (read here, or ``also_valid``)."""
+        for key in self.data:
+            if key not in self.used:
+                raise _unknown(self.name, key, [*self.used, *also_valid])
+
+
+def branch(value: Any) -> Branch:
+    t = Table(value, "route.branch")
+    vals = {}
+    for key in ("shoulder", "elbow", "wrist"):
+        v = t.number(key, 1, integer=True)
+        if v not in (1, -1):
+            raise ConfigError(f"route.branch.{key}: must be 1 or -1, got {v}")
+        vals[key] = v
+    t.finish()
+    return Branch(**vals)
