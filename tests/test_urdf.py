@@ -232,3 +232,30 @@ def test_fixed_child_merges_like_pinocchio(tmp_path):
 def test_toml_robots_refuse_urdf_options():
     with pytest.raises(ModelError, match="tip_link applies to URDF robots only"):
         load_robot("thesis", tip_link="tool0")
+
+
+def test_thousands_of_fixed_links_after_the_tip_load_without_recursion():
+    """3,000 fixed links hanging below the last moving link, as one chain (deeper than Python's recursion
+    limit): the default tip is the chain's end, and every link's mass is merged into the moving link (an
+    oracle: the total mass, and the centre of mass of equal masses spaced along the chain)."""
+    import sys
+
+    n_fixed = 3000
+    assert n_fixed > sys.getrecursionlimit()
+    joints = [("j1", "revolute", LIMIT)] + [(f"f{k}", "fixed", "") for k in range(n_fixed)]
+    text = _urdf(joints).replace('rpy="0.1 0 0"', 'rpy="0 0 0"')  # every origin 0.1 m up z
+    robot, warnings = robot_from_urdf_string(text)
+    assert robot.n_joints == 1 and warnings == []
+    np.testing.assert_allclose(robot.mass, [n_fixed + 1.0], rtol=1e-12)
+    # link l1 at z = 0 in its frame; link l(k+1) at z = 0.1 k; each com is 0.1 m along its link's x
+    np.testing.assert_allclose(np.asarray(robot.com)[0], [0.1, 0.0, 0.1 * n_fixed / 2], rtol=1e-9)
+    np.testing.assert_allclose(robot.tool_xyz, [0.0, 0.0, 0.1 * n_fixed], rtol=1e-12)
+
+
+def test_a_moving_link_without_inertial_is_a_warning():
+    text = _urdf([("j1", "revolute", LIMIT), ("j2", "revolute", LIMIT)]).replace(
+        '<link name="l1">' + _INERTIAL.format(m=1.0, i=0.01) + '</link>', '<link name="l1"></link>')
+    robot, warnings = robot_from_urdf_string(text)
+    assert warnings == ["link 'l1' (moved by joint 'j1') has no <inertial>: taken as massless (links fixed to "
+                        "it still count)"]
+    np.testing.assert_array_equal(robot.mass, [0.0, 1.0])

@@ -286,15 +286,26 @@ def parse_urdf(text: str, source: str, warnings: list[str]) -> Model:
 # The chain
 # ----------------------------------------------------------------------------------------------------------
 
+# The tree walks are iterative (an explicit stack): a URDF may hang thousands of fixed links below one link,
+# deeper than Python's recursion limit.
+def _subtree_preorder(model: Model, link: str, skip: str | None = None) -> list[tuple[object, str]]:
+    """(joint into it or None, link) of ``link``'s subtree in depth-first pre-order, children in file order,
+    leaving out the child joint ``skip`` of ``link`` and everything below it."""
+    order, stack = [], [(None, link)]
+    while stack:
+        joint, name = stack.pop()
+        order.append((joint, name))
+        children = [j for j in model.child_joints[name] if not (name == link and j.name == skip)]
+        stack.extend((j, j.child) for j in reversed(children))
+    return order
+
+
 def _has_moving(model: Model, link: str) -> bool:
-    return any(j.type != "fixed" or _has_moving(model, j.child) for j in model.child_joints[link])
+    return any(j is not None and j.type != "fixed" for j, _ in _subtree_preorder(model, link))
 
 
 def _leaves(model: Model, link: str) -> list[str]:
-    children = model.child_joints[link]
-    if not children:
-        return [link]
-    return [leaf for j in children for leaf in _leaves(model, j.child)]
+    return [name for _, name in _subtree_preorder(model, link) if not model.child_joints[name]]
 
 
 def _root(model: Model, source: str) -> str:
@@ -327,15 +338,20 @@ def _default_tip(model: Model, base: str, source: str) -> str:
 def _locked_subtree(model: Model, link: str, skip: str | None, owner: str, warnings: list[str]) -> Body:
     """The inertia of ``link`` and everything below it except the child joint ``skip``, in ``link``'s frame;
     joints that are not fixed are locked at q = 0 (a warning names them)."""
-    body = model.links[link] or Body.massless()
-    for j in model.child_joints[link]:
-        if j.name == skip:
-            continue
-        if j.type != "fixed":
+    order = _subtree_preorder(model, link, skip)
+    for j, _ in order:
+        if j is not None and j.type != "fixed":
             warnings.append(f"joint '{j.name}' ({j.type}) is not on the chain: locked at 0, its links merged "
                             f"into link '{owner}'")
-        body = body.merged(_locked_subtree(model, j.child, None, owner, warnings).moved(j.origin))
-    return body
+    bodies: dict = {}
+    for _, name in reversed(order):  # children before their parent: each subtree's body, merged in file order
+        body = model.links[name] or Body.massless()
+        for j in model.child_joints[name]:
+            if name == link and j.name == skip:
+                continue
+            body = body.merged(bodies.pop(j.child).moved(j.origin))
+        bodies[name] = body
+    return bodies[link]
 
 
 def _limits(source: str, joint: Joint, override: dict, warnings: list[str]):
@@ -417,6 +433,10 @@ def robot_from_urdf_string(text: str, source: str = "<urdf>", *, base_link: str 
     moving = [j for j in path if j.type in MOVING]
     if not moving:
         raise ModelError(f"{source}: no revolute or continuous joint between '{base}' and '{tip}'")
+    for j in moving:
+        if model.links[j.child] is None:
+            warnings.append(f"link '{j.child}' (moved by joint '{j.name}') has no <inertial>: taken as massless "
+                            "(links fixed to it still count)")
     override = _check_limits_arg(source, limits, [j.name for j in moving])
 
     # Walk the path: T is the transform from the current segment's frame (the base, then the link of each
