@@ -143,7 +143,7 @@ TIME_KIND = CONFIG.format(extra="").replace('kind = "energy"', 'kind = "time"')
 
 
 @pytest.mark.parametrize("text, message", [
-    (CONFIG.format(extra="").replace("tf = 1.0", "tf = 0.0"), "trajectory.tf: must be > 0"),
+    (CONFIG.format(extra="").replace("tf = 1.0", "tf = 0.0"), "trajectory.tf: must be >= 0.001 and <= 100000.0, got 0.0"),
     (CONFIG.format(extra="").replace('kind = "energy"', 'kind = "speed"'), "objective.kind: expected one of"),
     (CONFIG.format(extra="tf_lo = 2.0").replace('kind = "energy"', 'kind = "time"'), "objective.tf_lo: must be < tf_hi"),
     (TIME_KIND.replace("tf = 1.0", "tf = 0.1"),

@@ -106,7 +106,7 @@ JOINT2 = '[[moves]]\nkind = "joint"\nq_start_deg = [0, 0, 0, 0, 0, 0]\nq_end_deg
     (ROBOT + '[[moves]]\nkind = "joint"\nq_end_deg = [0, 0, 0, 0, 0, 0]\n[objective]\nkind = "time"\n',
      "moves[1].q_start_deg: missing"),
     (ROBOT + "[[moves]]\n" + ROUTE1 + '[trajectory]\ncycle_time = 0.0\n[objective]\nkind = "energy"\n',
-     "trajectory.cycle_time: must be > 0"),
+     "trajectory.cycle_time: must be >= 0.001 and <= 100000.0, got 0.0"),
     (ROBOT + "[[moves]]\n" + ROUTE1 + '[trajectory]\ncycle_time = 1.0\n[objective]\nkind = "time"\n',
      "trajectory.cycle_time: not used by kind = \"time\""),
     (ROBOT + "[route]\n" + ROUTE1 + '[trajectory]\ntf = 1.0\ncycle_time = 1.0\n[objective]\nkind = "energy"\n',

@@ -186,6 +186,8 @@ def _resolve(spec: str | Path, relative_to: Path | None) -> Path:
         names = sorted(p.stem for p in BUILTIN_DIR.glob("*.toml"))
         raise ModelError(f"no built-in robot or file named {spec_str!r} "
                          f"(built-ins: {', '.join(names)})", field="model")
+    if path.is_dir():
+        raise ModelError(f"{str(path)!r} is a folder, not a robot file (a robot TOML or a .urdf)", field="model")
     return path
 
 
@@ -211,6 +213,8 @@ def load_robot_with_warnings(spec: str | Path, relative_to: Path | None = None, 
         raise ModelError(f"{path}: not UTF-8 text", field="model") from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path}: not valid TOML: {exc}", field="model") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot be read ({exc.strerror or exc})", field="model") from None
     return robot_from_dict(data, source=str(path)), []
 
 

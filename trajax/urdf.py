@@ -486,10 +486,14 @@ def robot_from_urdf_string(text: str, source: str = "<urdf>", *, base_link: str 
 def robot_from_urdf(path: str | Path, **options) -> tuple[Robot, list[str]]:
     """Load a ``.urdf`` file (``robot_from_urdf_string`` for the options). Returns (robot, warnings)."""
     path = Path(path)
+    if path.is_dir():
+        raise ModelError(f"{path}: is a folder, not a URDF file", field="model")
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError:
         raise ModelError(f"{path}: not UTF-8 text", field="model") from None
+    except OSError as exc:
+        raise ModelError(f"{path}: cannot be read ({exc.strerror or exc})", field="model") from None
     return robot_from_urdf_string(text, str(path), **options)
 
 

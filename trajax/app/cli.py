@@ -16,6 +16,7 @@ from pathlib import Path
 from trajax.app.cache import enable_compilation_cache, show_warnings
 from trajax.app.devices import configure_host_devices
 from trajax.app.errors import ConfigError, InternalError
+from trajax.app.resources import check_memory
 from trajax.errors import TrajaxError
 from trajax.precision import configure
 
@@ -106,11 +107,18 @@ def _main(argv: list[str] | None) -> int:
         from trajax.app.config import load_config
         from trajax.app.modes import RunOptions, run
 
+        if args.out:
+            check_out_dir(Path(args.out), "--out")  # before the config's robot is even loaded
+        if args.config and Path(args.config).is_dir():
+            raise ConfigError(f"config: {args.config!r} is a folder, not a config file")
         cfg = load_config(args.config, force=args.force)
+        check_memory(cfg)  # the run's estimated memory against what it may use, before any compile
+        out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
+        if not args.out:
+            check_out_dir(out, "output folder (--out)")
         from trajax.app.plots import preload
 
         preload()  # matplotlib for the figures, imported while the run compiles
-        out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
         run(cfg, out, RunOptions.from_args(args), started=started)
     except KeyboardInterrupt:
         return _fail(args, EXIT_INTERRUPTED, "interrupted")
@@ -124,6 +132,30 @@ def _main(argv: list[str] | None) -> int:
         text = str(exc).splitlines()[0] if str(exc) else ""
         return _fail(args, EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {text}" + _hint(args))
     return EXIT_OK
+
+
+def check_out_dir(out: Path, what: str = "--out") -> None:
+    """Refuse (ConfigError, before any computation) an output folder that cannot hold the run's files: a path
+    that exists and is not a folder, one below a file, or one whose folder (or nearest existing ancestor,
+    where it is to be created) does not take a new file. Tried by creating and removing a temporary file,
+    so that the answer is the filesystem's (a read-only mount, permissions, a superuser) and nothing stays."""
+    import tempfile
+
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"{what}: {str(out)!r} exists and is not a folder")
+    probe = out
+    while not probe.exists():
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if not probe.is_dir():
+        raise ConfigError(f"{what}: cannot create {str(out)!r}: {str(probe)!r} is not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=probe, prefix=".trajax-probe-"):
+            pass
+    except OSError as exc:
+        where = "" if probe == out else f": its nearest existing folder {str(probe)!r}"
+        raise ConfigError(f"{what}: {str(out)!r} is not writable{where} ({exc.strerror or exc})") from None
 
 
 def _hint(args) -> str:

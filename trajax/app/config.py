@@ -26,7 +26,7 @@ import numpy as np
 
 from trajax.app.cycle_config import parse_cycle_objective, parse_moves
 from trajax.app.errors import ConfigError, config_key
-from trajax.app.toml_table import DEFAULT_RPY_DEG, Table
+from trajax.app.toml_table import DEFAULT_RPY_DEG, SAMPLES_MAX, TF_MAX, TF_MIN, Table
 from trajax.app.toml_table import branch as _branch
 from trajax.optimisers.ga import GAConfig, validate_ga_config
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, PROFILES
@@ -322,7 +322,7 @@ def _limits(value: Any) -> dict | None:
 
 def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     t = Table(data, "trajectory")
-    cycle_time = t.number("cycle_time", None, allow_none=True, gt=0.0)
+    cycle_time = t.number("cycle_time", None, allow_none=True, ge=TF_MIN, le=TF_MAX)
     if cycle_time is not None and not (cycle and kind == "energy"):
         raise ConfigError(f"trajectory.cycle_time: not used by kind = \"{kind}\"" +
                           (" (only kind = \"energy\" over [[moves]] takes a cycle time)" if cycle else
@@ -337,10 +337,10 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
             raise ConfigError("trajectory.cycle_time: missing (required for kind = \"energy\" over [[moves]]: "
                               "the cycle's motion time, dwells excluded)")
     profile = t.string("profile", "octic", PROFILES)
-    samples = t.number("samples", 1001, integer=True, ge=3)
+    samples = t.number("samples", 1001, integer=True, ge=3, le=SAMPLES_MAX)
     precision = t.string("precision", "float64", ("float64", "float32"))
     evaluator = t.string("evaluator", "default", ("default", "direct", "path"))
-    tf = t.number("tf", None, allow_none=True, gt=0.0)
+    tf = t.number("tf", None, allow_none=True, ge=TF_MIN, le=TF_MAX)
     shape_name = SHAPE_NAMES[profile]
     for other in ("index_m", "cruise_ratio"):
         if other != shape_name:
@@ -380,7 +380,7 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
     tf_hi = tf if tf is not None else 1.0
     where_hi = f"tf_hi = trajectory.tf = {tf_hi:g} s" if tf is not None else f"tf_hi = {tf_hi:g} s (the default)"
     if t.has("tf_lo"):
-        tf_lo = t.number("tf_lo", gt=0.0)
+        tf_lo = t.number("tf_lo", ge=TF_MIN, le=TF_MAX)
         if tf_lo >= tf_hi:
             raise ConfigError(f"objective.tf_lo: must be < {where_hi}, got {tf_lo}")
     else:
@@ -391,7 +391,7 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
     tol_tf = t.number("tol_tf", 1e-3, gt=0.0)
     tol_r = t.number("tol_r", 1e-3, gt=0.0)
     max_steps = t.number("max_steps", 40, integer=True, ge=1)
-    tf_max_cap = t.number("tf_max_cap", 60.0, gt=0.0)
+    tf_max_cap = t.number("tf_max_cap", 60.0, ge=TF_MIN, le=TF_MAX)
     if tf_max_cap < tf_hi:
         raise ConfigError(f"objective.tf_max_cap: must be >= {where_hi}, got {tf_max_cap}")
     generations = t.number("generations", 20, integer=True, ge=1)
@@ -511,8 +511,9 @@ def parse_sweep(table_data, force: bool = False) -> SweepSpec:
         if not INDEX_M_MIN - INDEX_M_SLACK <= v <= INDEX_M_MAX + INDEX_M_SLACK:
             raise ConfigError(f"sweep.index_m.{key}: must lie in [35/24, 35/16] = [{INDEX_M_MIN:.12f}, "
                               f"{INDEX_M_MAX:.12f}], got {v}")
-    if t_axis.start <= 0.0:
-        raise ConfigError(f"sweep.tf.start: must be > 0 s, got {t_axis.start}")
+    for key, v in (("start", t_axis.start), ("stop", t_axis.stop)):
+        if not TF_MIN <= v <= TF_MAX:
+            raise ConfigError(f"sweep.tf.{key}: must lie in [{TF_MIN:g}, {TF_MAX:g}] s, got {v}")
     n_points = m_axis.n * t_axis.n
     if n_points > MAX_SWEEP_POINTS and not force:
         raise ConfigError(f"sweep: the grid has {m_axis.n} x {t_axis.n} = {n_points:.3g} points, over 10^9; "
@@ -602,10 +603,14 @@ def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
     if path is None:
         return parse_config(DEFAULT_CONFIG, "default", Path.cwd())
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"config: {str(path)!r} is a folder, not a config file")
     if not path.is_file():
         raise ConfigError(f"config: no such file {str(path)!r}")
     try:
         text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ConfigError(f"config: {str(path)!r} cannot be read ({exc.strerror or exc})") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"config: {str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return parse_config(text, path.stem, path.resolve().parent, force=force)

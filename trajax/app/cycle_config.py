@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numpy as np
 
 from trajax.app.errors import ConfigError
-from trajax.app.toml_table import DEFAULT_RPY_DEG, Table
+from trajax.app.toml_table import DEFAULT_RPY_DEG, TF_MAX, TF_MIN, Table
 from trajax.app.toml_table import branch as _branch
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch
@@ -124,7 +124,7 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
             if not INDEX_M_MIN - 1e-12 <= index_m <= INDEX_M_MAX + 1e-12:
                 raise ConfigError(f"{name}.index_m: must lie in [35/24, 35/16] = [{INDEX_M_MIN:.6f}, "
                                   f"{INDEX_M_MAX:.6f}], got {index_m}")
-            tf = t.number("tf", gt=0.0)
+            tf = t.number("tf", ge=TF_MIN, le=TF_MAX)
         else:
             for key in ("index_m", "tf"):
                 t.reject(key, f"not used by kind = \"{kind}\" (only kind = \"evaluate\" takes a move's own {key})")
@@ -148,7 +148,7 @@ def parse_cycle_objective(objective, sweep_data, kind: str) -> CycleSpec:
         if sweep_data is None:
             raise ConfigError("sweep: missing table (required for kind = \"sweep\": cycle_time_max = ...)")
         s = Table(sweep_data, "sweep")
-        cycle_time_max = s.number("cycle_time_max", gt=0.0)
+        cycle_time_max = s.number("cycle_time_max", ge=TF_MIN, le=TF_MAX)
         t_steps = s.number("t_steps", t_steps, integer=True, ge=8)
         index_m_num = s.number("index_m_num", index_m_num, integer=True, ge=2)
         for key in ("index_m", "tf"):

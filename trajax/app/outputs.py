@@ -133,7 +133,20 @@ class OutputDir:
         self.created = not self.out.exists()
         self.stage: Path | None = None
         self.names: list[str] = []  # files written by this run, in order
+        self.removed: list[str] = []  # files of the earlier run that this run did not write, removed at commit
         self._after: list = []
+        self._earlier = self._earlier_files()
+
+    def _earlier_files(self) -> list[str]:
+        """The files an earlier trajax run recorded in ``out/result.json`` (its ``files``): plain names only."""
+        try:
+            files = json.loads((self.out / self.RESULT).read_text(encoding="utf-8")).get("files", [])
+        except (OSError, ValueError, AttributeError):
+            return []
+        if not isinstance(files, list):
+            return []
+        return [n for n in files if isinstance(n, str) and n and "/" not in n and "\\" not in n
+                and not n.startswith(".") and n != self.RESULT]
 
     def after_commit(self, fn) -> None:
         """Call ``fn()`` once the files are in ``out`` (e.g. remove what they supersede)."""
@@ -159,8 +172,27 @@ class OutputDir:
             os.replace(self.stage / name, self.out / name)
         os.rmdir(self.stage)
         self.stage = None
+        self._remove_earlier()
         for fn in self._after:
             fn()
+
+    def _remove_earlier(self) -> None:
+        """Remove the files of the earlier run in ``out`` (those its result.json listed) that this run did not
+        write, so that the folder holds one run's files: a convergence.png of an earlier energy run is not
+        left beside an evaluate run's result. Files trajax did not write are never touched."""
+        import sys
+
+        for name in self._earlier:
+            p = self.out / name
+            if name not in self.names and p.is_file() and not p.is_symlink():
+                try:
+                    p.unlink()
+                    self.removed.append(name)
+                except OSError:
+                    pass
+        if self.removed:
+            print(f"trajax: removed {len(self.removed)} file(s) of an earlier run in {self.out} that this run "
+                  f"does not write: {', '.join(self.removed)}", file=sys.stderr)
 
     def discard(self) -> None:
         import shutil

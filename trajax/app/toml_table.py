@@ -2,8 +2,11 @@
 ``trajax.app.cycle_config`` both read their tables through it): a bad value is a ``ConfigError`` naming the
 key, an unknown key names the nearest valid one.
 
-Integer keys: every integer is at most ``INT_MAX`` = 2^31 - 1 unless its key states a tighter range, so that
-no size a config gives can overflow the 32-bit integers of a compiled program.
+Ranges: every integer is in [-INT_MAX, INT_MAX] (INT_MAX = 2^31 - 1) unless its key states a tighter range,
+so that no size a config gives can overflow the 32-bit integers of a compiled program; ``trajectory.samples``
+is in [3, SAMPLES_MAX = 10^7]; every time in seconds (``tf``, ``cycle_time``, ``tf_lo``, ``tf_max_cap``,
+the sweep's ``tf`` axis, a move's ``tf``, ``cycle_time_max``) in [TF_MIN, TF_MAX] = [1e-3, 1e5] s. What the
+sizes together need in memory is checked after parsing (``trajax.app.resources``).
 """
 
 from __future__ import annotations
@@ -18,7 +21,10 @@ from trajax.app.errors import ConfigError
 from trajax.route import Branch
 
 _REQUIRED = object()
-INT_MAX = 2**31 - 1  # the largest integer any key takes (a tighter ``le`` may apply)
+INT_MAX = 2**31 - 1  # the largest integer any key takes (a tighter ``le`` may apply); -INT_MAX the smallest
+SAMPLES_MAX = 10**7  # trajectory.samples: time samples of one trajectory (10^7: ~16 GB for its answer alone)
+TF_MIN, TF_MAX = 1e-3, 1e5  # s: every travel or cycle time a config gives (a shorter move is not physical,
+# and its 1/tf^2 torques overflow float64 before tf = 1e-154; 1e5 s is a day)
 
 DEFAULT_RPY_DEG = (180.0, 0.0, 0.0)  # the tool pointing straight down (z_tool = -z_world)
 
@@ -63,14 +69,19 @@ class Table:
             if isinstance(value, float) and not value.is_integer():
                 raise ConfigError(f"{where}: expected an integer, got {value!r}")
             value = int(value)
+            if le is None and lt is None:
+                le = INT_MAX
+            if ge is None and gt is None:
+                ge = -INT_MAX
         else:
             value = float(value)
             if not math.isfinite(value):
                 raise ConfigError(f"{where}: must be finite, got {value}")
-        for bound, ok, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
-                                (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<=")):
-            if bound is not None and not ok(value, bound):
-                raise ConfigError(f"{where}: must be {word} {bound}, got {value}")
+        checks = [(b, ok, word) for b, ok, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
+                                                    (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<="))
+                  if b is not None]
+        if any(not ok(value, b) for b, ok, _ in checks):  # the whole range, both ends when there are two
+            raise ConfigError(f"{where}: must be {' and '.join(f'{word} {b}' for b, _, word in checks)}, got {value}")
         return value
 
     def string(self, key: str, default: Any = _REQUIRED, choices=None) -> str:

@@ -211,7 +211,7 @@ def base_result(cfg: RunConfig) -> dict:
         "kind": cfg.kind,
         "robot": cfg.robot.name,
         "robot_model": cfg.robot_model,
-        "route": cfg.route.to_json(),
+        **({"route": cfg.route.to_json()} if cfg.route is not None else {"moves": len(cfg.moves)}),
         "profile": cfg.trajectory.profile,
         "samples": cfg.trajectory.samples,
         "precision": cfg.trajectory.precision,

@@ -30,7 +30,7 @@ import numpy as np
 from trajax import cycle as C
 from trajax.app import plots
 from trajax.app.errors import ConfigError, config_key
-from trajax.app.modes.common import (Point, dtype_of, evaluate_answer, position_limit_note, print_table,
+from trajax.app.modes.common import (InfeasibleMove, Point, dtype_of, evaluate_answer, position_limit_note, print_table,
                                      search_clock, torque_label, write_animation)
 from trajax.app.outputs import device_description, trajectory_columns, write_csv
 from trajax.errors import TrajaxError
@@ -90,8 +90,8 @@ def build_paths(cfg):
         raise ConfigError(f"{exc.field}: {exc}") from None
     for mv, path in zip(cfg.moves, paths):
         lim = position_limit_note(robot, path)
-        if lim is not None:
-            raise ConfigError(f"{mv.label}: {lim['note']}")
+        if lim is not None:  # one rule with a single move: an infeasible answer (exit 0), not a bad input
+            raise InfeasibleMove({**lim, "move": mv.number, "note": f"{mv.label}: {lim['note']}"})
     return paths, meetings
 
 
