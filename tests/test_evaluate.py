@@ -152,11 +152,40 @@ def test_changing_tf_route_or_shape_does_not_recompile(paths, count_compiles):
     assert c.count == 0
 
 
-def test_energy_scales_like_a_physical_quantity(paths, direct_summary):
-    """Slower is cheaper at these speeds, and E > |work| always (sum of |power| >= |sum of power|)."""
-    s = direct_summary(ROBOT, paths[3], np.full(3, 1.8), np.array([0.7, 1.0, 1.5]), samples=N_FAST)
-    assert np.all(s.energy >= np.abs(s.work))
-    assert np.all(np.diff(s.max_torque_ratio) < 0)
+# Time scaling of one path (Hollerbach 1984): the same normalised samples at another tf give q' = q,
+# qd' = qd tf / tf', and the inertial and Coriolis torques tau - g(q) scale as (tf / tf')^2 exactly; what is
+# left is the rounding of the sample times t_k = k tf / (N - 1) (relative ~1e-15, amplified by the IK).
+_SCALING_RTOL = 1e-9
+
+
+def test_torques_and_speeds_scale_with_travel_time_like_the_dynamics_say(paths):
+    """On route 3 at tf = 0.7, 1.0, 1.5 s: (tau - g(q)) tf^2 and qd tf do not depend on tf, nor do the
+    path's positions; so max_speed_ratio * tf is one number, the work equals the potential-energy change
+    whatever tf (rest to rest), and the energy exceeds |work| (sum of |power| >= |sum of power|)."""
+    from trajax.dynamics import gravity_torque
+
+    assert not ROBOT.has_drives  # a drive's viscous friction would scale as 1/tf, not 1/tf^2
+    runs = {tf: evaluate_jit(ROBOT, paths[3], 1.8, tf, samples=N_REFERENCE) for tf in (0.7, 1.0, 1.5)}
+    ref = runs[1.0]
+    g_ref = np.asarray(jax.vmap(lambda q: gravity_torque(ROBOT, q))(ref.q))
+    inertial_ref = np.asarray(ref.tau) - g_ref
+    scale = np.max(np.abs(inertial_ref))
+    for tf, r in runs.items():
+        np.testing.assert_allclose(r.q, ref.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(r.qd) * tf, ref.qd, rtol=0, atol=_SCALING_RTOL * np.max(np.abs(ref.qd)))
+        g = np.asarray(jax.vmap(lambda q: gravity_torque(ROBOT, q))(r.q))
+        np.testing.assert_allclose((np.asarray(r.tau) - g) * tf**2, inertial_ref, rtol=0, atol=_SCALING_RTOL * scale)
+        np.testing.assert_allclose(float(r.summary.max_speed_ratio) * tf, float(ref.summary.max_speed_ratio),
+                                   rtol=_SCALING_RTOL)
+        s = r.summary
+        assert float(s.energy) >= abs(float(s.work))
+    works = [float(r.summary.work) for r in runs.values()]
+    delta_pe = float(potential_energy(ROBOT, ref.q[-1]) - potential_energy(ROBOT, ref.q[0]))
+    # the trapezoid rule's error on the work integral at N = 1001 (its power is smooth): below 1e-6 of the
+    # energy (route 3 ends at its start's height: delta_pe is rounding and the work nearly cancels)
+    energy = min(float(r.summary.energy) for r in runs.values())
+    np.testing.assert_allclose(works, delta_pe, rtol=0, atol=1e-6 * energy)
+    assert float(runs[0.7].summary.max_torque_ratio) > float(runs[1.5].summary.max_torque_ratio)
 
 
 def test_float32_is_close_to_float64(paths):
@@ -169,6 +198,14 @@ def test_float32_is_close_to_float64(paths):
 
 
 def test_unreachable_samples_are_flagged_not_nan():
+    """A route that leaves the workspace (0.9 m out): the summary says so (ok and feasible false) and no NaN
+    or Inf reaches any number, summary or per-sample array (they are never read as answers, but a NaN there
+    would poison a population's reductions)."""
     route = make_route([0.4, 0.0, 0.5], [0.9, 0.0, 0.5])
-    s = evaluate_jit(ROBOT, closed_form_path(ROBOT, route), 1.8, 1.0, samples=N_REFERENCE).summary
+    r = evaluate_jit(ROBOT, closed_form_path(ROBOT, route), 1.8, 1.0, samples=N_REFERENCE)
+    s = r.summary
     assert not bool(s.ok) and not bool(s.feasible)
+    numbers = {k: v for k, v in s._asdict().items() if v is not None and np.asarray(v).dtype.kind == "f"}
+    assert {"energy", "work", "max_torque_ratio", "max_speed_ratio"} <= set(numbers)
+    for name, value in [*numbers.items(), ("q", r.q), ("qd", r.qd), ("qdd", r.qdd), ("tau", r.tau)]:
+        assert np.all(np.isfinite(np.asarray(value))), name

@@ -82,13 +82,21 @@ def test_table_derivatives_against_finite_differences(tables, number):
     assert np.all(np.abs(central - df[1:-1]) <= 1e-4 * scale + 1e-9)
 
 
-def test_population_evaluator_path_branch(robot, paths, tables):
+def test_population_evaluator_path_branch(robot, paths, direct_summary):
+    """The population evaluator with evaluator = "path" (its own tables, built from the joint path) against
+    the direct evaluator (IK and RNEA at every sample, no tables): the requirement's tolerances."""
     fn = make_population_evaluator(robot, paths[1], samples=N_FAST, evaluator="path")
     m, tf = _pairs(7, BATCH)
+    tf = 0.4 * tf  # 0.12 to 0.6 s: feasible and infeasible trajectories both
     got = fn(m, tf)
-    want = path_summary(tables[1], robot, m, tf, samples=N_FAST)
-    np.testing.assert_allclose(got.energy, want.energy, rtol=1e-14)
-    np.testing.assert_array_equal(got.feasible, want.feasible)
+    want = direct_summary(robot, paths[1], m, tf, samples=N_FAST)
+    np.testing.assert_allclose(got.energy, want.energy, rtol=ENERGY_RTOL)
+    np.testing.assert_allclose(got.max_torque_ratio, want.max_torque_ratio, rtol=0, atol=RATIO_ATOL)
+    np.testing.assert_allclose(got.max_speed_ratio, want.max_speed_ratio, rtol=0, atol=RATIO_ATOL)
+    ratio = np.maximum(want.max_torque_ratio, want.max_speed_ratio)
+    decided = np.abs(ratio - 1.0) > RATIO_ATOL  # feasibility within the tolerance of the bound is a coin toss
+    assert decided.sum() >= BATCH - 1 and 0 < want.feasible.sum() < BATCH  # both answers occur
+    np.testing.assert_array_equal(np.asarray(got.feasible)[decided], np.asarray(want.feasible)[decided])
 
 
 def test_other_profiles_and_scalar_batch(robot, tables, path_evaluator):
