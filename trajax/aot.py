@@ -22,8 +22,8 @@ for its entry and load it. An executable is loaded onto the devices it was compi
 (a linear solve, an SVD) has JAX's LAPACK routines loaded first: a process that has lowered no such operation
 has not loaded them yet. A miss compiles the program (without JAX's persistent cache: an executable read back
 from that cache does not serialise whole) and stores it; a failure to store, to read or to load an entry, or
-to call what was loaded, falls back to ``jax.jit`` silently. A cache is an optimisation, never a reason to
-fail.
+to call what was loaded, falls back to ``jax.jit`` (silently, but for an entry that fails its integrity
+check: logged, below). A cache is an optimisation, never a reason to fail.
 
 The executable is the one ``jax.jit`` compiles for the same arguments (the same lowered program and
 compile options), so results are bit-identical with the cache on, off or cold.
