@@ -103,7 +103,7 @@ def test_memory_estimate_refuses_a_run_that_does_not_fit(tmp_path, capsys, monke
     assert need == resources.BASE + 1_000_000 * resources.ANSWER_BYTES_PER_SAMPLE
     monkeypatch.setenv(resources.ENV_LIMIT, "2G")
     err = _one_line_exit_2(capsys, [cfg_path, "--out", tmp_path / "o"], "trajectory.samples: the run needs about "
-                           "3.5 GB of memory, more than the 2 GB of TRAJAX_MEMORY_LIMIT")
+                           "3 GB of memory, more than the 2 GB of TRAJAX_MEMORY_LIMIT")
     assert "reduce trajectory.samples" in err and not (tmp_path / "o").exists()
     text = (EVALUATE.format(model="thesis", samples=20001, tf=1.0).replace('kind = "evaluate"', 'kind = "energy"')
             .replace("index_m = 1.8\n", "") + '[ga]\npopulation = 100000\n')

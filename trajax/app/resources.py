@@ -7,7 +7,8 @@ The estimate (bytes), from the config alone:
 
     BASE + samples * ANSWER_BYTES_PER_SAMPLE * answers + in_flight * samples * per_sample[evaluator] + outputs
 
-- ``BASE`` = 1 GB: the interpreter, JAX, the compiled programs, the path tables (a few MB);
+- ``BASE`` = 0.5 GB: the interpreter, JAX, the compiled programs, the path tables (a few MB; 0.43 GB peak RSS
+  measured for a whole run at 201 samples);
 - the answer's trajectory (evaluate, energy, time; each move of a cycle): its states, torques and energy
   terms by the direct evaluator, trajectory.csv and the figures, ``ANSWER_BYTES_PER_SAMPLE`` = 2.5 kB a sample
   (measured: 1.55 kB a sample of peak RSS for kind = "evaluate" between 20,001 and 200,001 samples);
@@ -35,7 +36,7 @@ from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 ENV_LIMIT = "TRAJAX_MEMORY_LIMIT"
 DEFAULT_LIMIT = 16 * 10**9
-BASE = 10**9
+BASE = 5 * 10**8
 ANSWER_BYTES_PER_SAMPLE = 2500
 PER_SAMPLE = {"direct": 1600, "path": 128}
 WINDOW_PER_SAMPLE = 16  # the path evaluator's window kernel over a sorted sweep chunk (3 B measured)
@@ -85,7 +86,8 @@ def estimate(cfg) -> tuple[int, str]:
     traj = cfg.trajectory
     samples = traj.samples
     kind = cfg.kind
-    evaluator = resolve_evaluator(traj.evaluator, kind)
+    # a cycle evaluates its moves on their stacked path tables (trajax.cycle), whatever [trajectory] evaluator
+    evaluator = "path" if cfg.moves else resolve_evaluator(traj.evaluator, kind)
     per = PER_SAMPLE[evaluator]
     moves = len(cfg.moves) if cfg.moves else 1
     terms = {"trajectory.samples": samples * ANSWER_BYTES_PER_SAMPLE * moves}
@@ -95,9 +97,10 @@ def estimate(cfg) -> tuple[int, str]:
         # the GA state's per-generation history (best, mean ...: a few [max_generations] float64 arrays)
         terms["ga.max_generations"] = ga.max_generations * moves * 64
     if cfg.moves:
-        cyc = cfg.cycle
-        chunk = min(16384, (cyc.t_steps + 1) * cyc.index_m_num)  # trajax.cycle.cycle_energy_tables
-        terms["objective.t_steps"] = chunk * samples * per + moves * (cyc.t_steps + 1) * cyc.index_m_num * 8
+        if kind in ("energy", "sweep"):  # the exact split's and the sweep's energy tables
+            cyc = cfg.cycle
+            chunk = min(16384, (cyc.t_steps + 1) * cyc.index_m_num)  # trajax.cycle.cycle_energy_tables
+            terms["objective.t_steps"] = chunk * samples * per + moves * (cyc.t_steps + 1) * cyc.index_m_num * 8
     elif kind == "sweep":
         from trajax.app.sweep_store import effective_chunk
 
