@@ -163,3 +163,16 @@ def test_files_of_an_earlier_run_that_this_run_does_not_write_are_removed(tmp_pa
     assert (tmp_path / "escape.txt").exists()
     r = json.loads((out / "result.json").read_text())
     assert "convergence.png" not in r["files"] and set(r["files"]) <= {p.name for p in out.iterdir()}
+
+
+def test_a_huge_bisection_or_generation_count_is_refused_before_compiling(tmp_path, capsys):
+    """Integer keys inside their range can still size a compiled program's arrays: the GA's history
+    (max_generations) and the bisection's (max_steps) count in the estimate."""
+    text = (EVALUATE.format(model="thesis", samples=51, tf=1.0).replace('kind = "evaluate"', 'kind = "time"\n'
+            'max_steps = 2147483647').replace("index_m = 1.8\n", ""))
+    _one_line_exit_2(capsys, [_config(tmp_path, "t", text=text), "--out", tmp_path / "o"],
+                     "objective.max_steps: the run needs about")
+    text = (EVALUATE.format(model="thesis", samples=51, tf=1.0).replace('kind = "evaluate"', 'kind = "energy"')
+            .replace("index_m = 1.8\n", "") + "[ga]\nmax_generations = 2147483647\n")
+    _one_line_exit_2(capsys, [_config(tmp_path, "g", text=text), "--out", tmp_path / "o"],
+                     "ga.max_generations: the run needs about")

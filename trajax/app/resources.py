@@ -96,6 +96,8 @@ def estimate(cfg) -> tuple[int, str]:
         terms["ga.population"] = ga.population * moves * samples * per
         # the GA state's per-generation history (best, mean ...: a few [max_generations] float64 arrays)
         terms["ga.max_generations"] = ga.max_generations * moves * 64
+        if kind == "time" and not cfg.moves:  # GA + bisection as one program: a history row per step
+            terms["objective.max_steps"] = cfg.objective.max_steps * (ga.max_generations + 16) * 64
     if cfg.moves:
         if kind in ("energy", "sweep"):  # the exact split's and the sweep's energy tables
             cyc = cfg.cycle
