@@ -176,3 +176,8 @@ def test_a_huge_bisection_or_generation_count_is_refused_before_compiling(tmp_pa
             .replace("index_m = 1.8\n", "") + "[ga]\nmax_generations = 2147483647\n")
     _one_line_exit_2(capsys, [_config(tmp_path, "g", text=text), "--out", tmp_path / "o"],
                      "ga.max_generations: the run needs about")
+    text = ('[robot]\nmodel = "thesis"\n[[moves]]\nstart = [0.4, 0.0, 0.5]\nend = [0.15, 0.0, 0.5]\n'
+            '[trajectory]\nsamples = 51\ncycle_time = 2.0\n[objective]\nkind = "energy"\nmethod = "exact"\n'
+            't_steps = 2147483647\n')
+    _one_line_exit_2(capsys, [_config(tmp_path, "c", text=text), "--out", tmp_path / "o"],
+                     "objective.t_steps: the run needs about")
