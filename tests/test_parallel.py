@@ -74,6 +74,8 @@ _TWO_DEVICES = textwrap.dedent("""
     import sys
     from trajax.app.devices import configure_host_devices
     assert configure_host_devices(2) == 2
+    import trajax
+    trajax.configure()  # float64, as a user does
     import jax, jax.numpy as jnp, numpy as np
     from trajax.evaluators.sharding import shard_batched
     assert len(jax.local_devices()) == 2, jax.local_devices()
@@ -90,7 +92,7 @@ _TWO_DEVICES = textwrap.dedent("""
     import json
     from trajax.optimisers.ga import GAConfig
     from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.joint_path import closed_form_path
     from trajax.route import thesis_route
     res = ga_search(builtin_robot(), closed_form_path(builtin_robot(), thesis_route(3)), jax.random.PRNGKey(7),
@@ -156,7 +158,7 @@ def test_two_devices_bitwise_equal_one_device(one_device, tiny_sweep, tmp_path, 
     from trajax.joint_path import closed_form_path
     from trajax.optimisers.ga import GAConfig
     from trajax.optimisers.trajectory_ga import ga_search
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     two = json.loads(next(line for line in proc.stdout.splitlines() if line.startswith("GA "))[3:])

@@ -37,6 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax import small_linalg
+from trajax.precision import require_float64
 from trajax.aot import persistent_jit
 from trajax.batching import pad_rows
 from trajax.errors import ModelError, RouteError
@@ -174,6 +175,7 @@ def closed_form_path(robot: Robot, route: Route, branch: Branch = Branch()) -> C
     Raises ``NoClosedFormIK`` when the robot's geometry is outside the PUMA class. Works on traced robots and
     routes (inside ``jit``) too.
     """
+    require_float64("closed_form_path")
     from trajax.kinematics import require_closed_form
 
     require_closed_form(robot)
@@ -245,6 +247,7 @@ jax.tree_util.register_dataclass(JointLinePath, data_fields=["robot", "q_start",
 
 def joint_line_path(robot: Robot, q_start, q_end) -> JointLinePath:
     """The joint-space line from q_start [n] to q_end [n] (rad). Raises RouteError on a bad shape."""
+    require_float64("joint_line_path")
     q_start = jnp.asarray(q_start, jnp.float64)
     q_end = jnp.asarray(q_end, jnp.float64)
     n = robot.n_joints
@@ -314,6 +317,7 @@ def joint_spline_path(robot: Robot, q_waypoints) -> JointSplinePath:
     consecutive waypoints."""
     from trajax.waypoints import chord_knots, natural_cubic
 
+    require_float64("joint_spline_path")
     q = np.asarray(q_waypoints, float)
     n = robot.n_joints
     if q.ndim != 2 or q.shape[1] != n or q.shape[0] < 2:
@@ -764,6 +768,7 @@ def numerical_ik_start(robot: Robot, route, q_seed=None, *, q_start=None, check_
     The path is then followed on ``check_samples`` nodes. A failure raises RouteError naming the field to set
     (``q_seed`` or ``q_start``, as ``q_seed_deg`` / ``start_q_deg`` in a config) and, where the multi-start
     search found a start configuration that follows the route, that value in degrees."""
+    require_float64("numerical_ik_start")
     n = robot.n_joints
     if n != 6:
         raise ModelError(f"robot {robot.name!r}: a Cartesian route needs 6 joints, the robot has {n}")
