@@ -28,7 +28,9 @@ from pathlib import Path
 
 import jax
 
-jax.config.update("jax_enable_x64", True)
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 import jax.numpy as jnp  # noqa: E402
 import numpy as np  # noqa: E402
@@ -40,7 +42,8 @@ from trajax.evaluators.path_tables import make_path_evaluator  # noqa: E402
 from trajax.exact import NoFeasibleTrajectory, exact_min_energy  # noqa: E402
 from trajax.joint_path import closed_form_path, joint_line_path  # noqa: E402
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN  # noqa: E402
-from trajax.robot import builtin_robot, drive_parameters, with_drives  # noqa: E402
+from trajax.robot import drive_parameters, with_drives
+from trajax.parsers import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 
 ETAS = (0.0, 0.8)

@@ -21,7 +21,9 @@ from pathlib import Path
 import jax
 import numpy as np
 
-jax.config.update("jax_enable_x64", True)
+import trajax  # noqa: E402
+
+trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 OUT = Path(__file__).parent / "out"
 
@@ -67,7 +69,7 @@ def main() -> None:
     from trajax.evaluators.path_tables import make_path_evaluator
     from trajax.joint_path import closed_form_path
     from trajax.profiles import octic
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     from trajax.app.cli import help_description

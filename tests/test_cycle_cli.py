@@ -49,7 +49,7 @@ def test_a_cycle_move_reproduces_the_single_route_and_dwells_hold_against_gravit
     import jax.numpy as jnp
 
     from trajax.dynamics import rnea
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
 
     code, single = _run(tmp_path, "single", PUMA + "[route]\n" + MOVE1 + TRAJ + "index_m = 1.8\ntf = 1.0\n")
     assert code == 0
@@ -114,7 +114,7 @@ JOINT2 = '[[moves]]\nkind = "joint"\nq_start_deg = [0, 0, 0, 0, 0, 0]\nq_end_deg
     (ROBOT + '[[moves]]\nkind = "joint"\nq_end_deg = [0, 0, 0, 0, 0, 0]\n[objective]\nkind = "time"\n',
      "moves[1].q_start_deg: missing"),
     (ROBOT + "[[moves]]\n" + ROUTE1 + '[trajectory]\ncycle_time = 0.0\n[objective]\nkind = "energy"\n',
-     "trajectory.cycle_time: must be > 0"),
+     "trajectory.cycle_time: must be >= 0.001 and <= 100000.0, got 0.0"),
     (ROBOT + "[[moves]]\n" + ROUTE1 + '[trajectory]\ncycle_time = 1.0\n[objective]\nkind = "time"\n',
      "trajectory.cycle_time: not used by kind = \"time\""),
     (ROBOT + "[route]\n" + ROUTE1 + '[trajectory]\ntf = 1.0\ncycle_time = 1.0\n[objective]\nkind = "energy"\n',

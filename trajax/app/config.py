@@ -24,16 +24,19 @@ from typing import Any, NamedTuple, Union
 
 import numpy as np
 
+from trajax.app.cycle_config import parse_cycle_objective, parse_moves
 from trajax.app.errors import ConfigError, config_key
+from trajax.app.toml_table import DEFAULT_RPY_DEG, SAMPLES_MAX, TF_MAX, TF_MIN, Table
+from trajax.app.toml_table import branch as _branch
+from trajax.app.toml_table import radii as _radii
+from trajax.app.toml_table import rpy_points as _rpy_points
+from trajax.app.toml_table import vector_list as _vector_list
 from trajax.optimisers.ga import GAConfig, validate_ga_config
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, PROFILES
-from trajax.robot import Robot, load_robot_with_warnings
+from trajax.robot import Robot
+from trajax.parsers import load_robot_with_warnings
 from trajax.route import Branch, Route, make_route, rpy_to_matrix
 from trajax.sweep import SweepGrid
-
-_REQUIRED = object()
-
-DEFAULT_RPY_DEG = (180.0, 0.0, 0.0)  # the tool pointing straight down (z_tool = -z_world)
 
 DEFAULT_CONFIG = """\
 # trajax default run: thesis route 1 evaluated at index_m = 1.8, tf = 1 s.
@@ -77,103 +80,6 @@ OPTIMAL_KINDS = ("energy", "time")
 # [optimal] intervals: the grid in s of the cone program (its size grows linearly; 10^5 intervals take minutes)
 MAX_INTERVALS = 100_000
 DEFAULT_CRUISE_RATIO = 1.5
-
-
-def _unknown(where: str, key: str, valid) -> ConfigError:
-    near = difflib.get_close_matches(key, list(valid), n=1, cutoff=0.6)
-    return ConfigError(f"{where}.{key}: unknown key" + (f"; did you mean {near[0]}?" if near else ""))
-
-
-class Table:
-    """Typed, checked access to one TOML table; ``finish()`` rejects the keys nobody asked for."""
-
-    def __init__(self, data: Any, name: str):
-        if data is None:
-            data = {}
-        if not isinstance(data, dict):
-            raise ConfigError(f"{name}: expected a table, got {type(data).__name__}")
-        self.data = data
-        self.name = name
-        self.used: set[str] = set()
-
-    def has(self, key: str) -> bool:
-        return key in self.data
-
-    def _get(self, key: str, default: Any) -> Any:
-        self.used.add(key)
-        if key not in self.data:
-            if default is _REQUIRED:
-                typo = difflib.get_close_matches(key, [k for k in self.data if k not in self.used], n=1, cutoff=0.6)
-                raise ConfigError(f"{self.name}.{key}: missing (required)" + (
-                    f"; {self.name}.{typo[0]} is not a key: did you mean {key}?" if typo else ""))
-            return default
-        return self.data[key]
-
-    def number(self, key: str, default: Any = _REQUIRED, *, gt=None, ge=None, lt=None, le=None,
-               integer: bool = False, allow_none: bool = False):
-        value = self._get(key, default)
-        if value is None and allow_none:
-            return None
-        where = f"{self.name}.{key}"
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        if integer:
-            if isinstance(value, float) and not value.is_integer():
-                raise ConfigError(f"{where}: expected an integer, got {value!r}")
-            value = int(value)
-        else:
-            value = float(value)
-            if not math.isfinite(value):
-                raise ConfigError(f"{where}: must be finite, got {value}")
-        for bound, ok, word in ((gt, lambda v, b: v > b, ">"), (ge, lambda v, b: v >= b, ">="),
-                                (lt, lambda v, b: v < b, "<"), (le, lambda v, b: v <= b, "<=")):
-            if bound is not None and not ok(value, bound):
-                raise ConfigError(f"{where}: must be {word} {bound}, got {value}")
-        return value
-
-    def string(self, key: str, default: Any = _REQUIRED, choices=None) -> str:
-        value = self._get(key, default)
-        where = f"{self.name}.{key}"
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        if choices is not None and value not in choices:
-            raise ConfigError(f"{where}: expected one of {', '.join(repr(c) for c in choices)}, got {value!r}")
-        return value
-
-    def boolean(self, key: str, default: Any = _REQUIRED) -> bool:
-        value = self._get(key, default)
-        if not isinstance(value, bool):
-            raise ConfigError(f"{self.name}.{key}: expected true or false, got {value!r}")
-        return value
-
-    def vector(self, key: str, n: int, default: Any = _REQUIRED) -> np.ndarray:
-        value = self._get(key, default)
-        where = f"{self.name}.{key}"
-        if not isinstance(value, (list, tuple)) or len(value) != n:
-            raise ConfigError(f"{where}: expected a list of {n} numbers, got {value!r}")
-        out = []
-        for i, v in enumerate(value):
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(float(v)):
-                raise ConfigError(f"{where}[{i}]: expected a finite number, got {v!r}")
-            out.append(float(v))
-        return np.array(out)
-
-    def table(self, key: str) -> "Table":
-        return Table(self._get(key, {}), f"{self.name}.{key}")
-
-    def raw(self, key: str, default: Any = None) -> Any:
-        return self._get(key, default)
-
-    def reject(self, key: str, why: str) -> None:
-        """``key`` is a valid key elsewhere but not here: say so and why."""
-        if key in self.data:
-            raise ConfigError(f"{self.name}.{key}: {why}")
-
-    def finish(self, also_valid=()) -> None:
-        """Refuse the keys nobody read; suggest the nearest valid key (read here, or ``also_valid``)."""
-        for key in self.data:
-            if key not in self.used:
-                raise _unknown(self.name, key, [*self.used, *also_valid])
 
 
 # --------------------------------------------------------------------------- specs
@@ -466,63 +372,7 @@ def _output(data, kind: str) -> OutputSpec:
 
 
 # --------------------------------------------------------------------------- parsers
-def _branch(value: Any) -> Branch:
-    t = Table(value, "route.branch")
-    vals = {}
-    for key in ("shoulder", "elbow", "wrist"):
-        v = t.number(key, 1, integer=True)
-        if v not in (1, -1):
-            raise ConfigError(f"route.branch.{key}: must be 1 or -1, got {v}")
-        vals[key] = v
-    t.finish()
-    return Branch(**vals)
-
-
 ROUTE_KINDS = ("line", "joint", "waypoints", "joint_waypoints")
-
-
-def _vector_list(t: Table, key: str, width: int, least: int) -> np.ndarray:
-    """A list of ``least`` or more lists of ``width`` finite numbers: [K, width]."""
-    value = t.raw(key, None)
-    where = f"{t.name}.{key}"
-    if value is None:
-        raise ConfigError(f"{where}: missing (required)")
-    if not isinstance(value, list) or len(value) < least or not all(isinstance(v, list) for v in value):
-        raise ConfigError(f"{where}: expected a list of {least} or more lists of {width} numbers, got {value!r}")
-    rows = []
-    for i, row in enumerate(value):
-        if len(row) != width or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                        and math.isfinite(float(v)) for v in row):
-            raise ConfigError(f"{where}[{i}]: expected {width} finite numbers, got {row!r}")
-        rows.append([float(v) for v in row])
-    return np.array(rows)
-
-
-def _radii(t: Table, inner: int) -> tuple:
-    """blend_radius: one number (every inner point) or one per inner point (m)."""
-    value = t.raw("blend_radius", None)
-    if value is None:
-        raise ConfigError(f"{t.name}.blend_radius: missing (required: m, one value or one per inner point)")
-    if isinstance(value, list):
-        if len(value) != inner:
-            raise ConfigError(f"{t.name}.blend_radius: expected one value or {inner} (one per inner point), got "
-                              f"{len(value)}")
-        return tuple(t.vector("blend_radius", inner).tolist())
-    return (t.number("blend_radius"),) * inner
-
-
-def _rpy_points(t: Table, count: int, default) -> tuple | None:
-    """rpy_deg of a waypoint path: one orientation [3] (every point) or one per point [count, 3] (deg); None
-    when absent and ``default`` is None."""
-    value = t.raw("rpy_deg", None)
-    if value is None:
-        return None if default is None else (tuple(default),) * count
-    if isinstance(value, list) and value and all(isinstance(v, list) for v in value):
-        if len(value) != count:
-            raise ConfigError(f"{t.name}.rpy_deg: expected one orientation or {count} (one per point), got "
-                              f"{len(value)}")
-        return tuple(tuple(r) for r in _vector_list(t, "rpy_deg", 3, count).tolist())
-    return (tuple(t.vector("rpy_deg", 3).tolist()),) * count
 
 
 def _pose_deg(robot: Robot, q_deg):
@@ -643,7 +493,7 @@ def _limits(value: Any) -> dict | None:
 
 def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     t = Table(data, "trajectory")
-    cycle_time = t.number("cycle_time", None, allow_none=True, gt=0.0)
+    cycle_time = t.number("cycle_time", None, allow_none=True, ge=TF_MIN, le=TF_MAX)
     if cycle_time is not None and not (cycle and kind == "energy"):
         raise ConfigError(f"trajectory.cycle_time: not used by kind = \"{kind}\"" +
                           (" (only kind = \"energy\" over [[moves]] takes a cycle time)" if cycle else
@@ -658,10 +508,10 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
             raise ConfigError("trajectory.cycle_time: missing (required for kind = \"energy\" over [[moves]]: "
                               "the cycle's motion time, dwells excluded)")
     profile = t.string("profile", "octic", PROFILES + (OPTIMAL,))
-    samples = t.number("samples", 1001, integer=True, ge=3)
+    samples = t.number("samples", 1001, integer=True, ge=3, le=SAMPLES_MAX)
     precision = t.string("precision", "float64", ("float64", "float32"))
     evaluator = t.string("evaluator", "default", ("default", "direct", "path"))
-    tf = t.number("tf", None, allow_none=True, gt=0.0)
+    tf = t.number("tf", None, allow_none=True, ge=TF_MIN, le=TF_MAX)
     shape_name = SHAPE_NAMES[profile]
     for other in ("index_m", "cruise_ratio"):
         if other != shape_name:
@@ -746,7 +596,7 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
     tf_hi = tf if tf is not None else 1.0
     where_hi = f"tf_hi = trajectory.tf = {tf_hi:g} s" if tf is not None else f"tf_hi = {tf_hi:g} s (the default)"
     if t.has("tf_lo"):
-        tf_lo = t.number("tf_lo", gt=0.0)
+        tf_lo = t.number("tf_lo", ge=TF_MIN, le=TF_MAX)
         if tf_lo >= tf_hi:
             raise ConfigError(f"objective.tf_lo: must be < {where_hi}, got {tf_lo}")
     else:
@@ -757,7 +607,7 @@ def _time(t: Table, tf: float | None) -> TimeSpec:
     tol_tf = t.number("tol_tf", 1e-3, gt=0.0)
     tol_r = t.number("tol_r", 1e-3, gt=0.0)
     max_steps = t.number("max_steps", 40, integer=True, ge=1)
-    tf_max_cap = t.number("tf_max_cap", 60.0, gt=0.0)
+    tf_max_cap = t.number("tf_max_cap", 60.0, ge=TF_MIN, le=TF_MAX)
     if tf_max_cap < tf_hi:
         raise ConfigError(f"objective.tf_max_cap: must be >= {where_hi}, got {tf_max_cap}")
     generations = t.number("generations", 20, integer=True, ge=1)
@@ -795,7 +645,7 @@ def _optimal_objective(t: Table, kind: str) -> ObjectiveSpec:
     refused (the cone program is not a search)."""
     for key in KIND_KEYS[kind]:
         if key != "energy":
-            t.reject(key, f"not used by profile = \"optimal\" (a key of the octic search)")
+            t.reject(key, "not used by profile = \"optimal\" (a key of the octic search)")
     if kind == "energy":
         spec = EnergySpec("optimal", False, t.string("energy", "thesis", ("thesis", "electrical")), False)
     else:
@@ -894,8 +744,9 @@ def parse_sweep(table_data, force: bool = False) -> SweepSpec:
         if not INDEX_M_MIN - INDEX_M_SLACK <= v <= INDEX_M_MAX + INDEX_M_SLACK:
             raise ConfigError(f"sweep.index_m.{key}: must lie in [35/24, 35/16] = [{INDEX_M_MIN:.12f}, "
                               f"{INDEX_M_MAX:.12f}], got {v}")
-    if t_axis.start <= 0.0:
-        raise ConfigError(f"sweep.tf.start: must be > 0 s, got {t_axis.start}")
+    for key, v in (("start", t_axis.start), ("stop", t_axis.stop)):
+        if not TF_MIN <= v <= TF_MAX:
+            raise ConfigError(f"sweep.tf.{key}: must lie in [{TF_MIN:g}, {TF_MAX:g}] s, got {v}")
     n_points = m_axis.n * t_axis.n
     if n_points > MAX_SWEEP_POINTS and not force:
         raise ConfigError(f"sweep: the grid has {m_axis.n} x {t_axis.n} = {n_points:.3g} points, over 10^9; "
@@ -971,8 +822,6 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
 
 def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot_model, robot, warnings):
     """A config with [[moves]] (``trajax.app.cycle_config``) instead of [route]."""
-    from trajax.app.cycle_config import parse_cycle_objective, parse_moves
-
     if data.get("route") is not None:
         raise ConfigError("route: give either [route] (one move) or [[moves]] (a cycle), not both")
     if data.get("optimal") is not None:
@@ -999,10 +848,14 @@ def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:
     if path is None:
         return parse_config(DEFAULT_CONFIG, "default", Path.cwd())
     path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"config: {str(path)!r} is a folder, not a config file")
     if not path.is_file():
         raise ConfigError(f"config: no such file {str(path)!r}")
     try:
         text = path.read_bytes().decode("utf-8")
+    except OSError as exc:
+        raise ConfigError(f"config: {str(path)!r} cannot be read ({exc.strerror or exc})") from None
     except UnicodeDecodeError as exc:
         raise ConfigError(f"config: {str(path)!r} is not UTF-8 text ({exc.reason} at byte {exc.start})") from None
     return parse_config(text, path.stem, path.resolve().parent, force=force, path=path)

@@ -24,6 +24,11 @@ from typing import NamedTuple
 import numpy as np
 
 from trajax.app.errors import ConfigError
+from trajax.app.toml_table import DEFAULT_RPY_DEG, TF_MAX, TF_MIN, Table, _unknown
+from trajax.app.toml_table import branch as _branch
+from trajax.app.toml_table import radii as _radii
+from trajax.app.toml_table import rpy_points as _rpy_points
+from trajax.app.toml_table import vector_list as _vector_list
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch
 
@@ -93,8 +98,6 @@ class CycleSpec(NamedTuple):
 
 def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     """Validate the [[moves]] array (a list of tables) of a config whose [objective] kind is ``kind``."""
-    from trajax.app.config import DEFAULT_RPY_DEG, Table, _branch, _radii, _rpy_points, _unknown, _vector_list
-
     if kind not in CYCLE_KINDS:
         raise ConfigError(f"moves: kind = \"{kind}\" does not run cycles (use {', '.join(CYCLE_KINDS)})")
     if not isinstance(data, list) or not data or not all(isinstance(d, dict) for d in data):
@@ -156,7 +159,7 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
             if not INDEX_M_MIN - 1e-12 <= index_m <= INDEX_M_MAX + 1e-12:
                 raise ConfigError(f"{name}.index_m: must lie in [35/24, 35/16] = [{INDEX_M_MIN:.6f}, "
                                   f"{INDEX_M_MAX:.6f}], got {index_m}")
-            tf = t.number("tf", gt=0.0)
+            tf = t.number("tf", ge=TF_MIN, le=TF_MAX)
         else:
             for key in ("index_m", "tf"):
                 t.reject(key, f"not used by kind = \"{kind}\" (only kind = \"evaluate\" takes a move's own {key})")
@@ -167,8 +170,6 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
 
 def parse_cycle_objective(objective, sweep_data, kind: str) -> CycleSpec:
     """[objective] (and [sweep] for kind = "sweep") of a cycle."""
-    from trajax.app.config import Table
-
     method = "-"
     t_steps = objective.number("t_steps", 512, integer=True, ge=8)
     index_m_num = objective.number("index_m_num", 257, integer=True, ge=2)
@@ -181,7 +182,7 @@ def parse_cycle_objective(objective, sweep_data, kind: str) -> CycleSpec:
         if sweep_data is None:
             raise ConfigError("sweep: missing table (required for kind = \"sweep\": cycle_time_max = ...)")
         s = Table(sweep_data, "sweep")
-        cycle_time_max = s.number("cycle_time_max", gt=0.0)
+        cycle_time_max = s.number("cycle_time_max", ge=TF_MIN, le=TF_MAX)
         t_steps = s.number("t_steps", t_steps, integer=True, ge=8)
         index_m_num = s.number("index_m_num", index_m_num, integer=True, ge=2)
         for key in ("index_m", "tf"):

@@ -258,8 +258,9 @@ def base_result(cfg: RunConfig) -> dict:
         "kind": cfg.kind,
         "robot": cfg.robot.name,
         "robot_model": cfg.robot_model,
-        "route": cfg.route.to_json(),
-        **({"ik_start": ik_start_report(cfg.route)} if ik_start_report(cfg.route) is not None else {}),
+        **({"route": cfg.route.to_json()} if cfg.route is not None else {"moves": len(cfg.moves)}),
+        **({"ik_start": ik_start_report(cfg.route)}
+           if cfg.route is not None and ik_start_report(cfg.route) is not None else {}),
         "profile": cfg.trajectory.profile,
         "samples": cfg.trajectory.samples,
         "precision": cfg.trajectory.precision,
