@@ -48,7 +48,7 @@ nav:
       - 3-D viewer: viewer.md
       - Waypoint routes: waypoints.md
       # - Optimal timing: timing.md
-      # - Robustness: robustness.md
+      - Robustness: robustness.md
   - Background:
       - The method: method.md
       - Performance: performance.md

@@ -472,7 +472,8 @@ def test_every_config_key_is_in_the_guide(parser_keys):
 
 
 def test_every_robot_file_key_is_in_robots_page():
-    from trajax.robot import _JOINT_KEYS, _TOP_KEYS, DRIVE_KEYS
+    from trajax.parsers import _JOINT_KEYS, _TOP_KEYS
+    from trajax.robot import DRIVE_KEYS
 
     page = (DOCS / "robots.md").read_text(encoding="utf-8")
     missing = sorted(k for k in (*_TOP_KEYS, *_JOINT_KEYS, *DRIVE_KEYS) if f"`{k}`" not in page)
