@@ -192,7 +192,7 @@ def test_robot_file_joint_names(tmp_path):
     import tomllib
 
     from trajax.errors import ModelError
-    from trajax.robot import BUILTIN_DIR, robot_from_dict
+    from trajax.parsers import BUILTIN_DIR, robot_from_dict
 
     data = tomllib.loads((BUILTIN_DIR / "thesis.toml").read_text())
     assert robot_from_dict(data).joint_names == tuple(f"joint{j}" for j in range(1, 7))

@@ -21,7 +21,7 @@ from PIL import Image
 
 from trajax.app import plots, viewer
 from trajax.kinematics import chain_points
-from trajax.robot import builtin_robot, load_robot
+from trajax.parsers import builtin_robot, load_robot
 from trajax.run import main
 from trajax.urdf_visuals import resolve_mesh_path, urdf_visuals
 

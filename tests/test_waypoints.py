@@ -22,7 +22,7 @@ from trajax.errors import RouteError
 from trajax.joint_path import (IK_SEEDS, closed_form_path, joint_line_path, joint_spline_path,
                                numerical_ik_start, pose_solutions, position_limit_violation)
 from trajax.kinematics import Pose, fk, ik
-from trajax.robot import builtin_robot, load_robot
+from trajax.parsers import builtin_robot, load_robot
 from trajax.route import orientation, point, rpy_to_matrix
 from trajax.run import main
 from trajax.waypoints import blend_control, blend_spans, make_waypoint_route
@@ -298,8 +298,11 @@ def csv_columns(out: Path) -> dict:
     return {name: data[:, i] for i, name in enumerate(header)}
 
 
-def rows(cols, name):
-    return np.column_stack([cols[f"{name}{j}"] for j in range(1, 7)])
+def rows(cols, name, robot):
+    """The joints' columns of one quantity (``q``, ``qd``, ``qdd``, ``tau``) [N, n], named after the joints
+    (``q_<joint>_rad``, ...)."""
+    unit = {"q": "rad", "qd": "rad_s", "qdd": "rad_s2", "tau": "Nm"}[name]
+    return np.column_stack([cols[f"{name}_{joint}_{unit}"] for joint in robot.joint_names])
 
 
 def test_ur5_waypoints_rows_follow_the_path_and_torques_are_pinocchio(ur5_run):
@@ -310,17 +313,17 @@ def test_ur5_waypoints_rows_follow_the_path_and_torques_are_pinocchio(ur5_run):
     assert start["distinct_solutions"] == 8 and start["solutions_that_follow"] >= 1
     robot = load_robot(UR5)
     cols = csv_columns(out)
-    q = rows(cols, "q")
+    q = rows(cols, "q", robot)
     np.testing.assert_allclose(q[0], np.radians(start["chosen_q_deg"]), atol=1e-9)
     cfg = parse_config(UR5_ROUTE)
     route = cfg.route.route
     pose = jax.vmap(lambda qi: fk(robot, qi))(jnp.asarray(q))
-    s = jnp.asarray(cols["s"])
+    s = jnp.asarray(cols["s_path"])
     np.testing.assert_allclose(pose.position, jax.vmap(lambda x: point(route, x))(s), rtol=0, atol=1e-9)
     np.testing.assert_allclose(pose.rotation, jax.vmap(lambda x: orientation(route, x))(s), rtol=0, atol=1e-9)
     model = pin.buildModelFromUrdf(str(UR5))
     data = model.createData()
-    qd, qdd, tau = rows(cols, "qd"), rows(cols, "qdd"), rows(cols, "tau")
+    qd, qdd, tau = rows(cols, "qd", robot), rows(cols, "qdd", robot), rows(cols, "tau", robot)
     expect = np.array([pin.rnea(model, data, a, b, c) for a, b, c in zip(q, qd, qdd)])
     np.testing.assert_allclose(tau, expect, rtol=0, atol=1e-9 * np.abs(expect).max())  # the CSV's 12 digits
 
