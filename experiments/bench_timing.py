@@ -39,7 +39,7 @@ def _cases():
     from trajax.app.config import load_config
     from trajax.app.modes.common import joint_path_of
     from trajax.joint_path import closed_form_path, joint_line_path
-    from trajax.robot import builtin_robot
+    from trajax.parsers import builtin_robot
     from trajax.route import thesis_route
 
     thesis = builtin_robot("thesis")

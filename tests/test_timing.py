@@ -15,7 +15,8 @@ from trajax.drives import trajectory_breakdown
 from trajax.evaluators import evaluate_jit
 from trajax.joint_path import joint_line_path
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
-from trajax.robot import builtin_robot, with_drives
+from trajax.parsers import builtin_robot
+from trajax.robot import with_drives
 from trajax.timing import (GridScaling, ProfileScaling, Trajectory, evaluate_trajectory, optimal_timing,
                            path_dynamics)
 from trajax.timing.conic import kkt_residuals
