@@ -210,16 +210,23 @@ def kkt_residuals(sol: Solution, data: "ProgramData") -> KKT:
     primal = np.linalg.norm(A @ x + s - b) / (1.0 + np.linalg.norm(b))
     dual = np.linalg.norm(A.T @ z + q) / (1.0 + np.linalg.norm(q))
     scale = 1.0 + max(np.max(np.abs(s)), np.max(np.abs(z)))
-    worst, row = 0.0, 0
-    for kind, dim in dims:
-        ss, zz = s[row:row + dim], z[row:row + dim]
+    worst, row, i = 0.0, 0, 0
+    while i < len(dims):
+        kind, dim = dims[i]
+        j = i
+        while j < len(dims) and dims[j] == (kind, dim):  # a run of equal cones, checked at once
+            j += 1
+        span = (j - i) * dim
+        ss, zz = s[row:row + span], z[row:row + span]
         if kind == "zero":
             worst = max(worst, np.max(np.abs(ss)))  # s = 0 there; z is free
         elif kind == "nonneg":
             worst = max(worst, -min(0.0, ss.min()), -min(0.0, zz.min()))
         else:
-            worst = max(worst, np.linalg.norm(ss[1:]) - ss[0], np.linalg.norm(zz[1:]) - zz[0])
-        row += dim
+            for v in (ss.reshape(-1, dim), zz.reshape(-1, dim)):
+                worst = max(worst, float(np.max(np.linalg.norm(v[:, 1:], axis=1) - v[:, 0])))
+        row += span
+        i = j
     pobj = q @ x
     gap = abs(pobj + b @ z) / (1.0 + abs(pobj))
     return KKT(float(primal), float(dual), float(max(worst, 0.0) / scale), float(gap))

@@ -196,7 +196,7 @@ def _torque(prog: ConeProgram, v: _Vars, pd: PathDynamics, which: int, weight, b
         lin = {"upper": np.maximum(Cw, 0.0), "tangent": Cw, "relax": np.zeros_like(Cw)}[mode]
         via_c = Cw - lin
         # C sqrt(b) <= C (sqrt(beta) + (b - beta) / (2 sqrt(beta))) for C >= 0
-        root = np.sqrt(np.repeat(beta[j], n))
+        root = np.sqrt(np.maximum(np.repeat(beta[j], n), 1e-300))  # b = 0 at a rest: no 0/0 in the rows
         r += [rows, rows, rows]
         c += [v.b.start + kk, v.b.start + kk + 1, sd]
         x += [lin * wl / (2.0 * root), lin * wr / (2.0 * root), via_c]
@@ -227,9 +227,8 @@ def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 
     feasible polygon in (b_k, b_{k+1}) is implied by the others and is left out of the program (typically 2-4
     of the 4 n rows of an interval remain, which makes the program several times smaller). The polygon is
     bounded by every row, b >= 0 and the speed limits (node and midpoint; a large box where a limit is
-    infinite); its vertices are the feasible intersections of pairs of its lines, vectorised over the
-    intervals. An interval whose polygon is empty keeps every row (the program is then infeasible, and says
-    so). Returns a mask [K, R]."""
+    infinite); a row can bind iff its line keeps a segment inside every other line's half-plane, vectorised
+    over the intervals. Returns a mask [K, R]."""
     K = v.K
     alpha, beta, gamma = _limit_lines(pd, v, bound)
     R = alpha.shape[1]
@@ -257,19 +256,23 @@ def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 
     C = np.hstack([pick(gamma, 0.0), zero, zero, u0, u1, mid[:, None]])
     scale = np.maximum(np.hypot(A, B), 1e-300)
     A, B, C = A / scale, B / scale, C / scale  # unit normals: residuals are distances
-    i, j = np.triu_indices(A.shape[1], 1)
-    det = A[:, i] * B[:, j] - A[:, j] * B[:, i]
-    ok = np.abs(det) > 1e-12
-    safe = np.where(ok, det, 1.0)
-    x = (C[:, i] * B[:, j] - C[:, j] * B[:, i]) / safe
-    y = (A[:, i] * C[:, j] - A[:, j] * C[:, i]) / safe
-    tol = rtol * box
-    resid = A[:, :, None] * x[:, None, :] + B[:, :, None] * y[:, None, :] - C[:, :, None]
-    vertex = ok & np.all(resid <= tol[:, None, None], axis=1)
-    tight = np.any((np.abs(resid[:, :M]) <= 10.0 * tol[:, None, None]) & vertex[:, None, :], axis=2) & valid
+    # each candidate line i, p_i + r d_i (p_i = C_i n_i, d_i = n_i rotated by 90 degrees), against every line
+    # j: n_j . d_i r <= C_j - n_j . p_i bounds r above or below; the line bounds the polygon iff the bounds
+    # leave a segment (a parallel line j that excludes line i empties it)
+    Ai, Bi, Ci = A[:, :, None], B[:, :, None], C[:, :, None]
+    dot_d = B[:, None, :] * Ai - A[:, None, :] * Bi  # n_j . d_i with d_i = (-B_i, A_i): [K, L, L]
+    slack = C[:, None, :] - Ci * (A[:, None, :] * Ai + B[:, None, :] * Bi)
+    tol = rtol * box[:, None, None]
+    parallel = np.abs(dot_d) <= 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = slack / np.where(parallel, 1.0, dot_d)
+    hi = np.min(np.where(~parallel & (dot_d > 0), r, np.inf), axis=2)
+    lo = np.max(np.where(~parallel & (dot_d < 0), r, -np.inf), axis=2)
+    excluded = np.any(parallel & (slack < -tol), axis=2)
+    segment = (lo <= hi + tol[:, :, 0]) & ~excluded  # [K, L]: line i bounds the polygon
     keep = np.zeros((K, R), bool)
-    np.put_along_axis(keep, cols, tight, axis=1)
-    keep[~np.any(vertex, axis=1)] = True
+    np.put_along_axis(keep, cols, segment[:, :M] & valid, axis=1)
+    keep[~np.any(segment, axis=1)] = True  # an empty polygon: keep every row (the program says infeasible)
     return keep
 
 
@@ -470,7 +473,7 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     kkt = kkt_residuals(sol, data)
     lower = None
     if viscous:
-        relaxed, _, _ = run(pd, beta, relax=True)
+        relaxed, _, _ = run(pd, np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12)), relax=True)
         lower = float(relaxed.objective) if relaxed.status in SOLVED else None
     s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
     sd = np.sqrt(b_nodes)
