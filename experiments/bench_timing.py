@@ -15,6 +15,7 @@ Usage: python experiments/bench_timing.py [--intervals 1000] [--repeats 3] [--ca
 from __future__ import annotations
 
 import argparse
+import importlib.metadata
 import json
 import platform
 import sys
@@ -135,11 +136,10 @@ def main() -> None:
         rows.append(row)
         print(json.dumps(row), flush=True)
     import clarabel
-    import toppra
 
     doc = {"machine": f"{cpu_model()}, {platform.machine()}, {jax.devices()[0].platform}",
            "versions": {"python": platform.python_version(), "jax": jax.__version__, "clarabel": clarabel.__version__,
-                        "toppra": getattr(toppra, "__version__", "?"), "numpy": np.__version__},
+                        "toppra": importlib.metadata.version("toppra"), "numpy": np.__version__},
            "command": "python " + " ".join(sys.argv), "rows": rows}
     OUT.mkdir(parents=True, exist_ok=True)
     (OUT / "bench_timing.json").write_text(json.dumps(doc, indent=1))
