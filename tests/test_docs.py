@@ -170,7 +170,9 @@ def test_readme_from_python_is_run_by_its_own_test():
 
 
 @pytest.mark.parametrize("block", PYTHON_BLOCKS, ids=_id)
-def test_python_block_runs(block, capsys):
+def test_python_block_runs(block, capsys, tmp_path, monkeypatch):
+    """Every Python block runs, in a scratch folder (a block may write files, as a user's would)."""
+    monkeypatch.chdir(tmp_path)
     path, line, _, code = block
     exec(compile(code, f"{path.relative_to(ROOT)}:{line}", "exec"), {"__name__": "__docs__"})
 
