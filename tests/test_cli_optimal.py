@@ -149,3 +149,42 @@ intervals = {K}
     off = text.replace('kind = "energy"', 'kind = "energy"\nbest_timing = false')
     code, out = _run(tmp_path, off, "octic_off")
     assert code == 0 and "best_timing" not in json.loads((out / "result.json").read_text())
+
+
+CYCLE = f"""
+[robot]
+model = "thesis"
+[[moves]]
+start = [0.4, 0.0, 0.5]
+end = [0.15, 0.0, 0.5]
+dwell_s = 0.2
+[[moves]]
+end = [0.4, 0.0, 0.5]
+[trajectory]
+samples = 101
+cycle_time = 1.2
+[objective]
+kind = "energy"
+method = "exact"
+t_steps = 64
+index_m_num = 17
+{{extra}}
+[optimal]
+intervals = {K}
+"""
+
+
+def test_a_cycle_answer_reports_the_best_timing_of_its_moves(tmp_path, capsys):
+    """An octic cycle at a motion time: best_timing (one cone program over both moves, the split its own)
+    below the octic cycle's energy, its durations adding up to the motion time; best_timing = false: none."""
+    code, out = _run(tmp_path, CYCLE.format(extra=""), "cycle")
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    best = r["best_timing"]
+    assert best["value"] < r["energy_J"] and best["octic_above_percent"] > 0
+    assert sum(best["durations_s"]) == pytest.approx(1.2, rel=1e-6) and len(best["durations_s"]) == 2
+    assert max(best["kkt"].values()) < 1e-6
+    assert best["value"] == pytest.approx(best["program_value"], rel=1e-2)  # sampled against the program
+    assert "above the best timing of these paths" in capsys.readouterr().out
+    code, out = _run(tmp_path, CYCLE.format(extra="best_timing = false"), "cycle_off")
+    assert code == 0 and "best_timing" not in json.loads((out / "result.json").read_text())

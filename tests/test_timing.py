@@ -289,3 +289,30 @@ def test_a_joint_move_of_another_arm(paths):
         ok = bool(evaluate_jit(panda, path, 0.0, mid, samples=N, profile="quintic").summary.feasible)
         lo, hi = (lo, mid) if ok else (mid, hi)
     assert answer.duration < hi
+
+
+def test_a_cycles_best_timing_splits_its_time_exactly(robot, paths, dynamics, least_time, least_energy):
+    """optimal_cycle over the three routes as one cycle: its least motion time is the sum of the moves' least
+    times; at a motion time T its least energy is below the equal split's, each move re-solved alone at the
+    duration the program gave it adds up to the same energy (the split is the program's, not a search's), and
+    moving time from one move to another costs energy (E_k*(t) convex: no split does better)."""
+    from trajax.timing import optimal_cycle
+
+    pds = [dynamics[n] for n in (1, 2, 3)]
+    moves = [paths[n] for n in (1, 2, 3)]
+    fastest = optimal_cycle(robot, moves, "time", dynamics=pds)
+    assert fastest.value == pytest.approx(sum(least_time[n].value for n in (1, 2, 3)), rel=1e-6)
+    best = optimal_cycle(robot, moves, "thesis", 3.0, dynamics=pds)
+    assert best.feasible and max(best.kkt) < KKT_TOL
+    assert best.motion_time == pytest.approx(3.0, rel=1e-7) and best.motion_time <= 3.0 + 1e-12  # the bound binds
+    equal = sum(least_energy[n].value for n in (1, 2, 3))  # each route at 1 s
+    assert best.value < equal
+    alone = [optimal_timing(robot, p, "thesis", T, dynamics=d).value for p, d, T in zip(moves, pds, best.durations)]
+    assert sum(alone) == pytest.approx(best.value, rel=1e-6)
+    d = 0.05
+    shifted = (optimal_timing(robot, moves[1], "thesis", best.durations[1] + d, dynamics=pds[1]).value
+               + optimal_timing(robot, moves[2], "thesis", best.durations[2] - d, dynamics=pds[2]).value
+               + alone[0])
+    assert shifted > best.value
+    short = optimal_cycle(robot, moves, "thesis", 0.9 * fastest.value, dynamics=pds)
+    assert not short.feasible and short.min_time == pytest.approx(fastest.value, rel=1e-6)

@@ -824,12 +824,13 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
     """A config with [[moves]] (``trajax.app.cycle_config``) instead of [route]."""
     if data.get("route") is not None:
         raise ConfigError("route: give either [route] (one move) or [[moves]] (a cycle), not both")
-    if data.get("optimal") is not None:
-        raise ConfigError("optimal: this table is not used by a cycle of [[moves]] (its moves are octic)")
     moves = parse_moves(data["moves"], robot.n_joints, kind)
     traj = _trajectory(data.get("trajectory"), kind, cycle=True)
     cyc = parse_cycle_objective(objective, data.get("sweep"), kind)
     spec = _time(objective, None) if kind == "time" else cyc
+    # the best timing of the cycle's moves beside the octic answer ([optimal]; best_timing = false: none)
+    best = spec.best_timing if kind == "time" else objective.boolean("best_timing", True) if kind == "energy" else False
+    optimal = _optimal(data.get("optimal")) if kind in OPTIMAL_KINDS else None
     objective.finish(("method", "t_steps", "index_m_num"))
     ga = polish = None
     if kind in ("energy", "time"):
@@ -840,7 +841,7 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,
                      trajectory=traj, kind=kind, objective=spec, ga=ga, polish=polish,
                      robot_warnings=tuple(warnings), moves=moves, cycle=cyc,
-                     output=_output(data.get("output"), kind))
+                     output=_output(data.get("output"), kind), optimal=optimal if best else None)
 
 
 def load_config(path: str | Path | None, *, force: bool = False) -> RunConfig:

@@ -4,8 +4,9 @@ produces are ``trajax.scaling``'s, evaluated by ``trajax.evaluators.direct`` (re
 
 from trajax.evaluators.direct import evaluate_trajectory, trajectory_at, trajectory_states
 from trajax.scaling import GridScaling, ProfileScaling, ScalingSample, Trajectory
-from trajax.timing.optimal import OBJECTIVES, OptimalTiming, PathDynamics, TimingError, optimal_timing, path_dynamics
+from trajax.timing.optimal import (OBJECTIVES, CycleTiming, OptimalTiming, PathDynamics, TimingError, optimal_cycle,
+                                   optimal_timing, path_dynamics)
 
-__all__ = ["OBJECTIVES", "GridScaling", "OptimalTiming", "PathDynamics", "ProfileScaling", "ScalingSample",
-           "TimingError", "Trajectory", "evaluate_trajectory", "optimal_timing", "path_dynamics", "trajectory_at",
+__all__ = ["OBJECTIVES", "CycleTiming", "GridScaling", "OptimalTiming", "PathDynamics", "ProfileScaling", "ScalingSample",
+           "TimingError", "Trajectory", "evaluate_trajectory", "optimal_cycle", "optimal_timing", "path_dynamics", "trajectory_at",
            "trajectory_states"]

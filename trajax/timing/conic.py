@@ -37,7 +37,8 @@ class Affine:
 
     def __add__(self, other):
         if isinstance(other, Affine):
-            return Affine(self.F + other.F, self.g + other.g)
+            width = max(self.F.shape[1], other.F.shape[1])  # made before and after more variables
+            return Affine(_widen(self.F, width) + _widen(other.F, width), self.g + other.g)
         return Affine(self.F, self.g + np.broadcast_to(np.asarray(other, float), self.g.shape))
 
     __radd__ = __add__
@@ -68,8 +69,19 @@ class Affine:
         return Affine(sp.csr_matrix(self.F.sum(axis=0)), [self.g.sum()])
 
 
+def _widen(F, width: int):
+    """F [m, w] with zero columns appended to [m, width]: an expression made before later variables."""
+    if F.shape[1] == width:
+        return F
+    F = F.tocsr(copy=True)
+    F.resize((F.shape[0], width))
+    return F
+
+
 def vstack(parts) -> Affine:
-    return Affine(sp.vstack([p.F for p in parts], format="csr"), np.concatenate([p.g for p in parts]))
+    width = max(p.F.shape[1] for p in parts)
+    return Affine(sp.vstack([_widen(p.F, width) for p in parts], format="csr"),
+                  np.concatenate([p.g for p in parts]))
 
 
 def interleave(parts) -> Affine:
@@ -184,7 +196,8 @@ class ConeProgram:
             cones.extend(clarabel.SecondOrderConeT(dim) for _ in range(e.rows // dim))
             dims.extend(("soc", dim) for _ in range(e.rows // dim))
         e = vstack(parts)
-        q = np.asarray(self._objective.F.todense()).reshape(-1)
+        e = Affine(_widen(e.F, self.n), e.g)
+        q = np.asarray(_widen(self._objective.F, self.n).todense()).reshape(-1)
         return ProgramData(sp.csc_matrix(-e.F), e.g, q, cones, dims), float(self._objective.g[0])
 
     def solve(self, *, tol: float = 1e-9, max_iter: int = 200) -> tuple[Solution, ProgramData]:

@@ -286,11 +286,25 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
              sd_end: float, path_jerk_max, viscous: bool, relax: bool = False):
     """The cone program of one sequential convex programming iteration (linearised at beta [P]), or with
     ``relax`` the convex relaxation of the viscous terms (``_torque``'s "relax")."""
+    prog = ConeProgram()
+    v, time_total, energy = _add_move(prog, robot, pd, objective, beta, sd_start=sd_start, sd_end=sd_end,
+                                      path_jerk_max=path_jerk_max, viscous=viscous, relax=relax)
+    if objective == "time":
+        prog.minimise(time_total)
+    else:
+        prog.le(time_total, duration)
+        prog.minimise(energy)
+    return prog, v
+
+
+def _add_move(prog: ConeProgram, robot: Robot, pd: PathDynamics, objective: str, beta, *, sd_start: float,
+              sd_end: float, path_jerk_max, viscous: bool, relax: bool = False):
+    """One move's variables and constraints in ``prog``: returns (its _Vars, its duration T as a one-row
+    expression, its energy for ``objective`` as a one-row expression, None for "time")."""
     limit_mode = "relax" if relax else "upper"
     K = (pd.s.shape[0] - 1) // 2
     n = pd.A.shape[1]
     h = pd.length / K
-    prog = ConeProgram()
     b, c, d = prog.var("b", K + 1), prog.var("c", K + 1), prog.var("d", K)
     cm = prog.var("cm", K) if viscous else None
     e = prog.var("e", len(ENERGY_POINTS) * K * n) if objective == "thesis" else None
@@ -346,10 +360,8 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
             prog.le(expr, jh)
             prog.le(-expr, jh)
     # objective
-    if objective == "time":
-        prog.minimise(time_total)
-    else:
-        prog.le(time_total, duration)
+    energy = None
+    if objective != "time":
         if objective == "thesis":
             parts = []
             for slot, which in enumerate(ENERGY_POINTS):
@@ -357,7 +369,7 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
                 for sign in (1.0, -1.0):
                     prog.le(_torque(prog, v, pd, which, sign * pd.qp, beta, mode=limit_mode) - ew)
                 parts.append((h * ENERGY_WEIGHTS[slot]) * ew.total())
-            prog.minimise(sum(parts[1:], parts[0]))
+            energy = sum(parts[1:], parts[0])
         else:
             eta = float(robot.regen_efficiency) if robot.regen_efficiency is not None else 0.0
             mech = None
@@ -380,8 +392,8 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
                 prog.eq(X(w))
             prog.ge(X(z) - energy)
             prog.ge(X(z) - eta * energy)
-            prog.minimise(X(z).total())
-    return prog, v
+            energy = X(z).total()
+    return v, time_total, energy
 
 
 def _copper_weight(robot: Robot) -> np.ndarray:
@@ -490,3 +502,87 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
                          min_time=value if objective == "time" else None, status=sol.status, kkt=kkt,
                          lower_bound=lower, iterations=clock["count"], setup_s=clock["setup"],
                          solve_s=clock["solve"], **common)
+
+
+class CycleTiming(NamedTuple):
+    """The answer of ``optimal_cycle``: one cone program over every move of a work cycle.
+
+    feasible; scalings: each move's GridScaling (None when infeasible); durations [k] s; value: the program's
+    objective (the least motion time, s, or the least total energy, J); motion_time: sum of the durations (s);
+    min_time: the least motion time where it was computed (always for "time", and for an energy problem whose
+    motion time is too short); status, kkt, setup_s, solve_s as in ``OptimalTiming``; intervals: K per move."""
+
+    feasible: bool
+    scalings: list | None
+    durations: list | None
+    objective: str
+    value: float
+    motion_time: float
+    min_time: float | None
+    status: str
+    kkt: KKT | None
+    setup_s: float
+    solve_s: float
+    intervals: int
+
+
+def optimal_cycle(robot: Robot, paths, objective: str = "time", motion_time: float | None = None, *,
+                  intervals: int = DEFAULT_INTERVALS, tol: float = 1e-8, dynamics=None) -> CycleTiming:
+    """The best timing of a work cycle of rest-to-rest moves ``paths`` (each a joint path), over every time
+    scaling of every move at once:
+
+    * "time": the least motion time, the sum of the moves' least times;
+    * "thesis" or "electrical": the least total energy of motions whose durations add up to at most
+      ``motion_time`` s (the split of the cycle's time between the moves is the program's: exact, as each move's
+      least energy E_k*(t) is convex in t).
+
+    Dwells between the moves are rests at the move ends and cost no energy under eq. 5.2 (under the drive model
+    their holding current is the caller's to add; it does not depend on the timing). ``dynamics``: the moves'
+    ``path_dynamics`` at K intervals. Drives with viscous friction are refused here (sequential convex
+    programming is done for single moves, ``optimal_timing``)."""
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if objective != "time" and (motion_time is None or not motion_time > 0.0):
+        raise ValueError(f"an energy objective needs a motion time > 0, got {motion_time!r}")
+    t0 = _time.perf_counter()
+    pds = list(dynamics) if dynamics is not None else [path_dynamics(robot, p, intervals) for p in paths]
+    if any(np.any(pd.C != 0.0) for pd in pds):
+        raise ValueError("optimal_cycle: drives with viscous friction need sequential convex programming, "
+                         "done for single moves (optimal_timing)")
+    K = (pds[0].s.shape[0] - 1) // 2
+    prog = ConeProgram()
+    parts = [_add_move(prog, robot, pd, objective, np.ones(pd.s.shape[0]), sd_start=0.0, sd_end=0.0,
+                       path_jerk_max=None, viscous=False) for pd in pds]
+    total_time = sum((p[1] for p in parts[1:]), parts[0][1])
+    if objective == "time":
+        prog.minimise(total_time)
+    else:
+        prog.le(total_time, motion_time)
+        prog.minimise(sum((p[2] for p in parts[1:]), parts[0][2]))
+    t1 = _time.perf_counter()
+    sol, data = prog.solve(tol=tol)
+    setup, solve = t1 - t0, _time.perf_counter() - t1
+    if sol.status in INFEASIBLE:
+        min_time = None
+        if objective != "time":
+            fastest = optimal_cycle(robot, paths, "time", intervals=K, tol=tol, dynamics=pds)
+            min_time = fastest.value if fastest.feasible else None
+        return CycleTiming(False, None, None, objective, float("nan"), float("nan"), min_time, sol.status, None,
+                           setup, solve, K)
+    if sol.status not in SOLVED:
+        raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} iterations")
+    scalings, durations = [], []
+    scale = 1.0
+    for pd, (v, _, _) in zip(pds, parts):
+        s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
+        sd = np.sqrt(b_nodes)
+        durations.append(float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:]))))
+        scalings.append((s_nodes, b_nodes))
+    total = float(sum(durations))
+    if objective != "time" and total > motion_time:
+        scale = total / motion_time  # the bound holds to the solver's tolerance: end by it exactly
+    out = [GridScaling(jnp.asarray(s), jnp.asarray(b * scale**2)) for s, b in scalings]
+    durations = [d / scale for d in durations]
+    value = float(sol.objective)
+    return CycleTiming(True, out, durations, objective, value, float(sum(durations)),
+                       value if objective == "time" else None, sol.status, kkt_residuals(sol, data), setup, solve, K)

@@ -320,10 +320,48 @@ def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
     _print_moves(points, dwells)
     print_table([("min cycle time", f"{ct.cycle_time:.6f} s (motion {ct.motion_time:.6f} s + dwells "
                                     f"{ct.dwell_time:g} s)"), *_electrical_rows(tot), ("feasible", str(ct.feasible))])
+    best = cycle_best_timing(cfg, robot, paths, "time", None, ct.motion_time) if ct.feasible else None
     return {"objective": "time", "method": ct.method, "feasible": ct.feasible,
             "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
             **{k: v for k, v in tot.items() if k not in ("feasible",)},
-            "per_move": move_rows(cfg, points, hold)}
+            "per_move": move_rows(cfg, points, hold), **({"best_timing": best} if best else {})}
+
+
+def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_value: float) -> dict | None:
+    """Beside an octic cycle answer: the best timing of the same moves over every time scaling
+    (``trajax.timing.optimal_cycle``: the least motion time, or the least energy of motions that end by the
+    motion time, the split between the moves its own), how far above it the octic lies, and one printed line.
+    None where the run does not ask for it (``[objective] best_timing = false``)."""
+    if cfg.optimal is None:
+        return None
+    from trajax.timing import optimal_cycle
+
+    stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
+    try:
+        with config_key("optimal"):
+            best = optimal_cycle(robot, paths, objective, motion_time, intervals=cfg.optimal.intervals)
+    except ValueError as exc:  # viscous friction: single moves only
+        return {"note": str(exc)}
+    if not best.feasible:
+        return {"feasible": False, "min_motion_time_s": best.min_time}
+    value = best.value
+    sampled = None
+    if objective != "time":  # the moves' trajectories sampled and evaluated, as beside a single move
+        from trajax.app.modes.optimal import COMPARISON_SAMPLES
+        from trajax.timing import Trajectory, evaluate_trajectory
+
+        samples = max(cfg.trajectory.samples, COMPARISON_SAMPLES)
+        sampled = float(sum(evaluate_trajectory(robot, Trajectory(p, sc), samples=samples).summary.energy
+                            for p, sc in zip(paths, best.scalings)))
+        value = sampled
+    above = 100.0 * (octic_value / value - 1.0)
+    unit = "s" if objective == "time" else "J"
+    what = "least motion time" if objective == "time" else "least energy"
+    print(f"  best timing: {what} {value:.6f} {unit} (the moves {', '.join(f'{d:.4f}' for d in best.durations)}"
+          f" s): octic {above:+.1f} % above the best timing of these paths")
+    return {"objective": objective, "value": value, "program_value": best.value, "durations_s": best.durations,
+            "motion_time_s": best.motion_time, "octic_above_percent": above, "intervals": best.intervals,
+            "global_optimum": True, "kkt": dict(best.kkt._asdict())}
 
 
 def equal_split_reference(cycle, total) -> dict:
@@ -389,6 +427,9 @@ def _energy(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
                                  f"{100 * doc['energy_saved_relative']:.2f} %"),
                  ("marginals dE*/dt", marginal_text(mg)),
                  ("min cycle time", f"{ct.cycle_time:.6f} s")])
+    best = cycle_best_timing(cfg, robot, paths, "thesis", total, doc["energy_J"])
+    if best is not None:
+        doc["best_timing"] = best
     return doc
 
 
