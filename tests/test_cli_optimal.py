@@ -188,3 +188,27 @@ def test_a_cycle_answer_reports_the_best_timing_of_its_moves(tmp_path, capsys):
     assert "above the best timing of these paths" in capsys.readouterr().out
     code, out = _run(tmp_path, CYCLE.format(extra="best_timing = false"), "cycle_off")
     assert code == 0 and "best_timing" not in json.loads((out / "result.json").read_text())
+
+
+def test_a_cycle_timed_by_the_best_timing(tmp_path):
+    """profile = "optimal" over [[moves]]: the cycle's moves timed by one cone program, the same program as
+    the octic cycle's best_timing (the same value to 1e-9), its durations adding up to the motion time, every
+    move's trajectory sampled and feasible, the CSV's time strictly increasing through the dwell; a motion time
+    below the least one is an answer."""
+    text = CYCLE.format(extra="").replace('method = "exact"\nt_steps = 64\nindex_m_num = 17\n', "")
+    text = text.replace("samples = 101\n", 'samples = 101\nprofile = "optimal"\n')
+    code, out = _run(tmp_path, text, "opt_cycle")
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    assert r["feasible"] and r["motion_time_s"] == pytest.approx(1.2, rel=1e-6)
+    assert r["cycle_time_s"] == pytest.approx(1.4, rel=1e-6)
+    code, octic = _run(tmp_path, CYCLE.format(extra=""), "octic_cycle")
+    best = json.loads((octic / "result.json").read_text())["best_timing"]
+    assert r["program"]["value"] == pytest.approx(best["program_value"], rel=1e-9)
+    assert [m["tf"] for m in r["per_move"]] == pytest.approx(best["durations_s"], rel=1e-9)
+    assert all(m["feasible"] for m in r["per_move"])
+    rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)
+    assert np.all(np.diff(rows["t_s"]) > 0) and rows["t_s"][-1] == pytest.approx(1.4, rel=1e-6)
+    code, out = _run(tmp_path, text.replace("cycle_time = 1.2", "cycle_time = 0.3"), "opt_cycle_short")
+    r = json.loads((out / "result.json").read_text())
+    assert code == 0 and not r["feasible"] and "below the least motion time" in r["note"]

@@ -322,7 +322,8 @@ class RunConfig:
                "objective": self.objective.to_json()}
         if self.moves is not None:
             out["moves"] = [m.to_json() for m in self.moves]
-            out["cycle"] = self.cycle.to_json()
+            if self.cycle is not None:  # profile = "optimal" has no octic search settings
+                out["cycle"] = self.cycle.to_json()
         else:
             out["route"] = self.route.to_json()
             out["route"].pop("length_m", None)
@@ -527,7 +528,8 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
         shape = t.number("cruise_ratio", DEFAULT_CRUISE_RATIO, gt=1.0, le=2.0)
     t.finish(("index_m", "cruise_ratio") if shape_name is None else ())
     if profile == OPTIMAL:
-        return _optimal_trajectory(t, kind, cycle, samples, tf, precision, evaluator)
+        t.finish()
+        return _optimal_trajectory(t, kind, cycle, samples, tf, precision, evaluator, cycle_time)
     # Which of shape and tf each kind needs, and which it chooses itself (written once for every kind).
     if kind in OCTIC_KINDS and profile != "octic":
         raise ConfigError(f"trajectory.profile: kind = \"{kind}\" searches the octic profile's index_m, "
@@ -548,14 +550,19 @@ def _trajectory(data, kind: str, cycle: bool = False) -> TrajectorySpec:
     return TrajectorySpec(profile, samples, shape, tf, precision, evaluator)
 
 
-def _optimal_trajectory(t: Table, kind: str, cycle: bool, samples, tf, precision, evaluator) -> TrajectorySpec:
-    """profile = "optimal": the best time scaling of the path (trajax.timing) for kind = "energy" (at tf) or
-    "time"; no shape parameter, and the direct evaluator checks the answer at ``samples`` times."""
+def _optimal_trajectory(t: Table, kind: str, cycle: bool, samples, tf, precision, evaluator,
+                        cycle_time=None) -> TrajectorySpec:
+    """profile = "optimal": the best time scaling of the path (trajax.timing) for kind = "energy" (at tf; a
+    cycle: at its motion time) or "time"; no shape parameter, and the direct evaluator checks the answer at
+    ``samples`` times."""
     if kind not in OPTIMAL_KINDS:
         raise ConfigError(f"trajectory.profile: \"optimal\" is the best timing of the path for kind = \"energy\" "
                           f"or \"time\", not kind = \"{kind}\"")
-    if cycle:
-        raise ConfigError("trajectory.profile: a cycle of [[moves]] uses the octic profile, got 'optimal'")
+    if cycle:  # tf was refused with the cycle's reason; the motion time is cycle_time
+        if evaluator != "default" or precision != "float64":
+            raise ConfigError("trajectory.evaluator: not used by profile = \"optimal\"" if evaluator != "default"
+                              else "trajectory.precision: a cycle runs in float64")
+        return TrajectorySpec(OPTIMAL, samples, None, None, precision, evaluator, cycle_time)
     if evaluator != "default":
         raise ConfigError("trajectory.evaluator: not used by profile = \"optimal\" (its answer is a cone "
                           "program's, checked by the direct evaluator)")
@@ -826,6 +833,18 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
         raise ConfigError("route: give either [route] (one move) or [[moves]] (a cycle), not both")
     moves = parse_moves(data["moves"], robot.n_joints, kind)
     traj = _trajectory(data.get("trajectory"), kind, cycle=True)
+    if traj.profile == OPTIMAL:
+        for key in ("method", "t_steps", "index_m_num", "best_timing"):
+            objective.reject(key, "not used by profile = \"optimal\" (a key of the octic cycle's search)")
+        for table in ("ga", "polish"):
+            if data.get(table) is not None:
+                raise ConfigError(f"{table}: this table is not used by profile = \"optimal\" (no GA: a cone program)")
+        objective.finish()
+        return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot,
+                         route=None, trajectory=traj, kind=kind,
+                         objective=OptimalTimeSpec() if kind == "time" else EnergySpec("optimal", False, "thesis", False),
+                         robot_warnings=tuple(warnings), moves=moves, cycle=None,
+                         output=_output(data.get("output"), kind), optimal=_optimal(data.get("optimal")))
     cyc = parse_cycle_objective(objective, data.get("sweep"), kind)
     spec = _time(objective, None) if kind == "time" else cyc
     # the best timing of the cycle's moves beside the octic answer ([optimal]; best_timing = false: none)

@@ -109,10 +109,12 @@ def _concat(parts: list[Rows]) -> Rows:
     return Rows(*(np.concatenate([getattr(p, f) for p in parts]) for f in Rows._fields))
 
 
-def cycle_rows(robot, paths, index_m, tf, dwells, results, hold, *, rate_hz: float | None, profile: str) -> Rows:
+def cycle_rows(robot, paths, index_m, tf, dwells, results, hold, *, rate_hz: float | None, profile: str,
+               scalings=None) -> Rows:
     """A cycle's rows: each move k (1-based in ``move``) from its start time, then its dwell (the end
     configuration held: qd = qdd = 0, ``hold[k]``'s torque and bus power). ``results``: the moves' EvalResults
-    (their samples where rate_hz is None)."""
+    (their samples where rate_hz is None); ``scalings``: the moves' time scalings where they are not the
+    profile at (index_m, tf)."""
     parts, t0 = [], 0.0
     grid = None
     if rate_hz is not None:
@@ -137,7 +139,8 @@ def cycle_rows(robot, paths, index_m, tf, dwells, results, hold, *, rate_hz: flo
             # the grid's times in (t0, t1] (and t0 itself on the first move) belong to this move
             sel = grid[(grid > t0 + GRID_SLACK_S if not first else grid >= t0) & (grid <= t1 + GRID_SLACK_S)]
             if sel.size:
-                rows = _at(robot, path, m, t_k, np.minimum(sel - t0, float(t_k)), profile)
+                rows = _at(robot, path, m, t_k, np.minimum(sel - t0, float(t_k)), profile,
+                           None if scalings is None else scalings[k])
                 parts.append(rows._replace(t=sel, move=np.full(sel.size, k + 1.0)))
             sel = grid[(grid > t1 + GRID_SLACK_S) & (grid <= t1 + dwell + GRID_SLACK_S)]
             if sel.size:

@@ -99,8 +99,10 @@ def estimate(cfg) -> tuple[int, str]:
         if kind == "time" and not cfg.moves:  # GA + bisection as one program: a history row per step
             terms["objective.max_steps"] = cfg.objective.max_steps * (ga.max_generations + 16) * 64
     if cfg.moves:
-        cyc = cfg.cycle
-        if kind == "sweep" or (kind == "energy" and cyc.method == "exact"):  # the exact split's energy tables
+        cyc = cfg.cycle  # None for profile = "optimal": no octic energy tables
+        if cyc is None:
+            pass
+        elif kind == "sweep" or (kind == "energy" and cyc.method == "exact"):  # the exact split's energy tables
             chunk = min(16384, (cyc.t_steps + 1) * cyc.index_m_num)  # trajax.cycle.cycle_energy_tables
             key = "sweep.t_steps" if kind == "sweep" else "objective.t_steps"  # where the cycle's grid is given
             terms[key] = chunk * samples * per + moves * (cyc.t_steps + 1) * cyc.index_m_num * 8

@@ -180,20 +180,22 @@ def energy_totals(cfg, points, hold) -> dict:
     return out
 
 
-def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold, viewer=True) -> list:
+def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, hold, viewer=True, *,
+                       results=None, scalings=None) -> list:
     """trajectory.csv (and the ``[output]`` formats and rate, ``trajax.app.exports.cycle_rows``: each move by
     the direct evaluator, each dwell as rows holding the end configuration with ``hold``'s torque and bus
     power), torques_speeds.png, animation.gif and viewer.html of the whole cycle. Returns the moves' EvalResults."""
     from trajax.app import exports
 
-    results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
+    if results is None:  # the octic moves at (index_m, tf); given: the moves' own trajectories (``scalings``)
+        results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
     out = cfg.output
     stage("writing " + ", ".join(exports.FILES[f] for f in out.formats) + ", torques_speeds.png")
     dwells = [mv.dwell_s for mv in cfg.moves]
     if out.rate_hz is not None:
         stage(f"{exports.FILES['csv']}: the direct evaluator every 1/{out.rate_hz:g} s over the cycle")
     rows = exports.cycle_rows(robot, paths, index_m, tf, dwells, results, hold, rate_hz=out.rate_hz,
-                              profile=cfg.trajectory.profile)
+                              profile=cfg.trajectory.profile, scalings=scalings)
     exports.write_trajectory(files, robot, rows, out.formats)
     spans, t0 = [], 0.0  # (move number, start, end of motion, end of dwell) s
     for mv, t in zip(cfg.moves, tf):
@@ -241,6 +243,11 @@ def run(cfg, files, opts):
     paths, meetings = build_paths(cfg)
     robot = cfg.robot
     traj = cfg.trajectory
+    if traj.profile == "optimal":  # every move's best timing at once: one cone program, no octic tables
+        t_start = search_clock()
+        doc = _optimal(cfg, files, opts, robot, paths, [m.dwell_s for m in cfg.moves], holdings(robot, paths))
+        doc["search_s"] = time.perf_counter() - t_start
+        return CycleRun({**_head(cfg, meetings), **doc})
     # evaluate needs no tables (the direct evaluator per move)
     if cfg.kind != "evaluate":
         stage(f"cycle: path-dynamics tables of {len(paths)} moves")
@@ -292,7 +299,8 @@ def _print_moves(points, dwells) -> None:
     rows = []
     for k, (p, d) in enumerate(zip(points, dwells), start=1):
         b, j = p.binding
-        rows.append((f"move {k}", f"index_m {p.shape:.6f}, tf {p.tf:.6f} s, E {p.energy_J:.6f} J, r {p.ratio:.6f} "
+        shape = "optimal timing" if p.shape is None else f"index_m {p.shape:.6f}"
+        rows.append((f"move {k}", f"{shape}, tf {p.tf:.6f} s, E {p.energy_J:.6f} J, r {p.ratio:.6f} "
                                   f"({b}, joint {j})" + (f", dwell {d:g} s" if d else "")))
     print_table(rows)
 
@@ -325,6 +333,46 @@ def _time(cfg, files, opts, robot, paths, cycle, dwells, hold) -> dict:
             "min_cycle_time_s": ct.cycle_time, "min_motion_time_s": ct.motion_time,
             **{k: v for k, v in tot.items() if k not in ("feasible",)},
             "per_move": move_rows(cfg, points, hold), **({"best_timing": best} if best else {})}
+
+
+def _optimal(cfg, files, opts, robot, paths, dwells, hold) -> dict:
+    """profile = "optimal" over [[moves]]: the best timing of every move at once (``optimal_cycle``: the least
+    motion time, or the least energy of motions that end by the cycle's motion time, the split the program's),
+    each move's trajectory sampled and evaluated by the direct evaluator, and the cycle's files."""
+    from trajax.app.modes.common import _checked
+    from trajax.timing import Trajectory, evaluate_trajectory, optimal_cycle
+
+    objective = "time" if cfg.kind == "time" else "thesis"
+    motion = cfg.trajectory.cycle_time
+    stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
+    with config_key("optimal"):
+        best = optimal_cycle(robot, paths, objective, motion, intervals=cfg.optimal.intervals)
+    what = "least motion time" if objective == "time" else f"least energy at motion time {motion:g} s"
+    print(f"trajax {cfg.kind}: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, optimal timing, {what}")
+    doc = {"objective": cfg.kind, "method": "cone program (Clarabel)", "feasible": bool(best.feasible),
+           "program": {"value": best.value if best.feasible else None, "status": best.status,
+                       "intervals": best.intervals, "setup_s": best.setup_s, "solve_s": best.solve_s,
+                       **({"kkt": dict(best.kkt._asdict())} if best.kkt is not None else {})}}
+    if not best.feasible:
+        msg = ("INFEASIBLE: no timing of these moves meets the limits" if best.min_time is None else
+               f"INFEASIBLE: the motion time {motion:g} s is below the least motion time of these moves, "
+               f"{best.min_time:.6f} s")
+        print(f"  {msg}")
+        return {**doc, "note": msg, "min_motion_time_s": best.min_time}
+    results = [_checked(jax.tree_util.tree_map(np.asarray, evaluate_trajectory(
+        robot, Trajectory(p, sc), samples=cfg.trajectory.samples))) for p, sc in zip(paths, best.scalings)]
+    write_cycle_answer(files, cfg, robot, paths, [None] * len(paths), best.durations,
+                       f"{cfg.name}: optimal timing, {what}", opts.animation, hold, viewer=opts.viewer,
+                       results=results, scalings=best.scalings)
+    points = [Point.of(None, d, r.summary) for d, r in zip(best.durations, results)]
+    tot = energy_totals(cfg, points, hold)
+    _print_moves(points, dwells)
+    print_table([("motion time", f"{best.motion_time:.6f} s (+ dwells {sum(dwells):g} s)"),
+                 ("energy", f"{tot['energy_J']:.6f} J (program {best.value:.6f} "
+                            f"{'s' if objective == 'time' else 'J'})"), *_electrical_rows(tot),
+                 ("feasible", str(all(p.feasible for p in points)))])
+    return {**doc, **tot, "motion_time_s": best.motion_time, "cycle_time_s": best.motion_time + float(sum(dwells)),
+            "feasible": all(p.feasible for p in points), "per_move": move_rows(cfg, points, hold)}
 
 
 def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_value: float) -> dict | None:
