@@ -402,6 +402,22 @@ def _copper_weight(robot: Robot) -> np.ndarray:
     return np.asarray(robot.resistance / (robot.gear_ratio * robot.torque_constant) ** 2, float)
 
 
+def _grid_scalings(pds, b_solutions, bound: float | None):
+    """The moves' GridScalings and durations (s, in numpy: GridScaling.duration's formula) from the solver's b
+    at each move's nodes. Where the durations' sum overshoots ``bound`` (s; None: no bound) by the solver's
+    tolerance (~1e-8 relative), every move is sped up by that factor (b scaled by its square), so that the
+    motions end by the bound exactly, well inside the limits' margin."""
+    nodes = [(pd.s[0::2], np.maximum(b, 0.0)) for pd, b in zip(pds, b_solutions)]
+    durations = []
+    for s, b in nodes:
+        sd = np.sqrt(b)
+        durations.append(float(np.sum(2.0 * np.diff(s) / (sd[:-1] + sd[1:]))))
+    total = float(sum(durations))
+    scale = total / bound if bound is not None and total > bound else 1.0
+    return ([GridScaling(jnp.asarray(s), jnp.asarray(b * scale**2)) for s, b in nodes],
+            [d / scale for d in durations])
+
+
 def _point_b(bnodes: np.ndarray) -> np.ndarray:
     """b at the 2 K + 1 points from b at the K + 1 nodes (linear in s on each interval)."""
     out = np.empty(2 * bnodes.shape[0] - 1)
@@ -487,16 +503,7 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     if viscous:
         relaxed, _, _ = run(pd, np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12)), relax=True)
         lower = float(relaxed.objective) if relaxed.status in SOLVED else None
-    s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
-    sd = np.sqrt(b_nodes)
-    duration = float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:])))  # GridScaling.duration, in numpy
-    if objective != "time" and duration > duration_bound:
-        # the duration bound holds to the solver's tolerance (~1e-8 relative): speeding the motion up by that
-        # factor makes it end by the bound exactly, well inside the limits' margin
-        b_nodes = b_nodes * (duration / duration_bound) ** 2
-        sd = np.sqrt(b_nodes)
-        duration = float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:])))
-    scaling = GridScaling(jnp.asarray(s_nodes), jnp.asarray(b_nodes))
+    (scaling,), (duration,) = _grid_scalings([pd], [sol.x[v.b]], None if objective == "time" else duration_bound)
     value = float(sol.objective)
     return OptimalTiming(True, scaling, value=value, duration=duration,
                          min_time=value if objective == "time" else None, status=sol.status, kkt=kkt,
@@ -571,18 +578,8 @@ def optimal_cycle(robot: Robot, paths, objective: str = "time", motion_time: flo
                            setup, solve, K)
     if sol.status not in SOLVED:
         raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} iterations")
-    scalings, durations = [], []
-    scale = 1.0
-    for pd, (v, _, _) in zip(pds, parts):
-        s_nodes, b_nodes = pd.s[0::2], np.maximum(sol.x[v.b], 0.0)
-        sd = np.sqrt(b_nodes)
-        durations.append(float(np.sum(2.0 * np.diff(s_nodes) / (sd[:-1] + sd[1:]))))
-        scalings.append((s_nodes, b_nodes))
-    total = float(sum(durations))
-    if objective != "time" and total > motion_time:
-        scale = total / motion_time  # the bound holds to the solver's tolerance: end by it exactly
-    out = [GridScaling(jnp.asarray(s), jnp.asarray(b * scale**2)) for s, b in scalings]
-    durations = [d / scale for d in durations]
+    out, durations = _grid_scalings(pds, [sol.x[v.b] for v, _, _ in parts],
+                                    None if objective == "time" else motion_time)
     value = float(sol.objective)
     return CycleTiming(True, out, durations, objective, value, float(sum(durations)),
                        value if objective == "time" else None, sol.status, kkt_residuals(sol, data), setup, solve, K)
