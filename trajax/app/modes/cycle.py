@@ -339,8 +339,8 @@ def _optimal(cfg, files, opts, robot, paths, dwells, hold) -> dict:
     """profile = "optimal" over [[moves]]: the best timing of every move at once (``optimal_cycle``: the least
     motion time, or the least energy of motions that end by the cycle's motion time, the split the program's),
     each move's trajectory sampled and evaluated by the direct evaluator, and the cycle's files."""
-    from trajax.app.modes.common import _checked
-    from trajax.timing import Trajectory, evaluate_trajectory, optimal_cycle
+    from trajax.app.modes.optimal import sampled
+    from trajax.timing import optimal_cycle
 
     objective = "time" if cfg.kind == "time" else "thesis"
     motion = cfg.trajectory.cycle_time
@@ -359,8 +359,7 @@ def _optimal(cfg, files, opts, robot, paths, dwells, hold) -> dict:
                f"{best.min_time:.6f} s")
         print(f"  {msg}")
         return {**doc, "note": msg, "min_motion_time_s": best.min_time}
-    results = [_checked(jax.tree_util.tree_map(np.asarray, evaluate_trajectory(
-        robot, Trajectory(p, sc), samples=cfg.trajectory.samples))) for p, sc in zip(paths, best.scalings)]
+    results = [sampled(cfg, robot, p, sc) for p, sc in zip(paths, best.scalings)]
     write_cycle_answer(files, cfg, robot, paths, [None] * len(paths), best.durations,
                        f"{cfg.name}: optimal timing, {what}", opts.animation, hold, viewer=opts.viewer,
                        results=results, scalings=best.scalings)
@@ -393,15 +392,11 @@ def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_valu
     if not best.feasible:
         return {"feasible": False, "min_motion_time_s": best.min_time}
     value = best.value
-    sampled = None
     if objective != "time":  # the moves' trajectories sampled and evaluated, as beside a single move
-        from trajax.app.modes.optimal import COMPARISON_SAMPLES
-        from trajax.timing import Trajectory, evaluate_trajectory
+        from trajax.app.modes.optimal import COMPARISON_SAMPLES, sampled
 
         samples = max(cfg.trajectory.samples, COMPARISON_SAMPLES)
-        sampled = float(sum(evaluate_trajectory(robot, Trajectory(p, sc), samples=samples).summary.energy
-                            for p, sc in zip(paths, best.scalings)))
-        value = sampled
+        value = float(sum(sampled(cfg, robot, p, sc, samples).summary.energy for p, sc in zip(paths, best.scalings)))
     above = 100.0 * (octic_value / value - 1.0)
     unit = "s" if objective == "time" else "J"
     what = "least motion time" if objective == "time" else "least energy"

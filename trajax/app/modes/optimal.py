@@ -47,10 +47,10 @@ def solve(cfg: RunConfig, robot, jpath, objective: str, duration: float | None) 
                               path_jerk_max=spec.path_jerk_max, scp_iterations=spec.scp_iterations)
 
 
-def sampled(cfg: RunConfig, robot, jpath, answer: OptimalTiming, samples: int | None = None):
-    """The answer's trajectory at ``samples`` (default: the run's) times, evaluated in full (numpy); NaN/Inf
-    is an error."""
-    res = evaluate_trajectory(robot, Trajectory(jpath, answer.scaling), samples=samples or cfg.trajectory.samples)
+def sampled(cfg: RunConfig, robot, jpath, scaling, samples: int | None = None):
+    """The trajectory of ``jpath`` timed by ``scaling`` at ``samples`` (default: the run's) times, evaluated in
+    full (numpy); NaN/Inf is an error."""
+    res = evaluate_trajectory(robot, Trajectory(jpath, scaling), samples=samples or cfg.trajectory.samples)
     return _checked(jax.tree_util.tree_map(np.asarray, res))
 
 
@@ -143,7 +143,7 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimalRun:
         print(head)
         print(f"  {msg}")
         return OptimalRun(cfg, None, program, None, Timing(search_s), msg)
-    res = sampled(cfg, robot, jpath, answer)
+    res = sampled(cfg, robot, jpath, answer.scaling)
     point = Point.of(None, answer.duration, res.summary)
     octic_best = best_octic(cfg, robot, jpath, objective, duration)
     octic = None
@@ -200,7 +200,7 @@ def best_timing_report(cfg: RunConfig, robot, jpath, answer: Point) -> dict | No
         best = solve(cfg, robot, jpath, objective, answer.tf)
         if best.feasible:
             samples = max(cfg.trajectory.samples, COMPARISON_SAMPLES)
-            p = Point.of(None, best.duration, sampled(cfg, robot, jpath, best, samples).summary)
+            p = Point.of(None, best.duration, sampled(cfg, robot, jpath, best.scaling, samples).summary)
             value = _energy_of(p, objective)
             out.update({"energy_model": objective, "duration_s": best.duration, "energy_J": value,
                         "samples": samples, "program_value": best.value, "global_optimum": best.global_optimum,
