@@ -96,6 +96,20 @@ class CycleSpec(NamedTuple):
         return self._asdict()
 
 
+def _seed_and_branch(t: Table, first: bool, n_joints: int):
+    """A Cartesian move's ``q_seed_deg`` (the first move's only: later moves continue from the previous end
+    configuration) and IK ``branch``: (seed tuple or None, Branch or None)."""
+    seed = branch = None
+    if t.has("q_seed_deg"):
+        if not first:
+            t.reject("q_seed_deg", "only the first move takes a seed (later moves continue from the previous end "
+                                   "configuration)")
+        seed = tuple(t.vector("q_seed_deg", n_joints).tolist())
+    if t.has("branch"):
+        branch = _branch(t.raw("branch"))
+    return seed, branch
+
+
 def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
     """Validate the [[moves]] array (a list of tables) of a config whose [objective] kind is ``kind``."""
     if kind not in CYCLE_KINDS:
@@ -121,13 +135,7 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
             extra["points"] = tuple(map(tuple, pts.tolist()))
             extra["blend_radius"] = _radii(t, len(pts) - (1 if not first else 2))
             extra["rpy_points"] = _rpy_points(t, len(pts), DEFAULT_RPY_DEG if first else None)
-            if t.has("q_seed_deg"):
-                if not first:
-                    t.reject("q_seed_deg", "only the first move takes a seed (later moves continue from the "
-                                           "previous end configuration)")
-                seed = tuple(t.vector("q_seed_deg", n_joints).tolist())
-            if t.has("branch"):
-                branch = _branch(t.raw("branch"))
+            seed, branch = _seed_and_branch(t, first, n_joints)
         elif mkind == "joint":
             if first and not t.has("q_start_deg"):
                 raise ConfigError(f"{name}.q_start_deg: missing (required on the first move; a later joint move "
@@ -145,13 +153,7 @@ def parse_moves(data, n_joints: int, kind: str) -> tuple[MoveSpec, ...]:
             if t.has("rpy_deg") or first:
                 rpy = tuple(t.vector("rpy_deg", 3, list(DEFAULT_RPY_DEG)).tolist())
             rpy_end = tuple(t.vector("rpy_deg_end", 3).tolist()) if t.has("rpy_deg_end") else None
-            if t.has("q_seed_deg"):
-                if not first:
-                    t.reject("q_seed_deg", "only the first move takes a seed (later moves continue from the "
-                                           "previous end configuration)")
-                seed = tuple(t.vector("q_seed_deg", n_joints).tolist())
-            if t.has("branch"):
-                branch = _branch(t.raw("branch"))
+            seed, branch = _seed_and_branch(t, first, n_joints)
         dwell = t.number("dwell_s", 0.0, ge=0.0)
         index_m = tf = None
         if kind == "evaluate":
