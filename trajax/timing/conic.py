@@ -22,29 +22,46 @@ import scipy.sparse as sp
 
 
 class Affine:
-    """F x + g: F sparse [m, n_var] (CSR), g [m]. The variables' count n_var is fixed by the program."""
+    """F x + g with F sparse [m, n_var] held as COO triplets (rows r, columns c, values v; duplicates add up)
+    and g [m]: sums, scalings and row selections are concatenations and gathers of the triplets, so that a
+    program's thousands of rows are assembled without a sparse-matrix conversion per operation. Columns are
+    absolute variable indices: an expression made before later variables are declared stays valid."""
 
-    __slots__ = ("F", "g")
+    __slots__ = ("r", "c", "v", "g")
     __array_ufunc__ = None  # ``ndarray - Affine`` defers to Affine.__rsub__ instead of broadcasting
 
-    def __init__(self, F, g):
-        self.F = sp.csr_matrix(F)
+    def __init__(self, r, c, v, g):
+        self.r = np.asarray(r, dtype=np.int64).reshape(-1)
+        self.c = np.asarray(c, dtype=np.int64).reshape(-1)
+        self.v = np.asarray(v, dtype=float).reshape(-1)
         self.g = np.asarray(g, dtype=float).reshape(-1)
+
+    @classmethod
+    def from_matrix(cls, F, g) -> "Affine":
+        """From a scipy.sparse matrix F [m, n_var] and g [m]."""
+        F = sp.coo_matrix(F)
+        return cls(F.row, F.col, F.data, g)
 
     @property
     def rows(self) -> int:
-        return self.F.shape[0]
+        return self.g.shape[0]
+
+    def matrix(self, width: int) -> sp.csr_matrix:
+        """F as CSR [m, width] (duplicate entries summed)."""
+        return sp.csr_matrix((self.v, (self.r, self.c)), shape=(self.rows, width))
 
     def __add__(self, other):
         if isinstance(other, Affine):
-            width = max(self.F.shape[1], other.F.shape[1])  # made before and after more variables
-            return Affine(_widen(self.F, width) + _widen(other.F, width), self.g + other.g)
-        return Affine(self.F, self.g + np.broadcast_to(np.asarray(other, float), self.g.shape))
+            if other.rows != self.rows:
+                raise ValueError(f"adding expressions of {self.rows} and {other.rows} rows")
+            return Affine(np.concatenate([self.r, other.r]), np.concatenate([self.c, other.c]),
+                          np.concatenate([self.v, other.v]), self.g + other.g)
+        return Affine(self.r, self.c, self.v, self.g + np.broadcast_to(np.asarray(other, float), self.g.shape))
 
     __radd__ = __add__
 
     def __neg__(self):
-        return Affine(-self.F, -self.g)
+        return Affine(self.r, self.c, -self.v, -self.g)
 
     def __sub__(self, other):
         return self + (-other)
@@ -54,43 +71,57 @@ class Affine:
 
     def scale(self, w):
         """Row-wise product w * (F x + g), w scalar or [m]."""
-        w = np.broadcast_to(np.asarray(w, float), self.g.shape)
-        return Affine(sp.diags(w) @ self.F, w * self.g)
+        if np.ndim(w) == 0:
+            w = float(w)
+            return Affine(self.r, self.c, w * self.v, w * self.g)
+        w = np.asarray(w, float).reshape(-1)
+        return Affine(self.r, self.c, w[self.r] * self.v, w * self.g)
 
     __mul__ = scale
     __rmul__ = scale
 
     def __getitem__(self, idx):
-        idx = np.arange(self.rows)[idx]
-        return Affine(self.F[idx], self.g[idx])
+        """The rows idx (a slice, indices in any order, repeats allowed, or a mask) as a new expression."""
+        sel = np.arange(self.rows)[idx]
+        # each triplet goes to every new row that selects its row: group the triplets by row, then gather
+        order = np.argsort(self.r, kind="stable")
+        starts = np.searchsorted(self.r[order], np.arange(self.rows + 1))
+        counts = (starts[1:] - starts[:-1])[sel]
+        new_rows = np.repeat(np.arange(sel.size), counts)
+        offsets = np.arange(new_rows.size) - np.repeat(np.cumsum(counts) - counts, counts)
+        take = order[np.repeat(starts[:-1][sel], counts) + offsets]
+        return Affine(new_rows, self.c[take], self.v[take], self.g[sel])
 
     def total(self):
         """The sum of the rows: one row."""
-        return Affine(sp.csr_matrix(self.F.sum(axis=0)), [self.g.sum()])
+        return Affine(np.zeros_like(self.r), self.c, self.v, [self.g.sum()])
 
-
-def _widen(F, width: int):
-    """F [m, w] with zero columns appended to [m, width]: an expression made before later variables."""
-    if F.shape[1] == width:
-        return F
-    F = F.tocsr(copy=True)
-    F.resize((F.shape[0], width))
-    return F
+    def group_sum(self, size: int):
+        """Sums of consecutive groups of ``size`` rows: m rows -> m / size rows."""
+        if self.rows % size:
+            raise ValueError(f"{self.rows} rows are no whole number of groups of {size}")
+        return Affine(self.r // size, self.c, self.v, self.g.reshape(-1, size).sum(axis=1))
 
 
 def vstack(parts) -> Affine:
-    width = max(p.F.shape[1] for p in parts)
-    return Affine(sp.vstack([_widen(p.F, width) for p in parts], format="csr"),
+    offsets = np.cumsum([0] + [p.rows for p in parts[:-1]])
+    return Affine(np.concatenate([p.r + o for p, o in zip(parts, offsets)]),
+                  np.concatenate([p.c for p in parts]), np.concatenate([p.v for p in parts]),
                   np.concatenate([p.g for p in parts]))
 
 
 def interleave(parts) -> Affine:
     """Rows [p0[0], p1[0], ..., p0[1], p1[1], ...] of equally long expressions: the row order of K cones of
     dimension len(parts), each made of one row of every part."""
-    stacked = vstack(parts)
-    m, k = parts[0].rows, len(parts)
-    order = np.arange(m * k).reshape(k, m).T.reshape(-1)
-    return stacked[order]
+    k = len(parts)
+    m = parts[0].rows
+    if any(p.rows != m for p in parts):
+        raise ValueError("interleaving expressions of different lengths")
+    g = np.empty(m * k)
+    for j, p in enumerate(parts):
+        g[j::k] = p.g
+    return Affine(np.concatenate([p.r * k + j for j, p in enumerate(parts)]),
+                  np.concatenate([p.c for p in parts]), np.concatenate([p.v for p in parts]), g)
 
 
 class Solution(NamedTuple):
@@ -108,7 +139,8 @@ class Solution(NamedTuple):
 
 class ProgramData(NamedTuple):
     """The program as Clarabel takes it: A (CSC) [m, n_var], b [m], q [n_var], its cone list, and the cones
-    as (kind, dimension) in row order, kind in "zero", "nonneg", "soc"."""
+    as runs (kind, dimension, count) in row order, kind in "zero", "nonneg", "soc" (a zero or non-negative
+    cone of dimension m counts once)."""
 
     A: sp.csc_matrix
     b: np.ndarray
@@ -151,12 +183,12 @@ class ConeProgram:
         if idx is not None:
             cols = cols[idx]
         m = cols.size
-        return Affine(sp.csr_matrix((np.ones(m), (np.arange(m), cols)), shape=(m, self.n)), np.zeros(m))
+        return Affine(np.arange(m), cols, np.ones(m), np.zeros(m))
 
     def const(self, g) -> Affine:
         """A constant expression with rows g [m]."""
         g = np.atleast_1d(np.asarray(g, float))
-        return Affine(sp.csr_matrix((g.size, self.n)), g)
+        return Affine([], [], [], g)
 
     def eq(self, expr: Affine):
         self._zero.append(expr)
@@ -190,15 +222,18 @@ class ConeProgram:
                 e = vstack(block)
                 parts.append(e)
                 cones.append(cone(e.rows))
-                dims.append((kind, e.rows))
+                dims.append((kind, e.rows, 1))
         for dim, e in self._soc:
             parts.append(e)
-            cones.extend(clarabel.SecondOrderConeT(dim) for _ in range(e.rows // dim))
-            dims.extend(("soc", dim) for _ in range(e.rows // dim))
+            count = e.rows // dim
+            cones.extend([clarabel.SecondOrderConeT(dim)] * count)  # one cone object, listed count times
+            dims.append(("soc", dim, count))
         e = vstack(parts)
-        e = Affine(_widen(e.F, self.n), e.g)
-        q = np.asarray(_widen(self._objective.F, self.n).todense()).reshape(-1)
-        return ProgramData(sp.csc_matrix(-e.F), e.g, q, cones, dims), float(self._objective.g[0])
+        q = np.zeros(self.n)
+        np.add.at(q, self._objective.c, self._objective.v)
+        A = sp.csc_matrix((-e.v, (e.r, e.c)), shape=(e.rows, self.n))  # duplicates summed
+        A.eliminate_zeros()
+        return ProgramData(A, e.g, q, cones, dims), float(self._objective.g[0])
 
     def solve(self, *, tol: float = 1e-9, max_iter: int = 200) -> tuple[Solution, ProgramData]:
         data, offset = self.matrices()
@@ -223,13 +258,9 @@ def kkt_residuals(sol: Solution, data: "ProgramData") -> KKT:
     primal = np.linalg.norm(A @ x + s - b) / (1.0 + np.linalg.norm(b))
     dual = np.linalg.norm(A.T @ z + q) / (1.0 + np.linalg.norm(q))
     scale = 1.0 + max(np.max(np.abs(s)), np.max(np.abs(z)))
-    worst, row, i = 0.0, 0, 0
-    while i < len(dims):
-        kind, dim = dims[i]
-        j = i
-        while j < len(dims) and dims[j] == (kind, dim):  # a run of equal cones, checked at once
-            j += 1
-        span = (j - i) * dim
+    worst, row = 0.0, 0
+    for kind, dim, count in dims:
+        span = dim * count
         ss, zz = s[row:row + span], z[row:row + span]
         if kind == "zero":
             worst = max(worst, np.max(np.abs(ss)))  # s = 0 there; z is free
@@ -239,7 +270,6 @@ def kkt_residuals(sol: Solution, data: "ProgramData") -> KKT:
             for v in (ss.reshape(-1, dim), zz.reshape(-1, dim)):
                 worst = max(worst, float(np.max(np.linalg.norm(v[:, 1:], axis=1) - v[:, 0])))
         row += span
-        i = j
     pobj = q @ x
     gap = abs(pobj + b @ z) / (1.0 + abs(pobj))
     return KKT(float(primal), float(dual), float(max(worst, 0.0) / scale), float(gap))

@@ -51,7 +51,6 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
-import scipy.sparse as sp
 
 from trajax.drives import coulomb_sign
 from trajax.errors import RouteError, TrajaxError
@@ -201,8 +200,7 @@ def _torque(prog: ConeProgram, v: _Vars, pd: PathDynamics, which: int, weight, b
         c += [v.b.start + kk, v.b.start + kk + 1, sd]
         x += [lin * wl / (2.0 * root), lin * wr / (2.0 * root), via_c]
         const = const + lin * root / 2.0
-    F = sp.csr_matrix((np.concatenate(x), (np.concatenate(r), np.concatenate(c))), shape=(K * n, prog.n))
-    return Affine(F, const)
+    return Affine(np.concatenate(r), np.concatenate(c), np.concatenate(x), const)
 
 
 def _limit_lines(pd: PathDynamics, v: _Vars, bound):
@@ -222,13 +220,24 @@ def _limit_lines(pd: PathDynamics, v: _Vars, bound):
     return np.hstack(alphas), np.hstack(betas), np.hstack(gammas)
 
 
-def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 1e-7) -> np.ndarray:
-    """Which torque-limit rows (``_limit_lines``) can bind: a row that is tight at no vertex of its interval's
-    feasible polygon in (b_k, b_{k+1}) is implied by the others and is left out of the program (typically 2-4
-    of the 4 n rows of an interval remain, which makes the program several times smaller). The polygon is
-    bounded by every row, b >= 0 and the speed limits (node and midpoint; a large box where a limit is
-    infinite); a row can bind iff its line keeps a segment inside every other line's half-plane, vectorised
-    over the intervals. Returns a mask [K, R]."""
+class Binding(NamedTuple):
+    """Which limit rows can bind (``_binding_rows``): torque [K, R] (``_limit_lines``' rows), node [K + 1]
+    and mid [K] (the speed limits at the nodes and the interval midpoints)."""
+
+    torque: np.ndarray
+    node: np.ndarray
+    mid: np.ndarray
+
+
+def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 1e-7) -> Binding:
+    """Which limit rows can bind: a row that is tight at no vertex of its interval's feasible polygon in
+    (b_k, b_{k+1}) is implied by the others and is left out of the program (typically 2-4 of the 4 n torque
+    rows of an interval remain, which makes the program several times smaller). The polygon is bounded by
+    every torque row (``_limit_lines``), b >= 0 and the speed limits (node and midpoint; a large box where a
+    limit is infinite); a row can bind iff its line keeps a segment inside every other line's half-plane,
+    vectorised over the intervals. A node's speed limit is kept where it binds in either interval beside it.
+    Rows that couple more than two nodes (a path-jerk bound) only shrink the polygon: a row they would make
+    redundant is kept, never one they need."""
     K = v.K
     alpha, beta, gamma = _limit_lines(pd, v, bound)
     R = alpha.shape[1]
@@ -272,23 +281,22 @@ def _binding_rows(pd: PathDynamics, v: _Vars, bound, speed_bound, rtol: float = 
     segment = (lo <= hi + tol[:, :, 0]) & ~excluded  # [K, L]: line i bounds the polygon
     keep = np.zeros((K, R), bool)
     np.put_along_axis(keep, cols, segment[:, :M] & valid, axis=1)
-    keep[~np.any(segment, axis=1)] = True  # an empty polygon: keep every row (the program says infeasible)
-    return keep
-
-
-def _per_interval(expr: Affine, K: int, n: int) -> Affine:
-    """Sum of the n joint rows of each interval: K n rows -> K rows."""
-    S = sp.kron(sp.identity(K, format="csr"), np.ones((1, n)), format="csr")
-    return Affine(S @ expr.F, S @ expr.g)
+    empty = ~np.any(segment, axis=1)
+    keep[empty] = True  # an empty polygon: keep every row (the program says infeasible)
+    segment[empty] = True
+    left, right, middle = segment[:, M + 2], segment[:, M + 3], segment[:, M + 4]
+    node_keep = np.concatenate([left, [False]]) | np.concatenate([[False], right])
+    return Binding(keep, node_keep, middle)
 
 
 def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, sd_start: float,
-             sd_end: float, path_jerk_max, viscous: bool, relax: bool = False):
+             sd_end: float, path_jerk_max, viscous: bool, relax: bool = False, prune: bool = True):
     """The cone program of one sequential convex programming iteration (linearised at beta [P]), or with
-    ``relax`` the convex relaxation of the viscous terms (``_torque``'s "relax")."""
+    ``relax`` the convex relaxation of the viscous terms (``_torque``'s "relax"). ``prune`` False keeps the
+    limit rows that cannot bind (the same optimum, a larger program)."""
     prog = ConeProgram()
     v, time_total, energy = _add_move(prog, robot, pd, objective, beta, sd_start=sd_start, sd_end=sd_end,
-                                      path_jerk_max=path_jerk_max, viscous=viscous, relax=relax)
+                                      path_jerk_max=path_jerk_max, viscous=viscous, relax=relax, prune=prune)
     if objective == "time":
         prog.minimise(time_total)
     else:
@@ -298,7 +306,7 @@ def _program(robot: Robot, pd: PathDynamics, objective: str, duration, beta, *, 
 
 
 def _add_move(prog: ConeProgram, robot: Robot, pd: PathDynamics, objective: str, beta, *, sd_start: float,
-              sd_end: float, path_jerk_max, viscous: bool, relax: bool = False):
+              sd_end: float, path_jerk_max, viscous: bool, relax: bool = False, prune: bool = True):
     """One move's variables and constraints in ``prog``: returns (its _Vars, its duration T as a one-row
     expression, its energy for ``objective`` as a one-row expression, None for "time")."""
     limit_mode = "relax" if relax else "upper"
@@ -332,26 +340,27 @@ def _add_move(prog: ConeProgram, robot: Robot, pd: PathDynamics, objective: str,
     if relax:
         prog.ge(X(c))
         prog.ge(X(cm))
-    # speed limits at the nodes and midpoints
     speed_bound = pd.speed_bound * (1.0 - LIMIT_MARGIN) ** 2
-    node_bound = speed_bound[_points(K, 0).tolist() + [2 * K]]
-    fin = np.isfinite(node_bound)
-    if fin.any():
-        prog.le(X(b, np.flatnonzero(fin)), node_bound[fin])
-    mid_bound = speed_bound[_points(K, 1)]
-    fin = np.isfinite(mid_bound)
-    if fin.any():
-        prog.le((0.5 * (bk + bk1))[np.flatnonzero(fin)], mid_bound[fin])
-    # torque limits at both ends of every interval
+    node_bound = speed_bound[0::2]
+    mid_bound = speed_bound[1::2]
     tau_max = np.tile(np.asarray(robot.tau_max, float), K) * (1.0 - LIMIT_MARGIN)
     rows = [_torque(prog, v, pd, which, sign, beta, mode=limit_mode) for which in LIMIT_POINTS
             for sign in (1.0, -1.0)]
     bounds = [tau_max] * len(rows)
-    if not viscous:  # each row involves (b_k, b_{k+1}) only: keep those that bound the interval's polygon
+    node_rows, mid_rows = np.isfinite(node_bound), np.isfinite(mid_bound)
+    if prune and not viscous:  # each row involves (b_k, b_{k+1}) only: keep those bounding the polygon
         keep = _binding_rows(pd, v, tau_max, speed_bound)
-        masks = [keep[:, r * n:(r + 1) * n].reshape(-1) for r in range(len(rows))]
+        masks = [keep.torque[:, r * n:(r + 1) * n].reshape(-1) for r in range(len(rows))]
         rows = [r[np.flatnonzero(m)] for r, m in zip(rows, masks)]
         bounds = [bnd[m] for bnd, m in zip(bounds, masks)]
+        node_rows &= keep.node
+        mid_rows &= keep.mid
+    # speed limits at the nodes and midpoints
+    if node_rows.any():
+        prog.le(X(b, np.flatnonzero(node_rows)), node_bound[node_rows])
+    if mid_rows.any():
+        prog.le((0.5 * (bk + bk1))[np.flatnonzero(mid_rows)], mid_bound[mid_rows])
+    # torque limits at both ends of every interval
     for r, bound in zip(rows, bounds):
         prog.le(r, bound)
     if path_jerk_max is not None:
@@ -376,8 +385,8 @@ def _add_move(prog: ConeProgram, robot: Robot, pd: PathDynamics, objective: str,
             cones = []
             rcu = _copper_weight(robot)  # [n] R / (N k_t)^2
             for which in range(3):
-                term = _per_interval(_torque(prog, v, pd, which, h * _SIMPSON[which] * pd.qp, beta,
-                                             mode=limit_mode), K, n)
+                term = _torque(prog, v, pd, which, h * _SIMPSON[which] * pd.qp, beta,
+                               mode=limit_mode).group_sum(n)
                 mech = term if mech is None else mech + term
                 if np.any(rcu > 0.0):
                     tau = _torque(prog, v, pd, which, 1.0, beta, mode="tangent" if not relax else "relax")
