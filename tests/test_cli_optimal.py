@@ -205,6 +205,7 @@ def test_a_cycle_timed_by_the_best_timing(tmp_path):
     code, octic = _run(tmp_path, CYCLE.format(extra=""), "octic_cycle")
     best = json.loads((octic / "result.json").read_text())["best_timing"]
     assert r["program"]["value"] == pytest.approx(best["program_value"], rel=1e-9)
+    assert r["program"]["global_optimum"] and best["global_optimum"] and r["program"]["lower_bound"] is None
     assert [m["tf"] for m in r["per_move"]] == pytest.approx(best["durations_s"], rel=1e-9)
     assert all(m["feasible"] for m in r["per_move"])
     rows = np.genfromtxt(out / "trajectory.csv", delimiter=",", names=True)

@@ -337,3 +337,23 @@ def test_a_cycles_best_timing_splits_its_time_exactly(robot, paths, dynamics, le
     assert shifted > best.value
     short = optimal_cycle(robot, moves, "thesis", 0.9 * fastest.value, dynamics=pds)
     assert not short.feasible and short.min_time == pytest.approx(fastest.value, rel=1e-6)
+
+
+def test_a_cycle_with_viscous_friction_by_sequential_convex_programming(drive_arm, paths):
+    """A cycle whose drives have viscous friction: sequential convex programming over both moves at once gives
+    a feasible local optimum that says so, ends by the motion time, lies above the convex relaxation's lower
+    bound, agrees with its moves' sampled energies and is below the octics' equal split."""
+    from trajax.timing import optimal_cycle
+
+    viscous = with_drives(drive_arm, viscous=[1.19, 1.27, 0.31, 5.4e-3, 2.3e-2, 3.2e-3])
+    moves = [paths[1], paths[2]]
+    best = optimal_cycle(viscous, moves, "thesis", 2.0, intervals=K // 2)
+    assert best.feasible and not best.global_optimum and best.iterations >= 3
+    assert best.lower_bound is not None and best.lower_bound <= best.value
+    assert best.motion_time <= 2.0 + 1e-12
+    sampled = [evaluate_trajectory(viscous, Trajectory(p, sc), samples=N).summary
+               for p, sc in zip(moves, best.scalings)]
+    assert max(float(s.max_torque_ratio) for s in sampled) <= 1 + RATIO_SLACK
+    assert sum(float(s.energy) for s in sampled) == pytest.approx(best.value, rel=RESAMPLE_RTOL)
+    octics = sum(float(evaluate_jit(viscous, p, INDEX_M_MIN, 1.0, samples=N).summary.energy) for p in moves)
+    assert best.value < octics

@@ -435,6 +435,57 @@ def _point_b(bnodes: np.ndarray) -> np.ndarray:
     return out
 
 
+class _Solved(NamedTuple):
+    sol: object  # conic.Solution of the last program
+    data: object  # its ProgramData
+    moves: list  # each move's _Vars
+    lower_bound: float | None  # the viscous relaxation's optimum (None without viscous friction)
+
+
+def _floor(beta: np.ndarray) -> np.ndarray:
+    """The linearisation points kept off b = 0 (a rest), where the tangent of sqrt(b) is vertical."""
+    return np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12))
+
+
+def _sequential(build, pds, clock: dict, *, scp_iterations: int, scp_tol: float, tol: float) -> _Solved:
+    """Solve the program ``build(dynamics, betas, viscous, relax) -> (ConeProgram, [_Vars per move])`` over the
+    moves' PathDynamics ``pds``: once where no drive has viscous friction; otherwise by sequential convex
+    programming, the viscous terms linearised at the previous iterate's b (the first point: the solution
+    without them) until the objective changes by less than ``scp_tol`` relative, then the convex relaxation
+    for a lower bound. ``clock`` accumulates "setup", "solve" (s) and "count" (programs solved)."""
+    viscous = any(bool(np.any(pd.C != 0.0)) for pd in pds)
+
+    def run(dyns, betas, visc, relax=False):
+        t1 = _time.perf_counter()
+        prog, moves = build(dyns, betas, visc, relax)
+        t2 = _time.perf_counter()
+        sol, data = prog.solve(tol=tol)
+        clock["setup"] += t2 - t1
+        clock["solve"] += _time.perf_counter() - t2
+        clock["count"] += 1
+        return sol, data, moves
+
+    betas = [np.ones(pd.s.shape[0]) for pd in pds]
+    if viscous:  # the first linearisation point: the same problem without the viscous term
+        sol, _, moves = run([pd._replace(C=np.zeros_like(pd.C)) for pd in pds], betas, False)
+        if sol.status in SOLVED:
+            betas = [_point_b(np.maximum(sol.x[v.b], 0.0)) for v in moves]
+    previous = None
+    for _ in range(scp_iterations if viscous else 1):
+        sol, data, moves = run(pds, [_floor(b) for b in betas], viscous)
+        if sol.status not in SOLVED:
+            break
+        betas = [_point_b(np.maximum(sol.x[v.b], 0.0)) for v in moves]
+        if previous is not None and abs(sol.objective - previous) <= scp_tol * max(abs(previous), 1e-12):
+            break
+        previous = sol.objective
+    lower = None
+    if viscous and sol.status in SOLVED:
+        relaxed, _, _ = run(pds, [_floor(b) for b in betas], True, relax=True)
+        lower = float(relaxed.objective) if relaxed.status in SOLVED else None
+    return _Solved(sol, data, moves, lower)
+
+
 def optimal_timing(robot: Robot, path, objective: str = "time", duration: float | None = None, *,
                    intervals: int = DEFAULT_INTERVALS, sd_start: float = 0.0, sd_end: float = 0.0,
                    path_jerk_max: float | None = None, scp_iterations: int = 30, scp_tol: float = 1e-6,
@@ -466,31 +517,13 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     clock = {"setup": _time.perf_counter() - t0, "solve": 0.0, "count": 0}
     viscous = bool(np.any(pd.C != 0.0))
 
-    def run(dyn, beta, *, visc=viscous, relax=False):
-        t1 = _time.perf_counter()
-        prog, v = _program(robot, dyn, objective, duration, beta, sd_start=sd_start, sd_end=sd_end,
+    def build(dyns, betas, visc, relax):
+        prog, v = _program(robot, dyns[0], objective, duration, betas[0], sd_start=sd_start, sd_end=sd_end,
                            path_jerk_max=path_jerk_max, viscous=visc, relax=relax)
-        t2 = _time.perf_counter()
-        sol, data = prog.solve(tol=tol)
-        clock["setup"] += t2 - t1
-        clock["solve"] += _time.perf_counter() - t2
-        clock["count"] += 1
-        return sol, data, v
+        return prog, [v]
 
-    beta = np.ones(2 * K + 1)
-    if viscous:  # the first linearisation point: the same problem without the viscous term
-        sol, _, v = run(pd._replace(C=np.zeros_like(pd.C)), beta, visc=False)
-        if sol.status in SOLVED:
-            beta = _point_b(np.maximum(sol.x[v.b], 0.0))
-    previous = None
-    for _ in range(scp_iterations if viscous else 1):
-        sol, data, v = run(pd, np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12)))
-        if sol.status not in SOLVED:
-            break
-        beta = _point_b(np.maximum(sol.x[v.b], 0.0))
-        if previous is not None and abs(sol.objective - previous) <= scp_tol * max(abs(previous), 1e-12):
-            break
-        previous = sol.objective
+    sol, data, (v,), lower = _sequential(build, [pd], clock, scp_iterations=scp_iterations, scp_tol=scp_tol,
+                                         tol=tol)
     common = dict(objective=objective, global_optimum=not viscous, intervals=K)
     if sol.status in INFEASIBLE:
         min_time = None
@@ -508,10 +541,6 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     if sol.status not in SOLVED:
         raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} iterations")
     kkt = kkt_residuals(sol, data)
-    lower = None
-    if viscous:
-        relaxed, _, _ = run(pd, np.maximum(beta, 1e-9 * max(float(beta.max()), 1e-12)), relax=True)
-        lower = float(relaxed.objective) if relaxed.status in SOLVED else None
     (scaling,), (duration,) = _grid_scalings([pd], [sol.x[v.b]], None if objective == "time" else duration_bound)
     value = float(sol.objective)
     return OptimalTiming(True, scaling, value=value, duration=duration,
@@ -526,7 +555,9 @@ class CycleTiming(NamedTuple):
     feasible; scalings: each move's GridScaling (None when infeasible); durations [k] s; value: the program's
     objective (the least motion time, s, or the least total energy, J); motion_time: sum of the durations (s);
     min_time: the least motion time where it was computed (always for "time", and for an energy problem whose
-    motion time is too short); status, kkt, setup_s, solve_s as in ``OptimalTiming``; intervals: K per move."""
+    motion time is too short); status, kkt, setup_s, solve_s as in ``OptimalTiming``; intervals: K per move;
+    global_optimum, lower_bound, iterations as in ``OptimalTiming`` (viscous friction: sequential convex
+    programming over all moves at once)."""
 
     feasible: bool
     scalings: list | None
@@ -540,10 +571,14 @@ class CycleTiming(NamedTuple):
     setup_s: float
     solve_s: float
     intervals: int
+    global_optimum: bool = True
+    lower_bound: float | None = None
+    iterations: int = 1
 
 
 def optimal_cycle(robot: Robot, paths, objective: str = "time", motion_time: float | None = None, *,
-                  intervals: int = DEFAULT_INTERVALS, tol: float = 1e-8, dynamics=None) -> CycleTiming:
+                  intervals: int = DEFAULT_INTERVALS, scp_iterations: int = 30, scp_tol: float = 1e-6,
+                  tol: float = 1e-8, dynamics=None) -> CycleTiming:
     """The best timing of a work cycle of rest-to-rest moves ``paths`` (each a joint path), over every time
     scaling of every move at once:
 
@@ -554,41 +589,48 @@ def optimal_cycle(robot: Robot, paths, objective: str = "time", motion_time: flo
 
     Dwells between the moves are rests at the move ends and cost no energy under eq. 5.2 (under the drive model
     their holding current is the caller's to add; it does not depend on the timing). ``dynamics``: the moves'
-    ``path_dynamics`` at K intervals. Drives with viscous friction are refused here (sequential convex
-    programming is done for single moves, ``optimal_timing``)."""
+    ``path_dynamics`` at K intervals. With viscous friction in the drives the program is solved by sequential
+    convex programming over every move at once (``optimal_timing``'s scp_iterations and scp_tol), its answer a
+    local optimum with the convex relaxation's lower bound."""
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if objective != "time" and (motion_time is None or not motion_time > 0.0):
         raise ValueError(f"an energy objective needs a motion time > 0, got {motion_time!r}")
     t0 = _time.perf_counter()
     pds = list(dynamics) if dynamics is not None else [path_dynamics(robot, p, intervals) for p in paths]
-    if any(np.any(pd.C != 0.0) for pd in pds):
-        raise ValueError("optimal_cycle: drives with viscous friction need sequential convex programming, "
-                         "done for single moves (optimal_timing)")
     K = (pds[0].s.shape[0] - 1) // 2
-    prog = ConeProgram()
-    parts = [_add_move(prog, robot, pd, objective, np.ones(pd.s.shape[0]), sd_start=0.0, sd_end=0.0,
-                       path_jerk_max=None, viscous=False) for pd in pds]
-    total_time = sum((p[1] for p in parts[1:]), parts[0][1])
-    if objective == "time":
-        prog.minimise(total_time)
-    else:
-        prog.le(total_time, motion_time)
-        prog.minimise(sum((p[2] for p in parts[1:]), parts[0][2]))
-    t1 = _time.perf_counter()
-    sol, data = prog.solve(tol=tol)
-    setup, solve = t1 - t0, _time.perf_counter() - t1
+    clock = {"setup": _time.perf_counter() - t0, "solve": 0.0, "count": 0}
+
+    def build(dyns, betas, visc, relax):
+        prog = ConeProgram()
+        parts = [_add_move(prog, robot, pd, objective, beta, sd_start=0.0, sd_end=0.0, path_jerk_max=None,
+                           viscous=visc, relax=relax) for pd, beta in zip(dyns, betas)]
+        total_time = sum((p[1] for p in parts[1:]), parts[0][1])
+        if objective == "time":
+            prog.minimise(total_time)
+        else:
+            prog.le(total_time, motion_time)
+            prog.minimise(sum((p[2] for p in parts[1:]), parts[0][2]))
+        return prog, [p[0] for p in parts]
+
+    sol, data, moves, lower = _sequential(build, pds, clock, scp_iterations=scp_iterations, scp_tol=scp_tol,
+                                          tol=tol)
+    setup, solve = clock["setup"], clock["solve"]
+    scp = dict(global_optimum=not any(bool(np.any(pd.C != 0.0)) for pd in pds), lower_bound=lower,
+               iterations=clock["count"])
     if sol.status in INFEASIBLE:
         min_time = None
         if objective != "time":
-            fastest = optimal_cycle(robot, paths, "time", intervals=K, tol=tol, dynamics=pds)
+            fastest = optimal_cycle(robot, paths, "time", intervals=K, scp_iterations=scp_iterations,
+                                    scp_tol=scp_tol, tol=tol, dynamics=pds)
             min_time = fastest.value if fastest.feasible else None
         return CycleTiming(False, None, None, objective, float("nan"), float("nan"), min_time, sol.status, None,
-                           setup, solve, K)
+                           setup, solve, K, **scp)
     if sol.status not in SOLVED:
         raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} iterations")
-    out, durations = _grid_scalings(pds, [sol.x[v.b] for v, _, _ in parts],
+    out, durations = _grid_scalings(pds, [sol.x[v.b] for v in moves],
                                     None if objective == "time" else motion_time)
     value = float(sol.objective)
     return CycleTiming(True, out, durations, objective, value, float(sum(durations)),
-                       value if objective == "time" else None, sol.status, kkt_residuals(sol, data), setup, solve, K)
+                       value if objective == "time" else None, sol.status, kkt_residuals(sol, data), setup, solve, K,
+                       **scp)

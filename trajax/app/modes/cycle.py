@@ -346,12 +346,15 @@ def _optimal(cfg, files, opts, robot, paths, dwells, hold) -> dict:
     motion = cfg.trajectory.cycle_time
     stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
     with config_key("optimal"):
-        best = optimal_cycle(robot, paths, objective, motion, intervals=cfg.optimal.intervals)
+        best = optimal_cycle(robot, paths, objective, motion, intervals=cfg.optimal.intervals,
+                             scp_iterations=cfg.optimal.scp_iterations)
     what = "least motion time" if objective == "time" else f"least energy at motion time {motion:g} s"
     print(f"trajax {cfg.kind}: {cfg.name} ({robot.name}), a cycle of {len(paths)} moves, optimal timing, {what}")
     doc = {"objective": cfg.kind, "method": "cone program (Clarabel)", "feasible": bool(best.feasible),
            "program": {"value": best.value if best.feasible else None, "status": best.status,
                        "intervals": best.intervals, "setup_s": best.setup_s, "solve_s": best.solve_s,
+                       "global_optimum": best.global_optimum, "lower_bound": best.lower_bound,
+                       "cone_programs": best.iterations,
                        **({"kkt": dict(best.kkt._asdict())} if best.kkt is not None else {})}}
     if not best.feasible:
         msg = ("INFEASIBLE: no timing of these moves meets the limits" if best.min_time is None else
@@ -384,11 +387,9 @@ def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_valu
     from trajax.timing import optimal_cycle
 
     stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
-    try:
-        with config_key("optimal"):
-            best = optimal_cycle(robot, paths, objective, motion_time, intervals=cfg.optimal.intervals)
-    except ValueError as exc:  # viscous friction: single moves only
-        return {"note": str(exc)}
+    with config_key("optimal"):
+        best = optimal_cycle(robot, paths, objective, motion_time, intervals=cfg.optimal.intervals,
+                             scp_iterations=cfg.optimal.scp_iterations)
     if not best.feasible:
         return {"feasible": False, "min_motion_time_s": best.min_time}
     value = best.value
@@ -401,10 +402,12 @@ def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_valu
     unit = "s" if objective == "time" else "J"
     what = "least motion time" if objective == "time" else "least energy"
     print(f"  best timing: {what} {value:.6f} {unit} (the moves {', '.join(f'{d:.4f}' for d in best.durations)}"
-          f" s): octic {above:+.1f} % above the best timing of these paths")
+          f" s): octic {above:+.1f} % above the best timing of these paths"
+          + ("" if best.global_optimum else " (sequential convex programming: a local optimum)"))
     return {"objective": objective, "value": value, "program_value": best.value, "durations_s": best.durations,
             "motion_time_s": best.motion_time, "octic_above_percent": above, "intervals": best.intervals,
-            "global_optimum": True, "kkt": dict(best.kkt._asdict())}
+            "global_optimum": best.global_optimum, "lower_bound": best.lower_bound,
+            "kkt": dict(best.kkt._asdict())}
 
 
 def equal_split_reference(cycle, total) -> dict:
