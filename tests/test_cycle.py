@@ -15,6 +15,7 @@ import pytest
 
 from tests.conftest import EXACT_CHUNK
 from trajax import cycle as C
+from trajax.cycle import meeting as CM, split as CS  # the modules behind C, for their private helpers
 from trajax.errors import RouteError
 from trajax.evaluators.path_tables import DEFAULT_GRID, PathEvaluator, build_tables
 from trajax.exact import exact_min_time
@@ -64,7 +65,7 @@ def lift_then_route(robot, paths):
 
 def _batch(cycle, m, t):
     """Total energy of many splits (rows of m, t [R, 2]; +inf where infeasible), POLISH_BATCH rows a call."""
-    return C._candidate_energies(cycle, np.asarray(m, float), np.asarray(t, float))
+    return CS._candidate_energies(cycle, np.asarray(m, float), np.asarray(t, float))
 
 
 def _move_energy(cycle, k, m, t):
@@ -82,7 +83,7 @@ def _frontier(cycle, k, t, m_star, falling):
         mid = 0.5 * (inside + outside)
         mm = np.full((P, 2), m_star)
         mm[:len(t), k] = mid
-        (tm,) = C._rows(cycle, C._tf_min_rows, mm)
+        (tm,) = CS._rows(cycle, CS._tf_min_rows, mm)
         ok = tm[:len(t), k] <= t
         inside, outside = np.where(ok, mid, inside), np.where(ok, outside, mid)
     return inside
@@ -121,7 +122,7 @@ def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there
     from trajax.route import Branch
 
     out, back, _, _ = there_and_back
-    starts = np.asarray(C._branch_starts(robot, back.route.start, back.route.rotation))
+    starts = np.asarray(CM._branch_starts(robot, back.route.start, back.route.rotation))
     assert starts.shape == (8, 6)
     for b, q in zip(C.ALL_BRANCHES, starts):
         np.testing.assert_allclose(q, np.asarray(ik(robot, Pose(back.route.start, back.route.rotation), b)),
@@ -129,7 +130,7 @@ def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there
     other = closed_form_path(robot, back.route, Branch(1, 1, -1))  # a new object, not in the memo
     ends = C.path_end_configurations(other)
     assert C.path_end_configurations(other)[1] is ends[1] and not ends[1].flags.writeable
-    q = np.asarray(path_q(other, np.linspace(0.0, 1.0, C._PATH_NODES) * float(other.length)))
+    q = np.asarray(path_q(other, np.linspace(0.0, 1.0, CM._PATH_NODES) * float(other.length)))
     np.testing.assert_array_equal(ends[0], q[0])
     np.testing.assert_array_equal(ends[1], q[-1])
     assert np.max(np.abs(C.wrapped(ends[0] - C.path_end_configurations(back)[0]))) > 0.1  # another path's

@@ -1,379 +1,40 @@
-"""Work cycles: K rest-to-rest moves through waypoints, with dwells (a pick -> lift -> place -> return cycle).
+"""The least energy of a cycle at a given motion time T: the split of T between the moves and each move's
+index_m.
 
-Each move k is a joint path q_k(s) (``trajax.joint_path``) run with its own time profile from rest to rest
-(thesis eq. 2.28 per move: sigma(0) = 0, sigma(1) = 1, sigma' = sigma'' = 0 at both ends), so the moves'
-dynamics are independent and every cycle quantity separates over the moves:
+The problem min sum_k E_k(m_k, t_k) s.t. sum_k t_k = T, every move feasible (thesis eqs. 5.2, 5.7 per move)
+separates into one function of time per move, E_k*(t) = min over feasible index_m of E_k(index_m, t):
 
-  cycle energy  E = sum_k E_k(m_k, t_k)            (thesis eq. 5.2 per move; a dwell costs nothing under it),
-  cycle time    T_cycle = sum_k t_k + sum_k dwell_k,
-  feasibility   every move feasible (torque and speed ratios <= 1, thesis eq. 5.7).
-
-A move may itself run through waypoints without stopping (``trajax.waypoints``: one joint path, one
-profile); blending one move into the next is out of scope: it would couple the moves' dynamics.
-
-Pieces:
-
-* ``continue_line`` / ``check_meeting``: consecutive moves meet in the same pose (within ``MEET_POSE_TOL`` m
-  and rad) and the same joint configuration (within ``MEET_Q_TOL`` rad, angles compared modulo 2 pi); a line
-  move after another move takes the IK branch (closed form) or the seed (numerical IK) that starts where
-  the previous move ended. A gap or a jump is a ``RouteError`` whose ``field`` names the move.
-* ``CycleEvaluator``: the moves' path-dynamics tables stacked along a leading axis [K, ...]; one batched call
-  evaluates a population x K moves (``path_summary`` vmapped over the moves).
-* ``min_cycle_time_exact`` (the closed-form tf_min over the 2^20 genomes per move, ``trajax.exact``) and
-  ``min_cycle_time_ga`` (the thesis's GA + bisection per move, ``trajax.optimisers.trajectory_ga``): with
-  rest-to-rest moves, min T = sum_k min_m tf_min_k(m) + dwells.
 * ``cycle_energy_tables`` + ``min_plus_split``: E_k*(t) = min_m E_k(m, t) tabulated on a uniform t grid
   t_j = j h and an index_m grid, then min_{sum t_k = T} sum_k E_k*(t_k) by a min-plus convolution of the
-  tables (exact on the grid, every T = j h at once: the E*(T) trade-off curve).
-* ``move_profiles``, ``polish_split`` and ``marginals``: the continuous optimum from E_k*(t) = min over feasible
-  index_m of E_k(index_m, t), a function of time per move with its one-sided derivatives (an accurate inner
-  minimisation over index_m: the frontier r = 1 solved from tf_min, the envelope theorem), and the KKT
-  condition of min sum_k E_k*(t_k) s.t. sum_k t_k = T, t_k >= tmin_k: one multiplier mu = -lambda between
-  every interior move's one-sided marginals dE_k*/dt_k (equal marginals where E_k* is smooth; E_k* has kinks
-  where the constraint binding on its frontier moves to the next sample), dE_k*/dt_k >= mu at a bound. The
-  polish brackets mu and every t_k at once (every point evaluated feasible, sum_k t_k = T to rounding).
-* ``ga_cycle_energy``: the thesis's binary GA over a genome of K index_m genes and K - 1 time-fraction
-  genes (20 bits each), one batched evaluation of the whole population x K moves per generation.
+  tables (exact on the grid, every T = j h at once: the E*(T) trade-off curve, ``energy_curve``).
+* ``move_profiles``, ``polish_split`` and ``marginals``: the continuous optimum from E_k*(t), a function of
+  time per move with its one-sided derivatives (an accurate inner minimisation over index_m: the frontier
+  r = 1 solved from tf_min, the envelope theorem), and the KKT condition of min sum_k E_k*(t_k) s.t.
+  sum_k t_k = T, t_k >= tmin_k: one multiplier mu = -lambda between every interior move's one-sided marginals
+  dE_k*/dt_k (equal marginals where E_k* is smooth; E_k* has kinks where the constraint binding on its
+  frontier moves to the next sample), dE_k*/dt_k >= mu at a bound. The polish brackets mu and every t_k at
+  once (every point evaluated feasible, sum_k t_k = T to rounding).
+* ``exact_cycle_energy``: the grid optimum, then the polish and its optimality condition, at one T.
 
-Units: m, rad, s, J. Joint indices 1-based.
+Units: s, J, J/s; index_m dimensionless.
 """
 
 from __future__ import annotations
 
 import functools
-import itertools
 from typing import NamedTuple, Optional, Sequence
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from trajax.aot import persistent_jit
-from trajax.errors import RouteError
-from trajax.evaluators.common import DEFAULT_SAMPLES, Summary
-from trajax.evaluators.path_tables import (DEFAULT_GRID, PathEvaluator, PathTables, build_tables, path_summary,
-                                          tf_min)
+from trajax.batching import map_chunks
+from trajax.cycle.min_time import CycleTime, MoveTime
+from trajax.cycle.stacked import CycleEvaluator, cycle_summary
+from trajax.evaluators.path_tables import path_summary, tf_min
+from trajax.exact import TF_MARGIN
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
-from trajax.route import Branch, Route
-from trajax.xla_options import ONE_SHOT
 
-MEET_POSE_TOL = 1e-9  # m (position) and rad (orientation): consecutive moves meet in the same pose
-MEET_Q_TOL = 1e-6  # rad: ... and in the same joint configuration (modulo 2 pi)
-_PATH_NODES = 1025  # nodes on which a path's end configurations are read (as the position-limit check does)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Meeting of consecutive moves
-# ----------------------------------------------------------------------------------------------------------
-
-def wrapped(dq) -> np.ndarray:
-    """Angle differences mapped to [-pi, pi) (rad)."""
-    return (np.asarray(dq) + np.pi) % (2.0 * np.pi) - np.pi
-
-
-# id(path) -> (path, its end configurations): a cycle's set-up asks for each move's ends several times (its
-# own start, the next move's seed, the meetings, the dwells), and a numerical IK path's come from a
-# continuation over the whole move. The entry holds the path, so its id is not reused while it is kept.
-_ENDS: dict = {}
-_ENDS_KEPT = 64
-
-
-def path_end_configurations(path) -> tuple[np.ndarray, np.ndarray]:
-    """(q at s = 0, q at s = L) [n] rad of a joint path, read from its continuation on 1025 nodes (computed
-    once per path object in a process; the arrays are read-only)."""
-    from trajax.joint_path import path_q
-
-    hit = _ENDS.get(id(path))
-    if hit is not None and hit[0] is path:
-        return hit[1]
-    s = jnp.linspace(0.0, 1.0, _PATH_NODES) * path.length
-    q = np.asarray(path_q(path, s))
-    ends = (q[0].copy(), q[-1].copy())
-    for end in ends:
-        end.setflags(write=False)
-    if len(_ENDS) >= _ENDS_KEPT:
-        _ENDS.clear()
-    _ENDS[id(path)] = (path, ends)
-    return ends
-
-
-@persistent_jit(compiler_options=ONE_SHOT)
-def _tool_pose(robot, q):
-    """fk(robot, q) as one compiled program (the cycle's set-up asks for a few poses; op by op each cost
-    ~0.1 s of dispatch)."""
-    from trajax.kinematics import fk
-
-    return fk(robot, q)
-
-
-def pose_gap(robot, q_a, q_b) -> tuple[float, float]:
-    """(position gap m, orientation gap rad) between the tool poses of q_a and q_b [n]."""
-    from trajax.route import rotation_log
-
-    pa, pb = _tool_pose(robot, jnp.asarray(q_a)), _tool_pose(robot, jnp.asarray(q_b))
-    dp = float(np.linalg.norm(np.asarray(pa.position) - np.asarray(pb.position)))
-    dr = float(np.linalg.norm(rotation_log(np.asarray(pa.rotation).T @ np.asarray(pb.rotation))))
-    return dp, dr
-
-
-class Meeting(NamedTuple):
-    """How move k + 1 starts where move k ended (0-based k)."""
-
-    move: int  # k + 1, the later move (0-based)
-    position_gap: float  # m
-    orientation_gap: float  # rad
-    joint_gap: float  # rad, max over joints, modulo 2 pi
-
-
-def check_meeting(robot, paths: Sequence, labels: Sequence[str], *, pose_tol: float = MEET_POSE_TOL,
-                  q_tol: float = MEET_Q_TOL) -> list[Meeting]:
-    """Check that every move starts in the pose and configuration where the previous one ended.
-
-    paths: the K joint paths; labels: K names for the error's ``field`` (e.g. "moves[2]"). Raises RouteError
-    naming the later move of the first pair that does not meet (a gap in the pose, or a jump in the joints).
-    Returns one Meeting per consecutive pair.
-    """
-    out = []
-    ends = [path_end_configurations(p) for p in paths]
-    for k in range(1, len(paths)):
-        q_end, q_start = ends[k - 1][1], ends[k][0]
-        dp, dr = pose_gap(robot, q_end, q_start)
-        dq = float(np.max(np.abs(wrapped(q_start - q_end))))
-        if dp > pose_tol or dr > pose_tol:
-            raise RouteError(f"does not start where move {k} ends: a gap of {dp:.3g} m and {dr:.3g} rad in the "
-                             f"tool pose (tolerance {pose_tol:g})", field=labels[k])
-        if dq > q_tol:
-            raise RouteError(f"starts in the pose where move {k} ends but in another joint configuration: a jump of "
-                             f"{dq:.3g} rad (tolerance {q_tol:g} rad)", field=labels[k])
-        out.append(Meeting(k, dp, dr, dq))
-    return out
-
-
-def pose_of(robot, q) -> tuple[np.ndarray, np.ndarray]:
-    """(position [3] m, rotation [3, 3]) of the tool at q [n] (forward kinematics)."""
-    p = _tool_pose(robot, jnp.asarray(q, jnp.float64))
-    return np.asarray(p.position), np.asarray(p.rotation)
-
-
-def line_from(start, rotation, end, rotation_end=None) -> Route:
-    """A Cartesian line move from a pose (start [3] m, rotation [3, 3]) to ``end`` [3] m, keeping the
-    orientation or turning to ``rotation_end`` [3, 3] (the route of ``trajax.route.make_route`` for poses given
-    as matrices: the start of a move that begins where the previous one ended)."""
-    from trajax.route import rotation_log
-
-    start, end, rotation = (np.asarray(x, float) for x in (start, end, rotation))
-    turn = np.zeros(3) if rotation_end is None else rotation_log(rotation.T @ np.asarray(rotation_end, float))
-    moves = np.linalg.norm(end - start) >= 1e-9
-    turns = np.linalg.norm(turn) >= 1e-9
-    if not moves and not turns:
-        raise RouteError("must differ from the move's start (zero-length move)", field="end")
-    return Route(jnp.asarray(start), jnp.asarray(end if moves else start), jnp.asarray(rotation),
-                 jnp.asarray(turn), "turn" if turns else "line")
-
-
-ALL_BRANCHES = tuple(Branch(*b) for b in itertools.product((1, -1), repeat=3))
-
-
-@persistent_jit(compiler_options=ONE_SHOT)
-def _branch_starts(robot, position, rotation):
-    """The closed-form IK of one pose on every branch of ALL_BRANCHES: [8, n] rad, in that order."""
-    from trajax.kinematics import Pose, ik
-
-    return jnp.stack([ik(robot, Pose(position, rotation), b) for b in ALL_BRANCHES])
-
-
-def continue_line(robot, route: Route, q_prev, branch: Optional[Branch] = None, *, q_tol: float = MEET_Q_TOL):
-    """The joint path of a Cartesian line move that starts in the configuration q_prev [n] rad where the
-    previous move ended (branch and seed continuity).
-
-    PUMA-class arms (closed form): ``branch`` when given (checked), else the geometric branch whose start
-    configuration is q_prev (the 8 branches tried). Other arms: the numerical IK seeded with q_prev. Raises
-    RouteError when no such path starts within ``q_tol`` rad of q_prev (a jump between the moves).
-    """
-    from trajax.joint_path import closed_form_path, numerical_ik_path
-    from trajax.kinematics import check_route_reachable
-
-    q_prev = np.asarray(q_prev, float)
-    if robot.ik_family == "puma":
-        check_route_reachable(robot, route)
-        starts = np.asarray(_branch_starts(robot, route.start, route.rotation))
-        cands = [branch] if branch is not None else list(ALL_BRANCHES)
-        gaps = [float(np.max(np.abs(wrapped(starts[ALL_BRANCHES.index(Branch(*b))] - q_prev)))) for b in cands]
-        i = int(np.argmin(gaps))
-        if gaps[i] > 1e-3:  # the closed form at a single pose: far from q_prev on every branch
-            which = f"branch {tuple(cands[0])}" if branch is not None else "any IK branch"
-            raise RouteError(f"no joint path of this line starts in the previous move's end configuration "
-                             f"({which}: {gaps[i]:.3g} rad away)")
-        path = closed_form_path(robot, route, cands[i])
-    else:
-        path = numerical_ik_path(robot, route, q_prev)
-    q0, _ = path_end_configurations(path)
-    gap = float(np.max(np.abs(wrapped(q0 - q_prev))))
-    if gap > q_tol:
-        raise RouteError(f"the line's joint path starts {gap:.3g} rad from the previous move's end configuration "
-                         f"(tolerance {q_tol:g} rad): a jump between the moves")
-    return path
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Dwells
-# ----------------------------------------------------------------------------------------------------------
-
-class Holding(NamedTuple):
-    """The drives holding the arm at rest (a dwell after a move)."""
-
-    torque: np.ndarray  # [n] N m, the drive torque tau_d = g(q)
-    current: np.ndarray  # [n] A, tau_d / (N k_t) (motor side)
-    power: float  # W, the bus power sum_i R_i i_i^2
-
-
-def holding(robot, q) -> Holding:
-    """Holding the configuration q [n] rad at rest: qd = qdd = 0, so the drive torque (``trajax.drives``) is
-    the gravity torque g(q) = rnea(q, 0, 0) (the rotor-inertia and viscous terms vanish with qdd and qd, and
-    Coulomb friction at standstill counts 0, ``trajax.drives.coulomb_sign``), and the bus power is the copper
-    loss sum_i R_i i_i^2 (no motion: no mechanical power, nothing to regenerate). Without drives (the
-    thesis's rigid-body model) the power is tau . qd = 0. A dwell of d s costs power * d J of electrical energy
-    (``dwell_energy``); under the thesis's objective, eq. 5.2 (|tau| |qd| integrated), it costs nothing."""
-    tau, current, power = _holding_terms(robot, jnp.asarray(q, jnp.float64))
-    return Holding(np.asarray(tau), np.asarray(current), float(power))
-
-
-@persistent_jit(compiler_options=ONE_SHOT)
-def _holding_terms(robot, q):
-    """``holding``'s (torque [n], current [n], power ()) as one compiled program."""
-    from trajax.drives import bus_power, drive_torque, motor_current
-    from trajax.dynamics import gravity_torque
-
-    zero = jnp.zeros_like(q)
-    tau = drive_torque(robot, gravity_torque(robot, q), zero, zero)
-    return tau, motor_current(robot, tau), bus_power(robot, tau, zero)
-
-
-def dwell_energy(robot, q, dwell_s: float) -> dict:
-    """A dwell of ``dwell_s`` s at q [n] rad: {"thesis": 0.0, "electrical": holding power * dwell_s} (J)."""
-    return {"thesis": 0.0, "electrical": holding(robot, q).power * float(dwell_s)}
-
-
-# ----------------------------------------------------------------------------------------------------------
-# The stacked evaluator
-# ----------------------------------------------------------------------------------------------------------
-
-def stack_tables(tables: Sequence[PathTables]) -> PathTables:
-    """K tables (same grid, same joint count) as one PathTables with a leading [K] axis on every leaf."""
-    return jax.tree_util.tree_map(lambda *xs: jnp.stack(xs), *tables)
-
-
-@functools.partial(jax.jit, static_argnames=("samples", "profile"))
-def cycle_summary(stacked: PathTables, robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
-                  profile: str = "octic") -> Summary:
-    """Summaries of a population of cycles: index_m [P, K], tf [P, K] -> Summary of [P, K] arrays (one batched
-    call: ``path_summary`` vmapped over the K moves' stacked tables)."""
-    fn = lambda tab, m, t: path_summary(tab, robot, m, t, samples=samples, profile=profile)
-    s = jax.vmap(fn, in_axes=(0, 1, 1))(stacked, index_m, tf)
-    return jax.tree_util.tree_map(lambda a: jnp.moveaxis(a, 0, 1), s)
-
-
-class CycleEvaluator(NamedTuple):
-    """The moves' path evaluators and their tables stacked [K, ...]."""
-
-    robot: object
-    moves: tuple  # K PathEvaluator
-    stacked: PathTables
-    samples: int
-    profile: str
-
-    @property
-    def n_moves(self) -> int:
-        return len(self.moves)
-
-    def __call__(self, index_m, tf) -> Summary:
-        """index_m [P, K], tf [P, K] -> Summary [P, K]."""
-        dtype = self.stacked.coeffs.dtype
-        return cycle_summary(self.stacked, self.robot, jnp.asarray(index_m, dtype), jnp.asarray(tf, dtype),
-                             samples=self.samples, profile=self.profile)
-
-
-def make_cycle_evaluator(robot, paths: Sequence, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
-                         grid: int = DEFAULT_GRID) -> CycleEvaluator:
-    """Build every move's tables once (one compiled ``build_tables`` for all of them)."""
-    tables = [build_tables(robot, p, grid=grid) for p in paths]
-    moves = tuple(PathEvaluator(t, robot, samples, profile) for t in tables)
-    return CycleEvaluator(robot, moves, stack_tables(tables), samples, profile)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Minimum cycle time
-# ----------------------------------------------------------------------------------------------------------
-
-class MoveTime(NamedTuple):
-    """One move's minimum-time answer."""
-
-    index_m: float
-    tf: float  # s, feasible (the exact method adds trajax.exact.TF_MARGIN)
-    energy: float  # J at (index_m, tf)
-    ratio: float  # max(torque, speed) ratio at (index_m, tf)
-    binding: str  # "torque" or "speed": the limit that sets tf
-    joint: int  # 1-based joint of that limit
-    feasible: bool
-
-
-class CycleTime(NamedTuple):
-    """The minimum cycle time: motion time sum_k tf_k plus the dwells."""
-
-    method: str  # "exact" or "ga-bisection"
-    feasible: bool
-    motion_time: float  # s, sum_k tf_k
-    dwell_time: float  # s
-    cycle_time: float  # s, motion + dwells
-    moves: tuple  # K MoveTime
-
-
-def _move_time(ev: PathEvaluator, index_m: float, tf: float, feasible: bool = True) -> MoveTime:
-    s = ev(jnp.asarray([index_m]), jnp.asarray([tf]))
-    tr, sr = float(s.max_torque_ratio[0]), float(s.max_speed_ratio[0])
-    binding, joint = ("torque", int(s.max_torque_joint[0])) if tr >= sr else ("speed", int(s.max_speed_joint[0]))
-    return MoveTime(float(index_m), float(tf), float(s.energy[0]), max(tr, sr), binding, joint,
-                    bool(feasible and bool(s.feasible[0])))
-
-
-def _cycle_time(method, moves, dwells) -> CycleTime:
-    motion = float(sum(m.tf for m in moves))
-    dwell = float(sum(dwells))
-    return CycleTime(method, all(m.feasible for m in moves), motion, dwell, motion + dwell, tuple(moves))
-
-
-def min_cycle_time_exact(cycle: CycleEvaluator, dwells: Sequence[float], *, bits: int = 20,
-                         chunk: Optional[int] = None) -> CycleTime:
-    """Exact minimum cycle time: per move the closed-form tf_min over all 2^bits genomes of index_m, refined
-    (``trajax.exact.exact_min_time``); the sum plus the dwells. Raises NoFeasibleTrajectory (naming no move)
-    when a move admits no finite time."""
-    from trajax.exact import exact_min_time
-
-    moves = []
-    for ev in cycle.moves:
-        ex = exact_min_time(ev, bits=bits) if chunk is None else exact_min_time(ev, bits=bits, chunk=chunk)
-        moves.append(_move_time(ev, ex.index_m, ex.tf))
-    return _cycle_time("exact", moves, dwells)
-
-
-def min_cycle_time_ga(robot, paths: Sequence, dwells: Sequence[float], key, *, cycle: CycleEvaluator,
-                      **bisection) -> CycleTime:
-    """Minimum cycle time by the thesis's GA + successive bisection per move (one compiled program for every
-    move: ``trajax.optimisers.trajectory_ga.ga_bisect_min_time``, keys ``fold_in(key, k)``). ``bisection``:
-    that function's keyword settings (tf_init, tf_lo, tol_tf, ..., ga_cfg, samples, profile)."""
-    from trajax.optimisers.bisection import to_bisection_result
-    from trajax.optimisers.trajectory_ga import ga_bisect_min_time
-
-    moves = []
-    for k, (path, ev) in enumerate(zip(paths, cycle.moves)):
-        res = to_bisection_result(ga_bisect_min_time(robot, path, jax.random.fold_in(key, k), **bisection))
-        moves.append(_move_time(ev, res.index_m, res.tf, res.feasible))
-    return _cycle_time("ga-bisection", moves, dwells)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# Minimum energy at a given cycle time: tables and the min-plus convolution
-# ----------------------------------------------------------------------------------------------------------
 
 class EnergyTables(NamedTuple):
     """E_k*(t_j) = min over the index_m grid of E_k(m, t_j), t_j = j h (j = 0 .. J), +inf where no index_m is
@@ -396,8 +57,6 @@ def cycle_energy_tables(cycle: CycleEvaluator, h: float, n_steps: int, index_m_g
                         chunk: int = 16384) -> EnergyTables:
     """Tabulate E_k*(t) on t_j = j h, j = 1 .. n_steps, over ``index_m_grid`` [M] (every move, the same
     compiled chunk program). Cost: K M n_steps trajectories."""
-    from trajax.batching import map_chunks
-
     m = np.asarray(index_m_grid, np.float64)
     t = h * np.arange(n_steps + 1, dtype=np.float64)
     mm, tt = np.meshgrid(m, t[1:], indexing="ij")
@@ -584,8 +243,6 @@ class Floors(NamedTuple):
 def move_floors(cycle: CycleEvaluator, floors: Optional[Sequence] = None) -> Floors:
     """The Floors of ``floors`` (K MoveTime, e.g. ``CycleTime.moves``) or, without them, of tf_min on 256
     index_m per move zoomed in four times (64 points within two spacings of the best)."""
-    from trajax.exact import TF_MARGIN
-
     if floors is not None and all(isinstance(f, MoveTime) for f in floors):
         return Floors(np.array([f.tf for f in floors], float), np.array([f.index_m for f in floors], float))
     k_moves, lo, hi = cycle.n_moves, INDEX_M_MIN, INDEX_M_MAX
@@ -909,7 +566,7 @@ class CycleEnergy(NamedTuple):
     split: Optional[Split]  # the answer (None when infeasible)
     grid_split: Optional[Split]  # exact: the min-plus grid optimum before the polish
     marginals: Optional[Marginals]
-    ga: Optional["CycleGAResult"] = None  # method "ga": the GA run
+    ga: Optional[tuple] = None  # method "ga": the GA run (a trajax.cycle.ga.CycleGAResult)
 
 
 def _split_from_grid(cycle, tables: EnergyTables, steps_row) -> Split:
@@ -960,121 +617,3 @@ def energy_curve(cycle: CycleEvaluator, t_max: float, t_steps: int = 512,
     tables = cycle_energy_tables(cycle, t_max / t_steps, t_steps, grid_m)
     split = min_plus_split(tables)
     return EnergyCurve(tables.t, split.total, split.steps, tables)
-
-
-# ----------------------------------------------------------------------------------------------------------
-# The GA over the cycle
-# ----------------------------------------------------------------------------------------------------------
-
-GENE_BITS = 20
-
-
-def decode_genes(bits, n_genes: int):
-    """Genomes [..., G * 20] -> [..., G] in [0, 1] (each gene as ``trajax.optimisers.ga.decode`` on [0, 1])."""
-    b = bits.reshape(bits.shape[:-1] + (n_genes, GENE_BITS)).astype(jnp.float64)
-    w = 2.0 ** jnp.arange(GENE_BITS - 1, -1, -1, dtype=jnp.float64)
-    return jnp.sum(b * w, axis=-1) / (2.0**GENE_BITS - 1.0)
-
-
-def split_of_genes(u, floors, total, lo, hi):
-    """Genes u [..., 2K - 1] -> (index_m [..., K], tf [..., K]): m_k = lo + (hi - lo) u_k; the slack
-    T - sum_k floor_k shared by stick breaking of the K - 1 time-fraction genes (fraction_1 = u_K,
-    fraction_k = u_{K+k-1} prod_{j<k} (1 - u_{K+j-1}), the last move the rest), tf_k = floor_k + slack
-    fraction_k; every split of T with tf_k >= floor_k is reached."""
-    k_moves = floors.shape[-1]
-    m = lo + (hi - lo) * u[..., :k_moves]
-    g = u[..., k_moves:]
-    rest = jnp.cumprod(1.0 - g, axis=-1)
-    lead = jnp.concatenate([jnp.ones_like(g[..., :1]), rest[..., :-1]], axis=-1)
-    frac = jnp.concatenate([g * lead, rest[..., -1:]], axis=-1)
-    return m, floors + (total - jnp.sum(floors)) * frac
-
-
-class CycleGAResult(NamedTuple):
-    index_m: jax.Array  # [K]
-    tf: jax.Array  # [K]
-    energy: jax.Array  # () J
-    violation: jax.Array  # () max_k r_k - 1
-    generations: jax.Array
-    evaluations: jax.Array
-    converged: jax.Array
-    history_best: jax.Array  # [G]
-
-
-@functools.partial(jax.jit, static_argnames=("cfg", "samples", "profile"))
-def _ga_cycle(stacked, robot, key, floors, total, *, cfg, samples, profile):
-    from trajax.optimisers import ga
-
-    k_moves = floors.shape[0]
-    n_genes = 2 * k_moves - 1
-    lo, hi = INDEX_M_MIN, INDEX_M_MAX
-
-    def fitness(genomes):
-        m, t = split_of_genes(decode_genes(genomes, n_genes), floors, total, lo, hi)
-        s = cycle_summary(stacked, robot, m, t, samples=samples, profile=profile)  # [P, K]: one batched call
-        r = jnp.maximum(s.max_torque_ratio, s.max_speed_ratio)
-        ok = jnp.all(s.ok, axis=1)
-        return (jnp.where(ok, jnp.sum(s.energy, axis=1), jnp.inf),
-                jnp.where(ok, jnp.max(r, axis=1) - 1.0, jnp.inf))
-
-    key, k_init = jax.random.split(key)
-    state = init_state(k_init, cfg)
-    state = ga.tell(state, state.bits, fitness(state.bits))
-
-    def cond(carry):
-        s, _ = carry
-        return (~s.converged) & (s.generation < cfg.max_generations)
-
-    def body(carry):
-        s, k = carry
-        k, k_gen = jax.random.split(k)
-        children = ga.ask(s, k_gen)
-        return ga.tell(s, children, fitness(children)), k
-
-    state, _ = jax.lax.while_loop(cond, body, (state, key))
-    m, t = split_of_genes(decode_genes(state.best_bits, n_genes), floors, total, lo, hi)
-    return CycleGAResult(m, t, state.best_objective, state.best_violation, state.generation, state.evaluations,
-                         state.converged, state.history_best)
-
-
-def init_state(key, cfg):
-    """``trajax.optimisers.ga.init`` for a genome of several 20-bit genes (cfg.bits = G * 20 may exceed the
-    scalar GA's 30-bit limit: the state's ``best_index_m`` is then meaningless and unused)."""
-    from trajax.optimisers import ga
-
-    return ga.fresh_state(key, cfg, jnp.inf)
-
-
-# Elites a cycle's GA keeps by default. The thesis's GA (no elites) loses the best of a 60-bit genome to
-# crossover and mutation: on route 1 + a line (1.4 x the minimum motion time, N = 51) seed 0 stops 1.4e-4
-# above the exact split, seed 1 2.8e-6; with 2 elites 5.9e-10 and 7.0e-8.
-CYCLE_ELITES = 2
-
-
-def cycle_ga_config(n_moves: int, population: int = 100, max_generations: int = 300, tol: float = 1e-6,
-                    converge_count: int = 96, elitism: int = CYCLE_ELITES, mutation_rate: float = 0.0025):
-    """The thesis's GA settings for a genome of 2K - 1 genes of 20 bits (0.25 % of the bits mutated), with
-    ``CYCLE_ELITES`` elites."""
-    from trajax.optimisers.ga import GAConfig
-
-    bits = GENE_BITS * (2 * n_moves - 1)
-    return GAConfig(population=population, bits=bits, mutation_bits=int(round(mutation_rate * population * bits)),
-                    tol=tol, max_generations=max_generations, elitism=elitism,
-                    converge_count=min(converge_count, population), lo=0.0, hi=1.0)
-
-
-def ga_cycle_energy(cycle: CycleEvaluator, total: float, floors, key, cfg=None) -> CycleEnergy:
-    """Minimum cycle energy at motion time T by the binary GA over (m_1 .. m_K, K - 1 time fractions).
-
-    floors: the moves' minimum-time answers (K MoveTime, e.g. ``CycleTime.moves``) or K lower bounds on tf
-    (s); T below their sum is an answer, feasible False. cfg: ``cycle_ga_config(K, ...)`` (default)."""
-    moves = list(floors) if all(isinstance(f, MoveTime) for f in floors) else None
-    floors = np.asarray([f.tf for f in moves] if moves else floors, float)
-    if total < floors.sum():
-        return CycleEnergy("ga", False, float(total), float(floors.sum()), None, None, None)
-    cfg = cycle_ga_config(cycle.n_moves) if cfg is None else cfg
-    res = _ga_cycle(cycle.stacked, cycle.robot, key, jnp.asarray(floors), jnp.asarray(total, jnp.float64), cfg=cfg,
-                    samples=cycle.samples, profile=cycle.profile)
-    split = evaluate_split(cycle, np.asarray(res.index_m), np.asarray(res.tf))
-    return CycleEnergy("ga", split.feasible, float(total), float(floors.sum()), split, None,
-                       marginals(cycle, split, moves), res)
