@@ -28,7 +28,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from trajax.batching import map_chunks
+from trajax.batching import map_chunks, pad_rows
 from trajax.cycle.min_time import CycleTime, MoveTime
 from trajax.cycle.stacked import CycleEvaluator, cycle_summary
 from trajax.evaluators.path_tables import path_summary, tf_min
@@ -175,7 +175,7 @@ class Split(NamedTuple):
 
 def evaluate_split(cycle: CycleEvaluator, index_m, tf) -> Split:
     """The Split of given (index_m [K], tf [K]) on the tables."""
-    rows = lambda x: np.repeat(np.asarray(x, np.float64)[None, :], POLISH_BATCH, 0)  # the polish's one shape
+    rows = lambda x: pad_rows(np.asarray(x, np.float64)[None, :], POLISH_BATCH)  # the polish's one shape
     s = cycle(rows(index_m), rows(tf))
     r = np.maximum(np.asarray(s.max_torque_ratio[0]), np.asarray(s.max_speed_ratio[0]))
     return Split(np.asarray(index_m, float), np.asarray(tf, float), np.asarray(s.energy[0]), r,
@@ -185,17 +185,16 @@ def evaluate_split(cycle: CycleEvaluator, index_m, tf) -> Split:
 def _candidate_energies(cycle: CycleEvaluator, index_m, tf) -> np.ndarray:
     """Total energy [P] of candidate cycles (index_m, tf [P, K]); +inf where a move is infeasible or some
     t_k <= 0 (evaluated in batches of POLISH_BATCH rows)."""
-    p = index_m.shape[0]
-    pad = (-p) % POLISH_BATCH
-    mm = np.concatenate([index_m, np.repeat(index_m[:1], pad, 0)])
-    tt = np.concatenate([tf, np.repeat(tf[:1], pad, 0)])
-    out = []
-    for a in range(0, mm.shape[0], POLISH_BATCH):
-        tb = np.maximum(tt[a:a + POLISH_BATCH], 1e-9)
-        s = cycle(mm[a:a + POLISH_BATCH], tb)
-        ok = np.all(np.asarray(s.feasible), axis=1) & np.all(tt[a:a + POLISH_BATCH] > 0, axis=1)
-        out.append(np.where(ok, np.sum(np.asarray(s.energy), axis=1), np.inf))
-    return np.concatenate(out)[:p]
+    tf = np.asarray(tf, np.float64)
+
+    def feasible_energy(m, t):
+        s = cycle(m, t)
+        return s.feasible, s.energy
+
+    feasible, energy = map_chunks(feasible_energy, (np.asarray(index_m, np.float64), np.maximum(tf, 1e-9)),
+                                  POLISH_BATCH)
+    ok = np.all(feasible, axis=1) & np.all(tf > 0, axis=1)
+    return np.where(ok, np.sum(energy, axis=1), np.inf)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
@@ -222,15 +221,9 @@ def _partials_rows(stacked, robot, index_m, tf, *, samples, profile):
 
 def _rows(cycle: CycleEvaluator, fn, *arrays) -> tuple:
     """fn(stacked, robot, *[POLISH_BATCH, K] arrays) applied to [R, K] arrays in calls of POLISH_BATCH rows
-    (the last one padded): a tuple of [R, K] numpy arrays."""
-    n = arrays[0].shape[0]
-    pad = (-n) % POLISH_BATCH
-    arrays = [np.concatenate([np.asarray(a, np.float64), np.repeat(np.asarray(a[:1], np.float64), pad, 0)])
-              for a in arrays]
-    outs = [fn(cycle.stacked, cycle.robot, *(jnp.asarray(a[i:i + POLISH_BATCH]) for a in arrays),
-               samples=cycle.samples, profile=cycle.profile) for i in range(0, n + pad, POLISH_BATCH)]
-    outs = [o if isinstance(o, tuple) else (o,) for o in outs]
-    return tuple(np.concatenate([np.asarray(o[j]) for o in outs])[:n] for j in range(len(outs[0])))
+    (``trajax.batching.map_chunks``, the last call padded): fn's output leaves as [R, K] numpy arrays."""
+    call = functools.partial(fn, cycle.stacked, cycle.robot, samples=cycle.samples, profile=cycle.profile)
+    return map_chunks(call, tuple(np.asarray(a, np.float64) for a in arrays), POLISH_BATCH)
 
 
 class Floors(NamedTuple):
