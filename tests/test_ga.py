@@ -312,6 +312,30 @@ def test_ask_tell_loop_reproduces_run(name):
     assert PINS_MODULE.outcome(ga.result(state)) == PINS[name]
 
 
+def test_evolve_over_several_genes_is_the_ask_tell_loop():
+    """``evolve`` takes a fitness of the genomes, so a genome of several genes past ``decode``'s 30 bits (the
+    cycle's GA: 2K - 1 genes of 20 bits, ``trajax.cycle.ga``) runs the loop of ``run``: here two genes, and
+    the same state as ask / tell driven from Python with run's key threading."""
+    cfg = SMALL._replace(bits=40, mutation_bits=2)
+
+    def fitness(genomes):  # two 20-bit genes k; exact in float64 (no rounding for the compiler to move)
+        k = jnp.sum(genomes.reshape(-1, 2, 20) * 2.0 ** jnp.arange(19, -1, -1), axis=-1)
+        return jnp.abs(k[:, 0] - 3e5) + jnp.abs(k[:, 1] - 7e5), 2e5 - k[:, 0]
+
+    k, k_init = jax.random.split(key(5))
+    got = jax.jit(lambda a, b: ga.evolve(ga.fresh_state(a, cfg, jnp.inf), b, fitness))(k_init, k)
+    state, fit = ga.fresh_state(k_init, cfg, jnp.inf), jax.jit(fitness)
+    genomes = ASK(state, k_init)
+    state = TELL(state, genomes, fit(genomes))
+    while not bool(state.converged) and int(state.generation) < cfg.max_generations:
+        k, k_gen = jax.random.split(k)
+        genomes = ASK(state, k_gen)
+        state = TELL(state, genomes, fit(genomes))
+    assert int(got.generation) >= 1 and float(got.best_violation) <= 0
+    for a, b in zip(jax.tree_util.tree_leaves(got), jax.tree_util.tree_leaves(state)):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_init_does_not_evaluate_and_ask_is_pure():
     state = ga.init(key(4), SMALL)
     assert int(state.evaluations) == 0 and int(state.generation) == 0 and not bool(state.converged)

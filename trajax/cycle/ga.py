@@ -61,6 +61,8 @@ class CycleGAResult(NamedTuple):
 
 @functools.partial(jax.jit, static_argnames=("cfg", "samples", "profile"))
 def _ga_cycle(stacked, robot, key, floors, total, *, cfg, samples, profile):
+    """The whole GA run as one compiled program: ``trajax.optimisers.ga.evolve`` (the loop of ``ga.run``, with
+    its key threading) over the cycle's genome, floors [K] s, total () s -> CycleGAResult."""
     k_moves = floors.shape[0]
     n_genes = 2 * k_moves - 1
     lo, hi = INDEX_M_MIN, INDEX_M_MAX
@@ -73,21 +75,8 @@ def _ga_cycle(stacked, robot, key, floors, total, *, cfg, samples, profile):
         return (jnp.where(ok, jnp.sum(s.energy, axis=1), jnp.inf),
                 jnp.where(ok, jnp.max(r, axis=1) - 1.0, jnp.inf))
 
-    key, k_init = jax.random.split(key)
-    state = init_state(k_init, cfg)
-    state = ga.tell(state, state.bits, fitness(state.bits))
-
-    def cond(carry):
-        s, _ = carry
-        return (~s.converged) & (s.generation < cfg.max_generations)
-
-    def body(carry):
-        s, k = carry
-        k, k_gen = jax.random.split(k)
-        children = ga.ask(s, k_gen)
-        return ga.tell(s, children, fitness(children)), k
-
-    state, _ = jax.lax.while_loop(cond, body, (state, key))
+    key, k_init = jax.random.split(key)  # the key threading of ga.run
+    state = ga.evolve(init_state(k_init, cfg), key, fitness)
     m, t = split_of_genes(decode_genes(state.best_bits, n_genes), floors, total, lo, hi)
     return CycleGAResult(m, t, state.best_objective, state.best_violation, state.generation, state.evaluations,
                          state.converged, state.history_best)

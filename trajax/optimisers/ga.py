@@ -19,7 +19,8 @@ Design (evosax/optax style):
 * ask/tell: ``state = init(key, cfg)``; then repeatedly ``genomes = ask(state, key)``,
   evaluate ``decode(genomes, cfg)`` with any batched fitness, ``state = tell(state, genomes, fitness)``.
   The first ``ask`` returns the initial population (drawn in ``init``); ``tell`` is deterministic;
-* :func:`run` is the same algorithm as one ``lax.while_loop``; :func:`make_runner` returns a
+* :func:`run` is the same algorithm as one ``lax.while_loop`` (:func:`evolve`, which takes a fitness of the
+  genomes, so that a genome of several genes runs the same loop); :func:`make_runner` returns a
   :class:`Runner` whose extra objective arguments (e.g. the travel time ``tf``) and ``max_generations``
   are traced, so new values do not recompile.
 
@@ -79,6 +80,7 @@ __all__ = [
     "ask",
     "tell",
     "result",
+    "evolve",
     "run",
     "Runner",
     "make_runner",
@@ -491,32 +493,24 @@ def result(state: GAState) -> GAResult:
 
 # --------------------------------------------------------------------------- the compiled runner
 
-def run(key: jax.Array, objective_fn: ObjectiveFn, cfg: GAConfig,
-        max_generations=None, args: tuple = ()) -> GAResult:
-    """Whole GA run: :func:`init`, then ask / evaluate / tell in one ``lax.while_loop`` until the thesis
-    5.3 rule holds (the ``converge_count`` best agree to ``tol``) or after ``max_generations`` generations.
+def evolve(state: GAState, key: jax.Array, fitness: Callable, max_generations=None) -> GAState:
+    """The GA's loop from the state of :func:`init` (nothing evaluated yet): the initial population told,
+    then ask / evaluate / tell in one ``lax.while_loop`` until the thesis 5.3 rule holds (the
+    ``converge_count`` best agree to ``tol``) or after ``max_generations`` generations.
 
-    objective_fn: ``(index_m [P], *args) -> (objective [P], violation [P])``, batched.
-    max_generations: None -> ``cfg.max_generations``; may be a traced int, clamped to
-    ``[0, cfg.max_generations]`` (the history length).
-    Keys: ``key, k_init = split(key)``; ``init(k_init, cfg)``; then per generation
-    ``key, k_gen = split(key)`` and ``ask(state, k_gen)``. The same keys in a Python loop of
-    :func:`ask` / :func:`tell` give the same bits. Inside the loop the first-tell branch is resolved
-    statically (the initial evaluation is before the loop), so the compiled program holds one breed and
-    one replacement. jit-able with ``objective_fn`` and ``cfg`` static; ``args`` are traced.
+    fitness: ``genomes [P, B] uint8 -> (objective [P], violation [P])``, batched; the decoding is the
+    caller's, so a genome of several genes (``trajax.cycle.ga``) runs the same loop as :func:`run`.
+    max_generations: None -> ``state.config.max_generations``; else an int or a traced int (not clamped here).
+    Keys: per generation ``key, k_gen = split(key)`` and ``ask(state, k_gen)``. The first-tell branch is
+    resolved statically (the initial evaluation is before the loop), so the compiled program holds one breed
+    and one replacement. jit-able with ``fitness`` static.
     """
-    validate_ga_config(cfg)
-    if max_generations is None:
-        limit = jnp.asarray(cfg.max_generations, jnp.int32)
-    else:
-        limit = jnp.clip(jnp.asarray(max_generations, jnp.int32), 0, cfg.max_generations)
-    args = tuple(args)
+    cfg = state.config
+    limit = cfg.max_generations if max_generations is None else max_generations
 
     def evaluate(genomes):
-        return _fitness(objective_fn(decode(genomes, cfg), *args), cfg.population)
+        return _fitness(fitness(genomes), cfg.population)
 
-    key, k_init = jax.random.split(key)
-    state = init(k_init, cfg)
     state = _tell_first(state, state.bits, *evaluate(state.bits))
 
     def cond(carry):
@@ -530,6 +524,31 @@ def run(key: jax.Array, objective_fn: ObjectiveFn, cfg: GAConfig,
         return _tell_next(s, children, *evaluate(children)), k
 
     state, _ = lax.while_loop(cond, body, (state, key))
+    return state
+
+
+def run(key: jax.Array, objective_fn: ObjectiveFn, cfg: GAConfig,
+        max_generations=None, args: tuple = ()) -> GAResult:
+    """Whole GA run: :func:`init`, then ask / evaluate / tell in one ``lax.while_loop`` (:func:`evolve`) until
+    the thesis 5.3 rule holds (the ``converge_count`` best agree to ``tol``) or after ``max_generations``
+    generations.
+
+    objective_fn: ``(index_m [P], *args) -> (objective [P], violation [P])``, batched.
+    max_generations: None -> ``cfg.max_generations``; may be a traced int, clamped to
+    ``[0, cfg.max_generations]`` (the history length).
+    Keys: ``key, k_init = split(key)``; ``init(k_init, cfg)``; then per generation
+    ``key, k_gen = split(key)`` and ``ask(state, k_gen)``. The same keys in a Python loop of
+    :func:`ask` / :func:`tell` give the same bits. jit-able with ``objective_fn`` and ``cfg`` static;
+    ``args`` are traced.
+    """
+    validate_ga_config(cfg)
+    if max_generations is None:
+        limit = jnp.asarray(cfg.max_generations, jnp.int32)
+    else:
+        limit = jnp.clip(jnp.asarray(max_generations, jnp.int32), 0, cfg.max_generations)
+    args = tuple(args)
+    key, k_init = jax.random.split(key)
+    state = evolve(init(k_init, cfg), key, lambda genomes: objective_fn(decode(genomes, cfg), *args), limit)
     return result(state)
 
 
