@@ -116,7 +116,8 @@ def test_moves_meet_and_a_jump_names_the_move(robot, there_and_back):
 
 def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there_and_back):
     """The compiled IK on all eight branches is the closed-form IK of each branch; a path's end
-    configurations are its continuation's first and last q, computed once per path object."""
+    configurations are its continuation's first and last q, computed once per path value (an equal path,
+    another object, shares them)."""
     from trajax.joint_path import closed_form_path, path_q
     from trajax.kinematics import Pose, ik
     from trajax.route import Branch
@@ -130,6 +131,7 @@ def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there
     other = closed_form_path(robot, back.route, Branch(1, 1, -1))  # a new object, not in the memo
     ends = C.path_end_configurations(other)
     assert C.path_end_configurations(other)[1] is ends[1] and not ends[1].flags.writeable
+    assert C.path_end_configurations(closed_form_path(robot, back.route, Branch(1, 1, -1)))[1] is ends[1]
     q = np.asarray(path_q(other, np.linspace(0.0, 1.0, CM._PATH_NODES) * float(other.length)))
     np.testing.assert_array_equal(ends[0], q[0])
     np.testing.assert_array_equal(ends[1], q[-1])

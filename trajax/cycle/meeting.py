@@ -11,9 +11,11 @@ Units: m, rad. Poses are the tool's in the base frame (``trajax.kinematics.fk``)
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 from typing import NamedTuple, Optional, Sequence
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -34,27 +36,45 @@ def wrapped(dq) -> np.ndarray:
     return (np.asarray(dq) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-# id(path) -> (path, its end configurations): a cycle's set-up asks for each move's ends several times (its
+# The value of a path -> its end configurations: a cycle's set-up asks for each move's ends several times (its
 # own start, the next move's seed, the meetings, the dwells), and a numerical IK path's come from a
-# continuation over the whole move. The entry holds the path, so its id is not reused while it is kept.
+# continuation over the whole move. Keyed by value, an entry answers for equal paths only (they have the same
+# ends), whatever objects hold them.
 _ENDS: dict = {}
 _ENDS_KEPT = 64
 
 
+def _path_key(path) -> Optional[tuple]:
+    """The value of a path as a dict key: its pytree structure (the types and static fields) and a digest of
+    its leaves' dtypes, shapes and bytes; None for a leaf that is not an array of numbers (its bytes would be
+    an object's address, not its value)."""
+    leaves, tree = jax.tree_util.tree_flatten(path)
+    digest = hashlib.blake2b(digest_size=32)
+    for leaf in leaves:
+        a = np.ascontiguousarray(leaf)
+        if a.dtype.hasobject:
+            return None
+        digest.update(f"{a.dtype.str}{a.shape}".encode())
+        digest.update(a.tobytes())
+    return tree, digest.digest()
+
+
 def path_end_configurations(path) -> tuple[np.ndarray, np.ndarray]:
     """(q at s = 0, q at s = L) [n] rad of a joint path, read from its continuation on 1025 nodes (computed
-    once per path object in a process; the arrays are read-only)."""
-    hit = _ENDS.get(id(path))
-    if hit is not None and hit[0] is path:
-        return hit[1]
+    once per path value in a process: equal paths share the answer; the arrays are read-only)."""
+    key = _path_key(path)
+    hit = None if key is None else _ENDS.get(key)
+    if hit is not None:
+        return hit
     s = jnp.linspace(0.0, 1.0, _PATH_NODES) * path.length
     q = np.asarray(path_q(path, s))
     ends = (q[0].copy(), q[-1].copy())
     for end in ends:
         end.setflags(write=False)
-    if len(_ENDS) >= _ENDS_KEPT:
-        _ENDS.clear()
-    _ENDS[id(path)] = (path, ends)
+    if key is not None:
+        if len(_ENDS) >= _ENDS_KEPT:
+            _ENDS.clear()
+        _ENDS[key] = ends
     return ends
 
 
