@@ -28,15 +28,21 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax import cycle as C
-from trajax.app import plots
+from trajax.app import exports, plots
 from trajax.app.errors import ConfigError, config_key
 from trajax.app.modes.common import (InfeasibleMove, Point, dtype_of, evaluate_answer, position_limit_note,
                                      print_table, search_clock, torque_label, write_animation)
+from trajax.app.modes.optimal import COMPARISON_SAMPLES, sampled
 from trajax.app.outputs import device_description
 from trajax.app.progress import stage
+from trajax.app.viewer import cycle_segments, write_run_viewer
 from trajax.errors import TrajaxError
+from trajax.joint_path import closed_form_path, joint_line_path, joint_spline_path, numerical_ik_path
+from trajax.kinematics import check_route_reachable
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
+from trajax.timing import optimal_cycle
+from trajax.waypoints import make_waypoint_route
 
 INDEX_M_MID = 0.5 * (INDEX_M_MIN + INDEX_M_MAX)
 
@@ -44,9 +50,6 @@ INDEX_M_MID = 0.5 * (INDEX_M_MIN + INDEX_M_MAX)
 def build_paths(cfg):
     """The moves' joint paths (float64), each continued from the previous end; a gap or a jump is a
     ConfigError naming the move."""
-    from trajax.joint_path import closed_form_path, joint_line_path, numerical_ik_path
-    from trajax.kinematics import check_route_reachable
-
     robot = cfg.robot
     stage(f"cycle: the joint paths of {len(cfg.moves)} moves (IK along each line, continued from the last)")
     paths, prev_q = [], None
@@ -102,10 +105,6 @@ def build_paths(cfg):
 def _waypoint_move(robot, mv, prev_q):
     """The joint path of a waypoint move: the first move's from its own points, a later one's from the previous
     end (its pose, or its configuration, prepended to the move's points) and continued from its configuration."""
-    from trajax.joint_path import closed_form_path, joint_spline_path, numerical_ik_path
-    from trajax.kinematics import check_route_reachable
-    from trajax.waypoints import make_waypoint_route
-
     if mv.kind == "joint_waypoints":
         q = np.radians(mv.q_deg)
         return joint_spline_path(robot, q if prev_q is None else np.vstack([prev_q, q]))
@@ -185,8 +184,6 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
     """trajectory.csv (and the ``[output]`` formats and rate, ``trajax.app.exports.cycle_rows``: each move by
     the direct evaluator, each dwell as rows holding the end configuration with ``hold``'s torque and bus
     power), torques_speeds.png, animation.gif and viewer.html of the whole cycle. Returns the moves' EvalResults."""
-    from trajax.app import exports
-
     if results is None:  # the octic moves at (index_m, tf); given: the moves' own trajectories (``scalings``)
         results = [evaluate_answer(cfg, robot, p, float(m), float(t)) for p, m, t in zip(paths, index_m, tf)]
     out = cfg.output
@@ -208,8 +205,6 @@ def write_cycle_answer(files, cfg, robot, paths, index_m, tf, title, animation, 
     if animation:
         write_animation(files, robot, rows.q, rows.t, title)
     if viewer:
-        from trajax.app.viewer import cycle_segments, write_run_viewer
-
         write_run_viewer(files, cfg, robot, rows.t, rows.q, paths, title, cycle_segments(cfg.moves, results))
     return results
 
@@ -339,9 +334,6 @@ def _optimal(cfg, files, opts, robot, paths, dwells, hold) -> dict:
     """profile = "optimal" over [[moves]]: the best timing of every move at once (``optimal_cycle``: the least
     motion time, or the least energy of motions that end by the cycle's motion time, the split the program's),
     each move's trajectory sampled and evaluated by the direct evaluator, and the cycle's files."""
-    from trajax.app.modes.optimal import sampled
-    from trajax.timing import optimal_cycle
-
     objective = "time" if cfg.kind == "time" else "thesis"
     motion = cfg.trajectory.cycle_time
     stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
@@ -381,8 +373,6 @@ def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_valu
     None where the run does not ask for it (``[objective] best_timing = false``)."""
     if cfg.optimal is None:
         return None
-    from trajax.timing import optimal_cycle
-
     stage(f"cycle: the best timing of its {len(paths)} moves (cone program, {cfg.optimal.intervals} intervals)")
     try:
         with config_key("optimal"):
@@ -393,8 +383,6 @@ def cycle_best_timing(cfg, robot, paths, objective: str, motion_time, octic_valu
         return {"feasible": False, "min_motion_time_s": best.min_time}
     value = best.value
     if objective != "time":  # the moves' trajectories sampled and evaluated, as beside a single move
-        from trajax.app.modes.optimal import COMPARISON_SAMPLES, sampled
-
         samples = max(cfg.trajectory.samples, COMPARISON_SAMPLES)
         value = float(sum(sampled(cfg, robot, p, sc, samples).summary.energy for p, sc in zip(paths, best.scalings)))
     above = 100.0 * (octic_value / value - 1.0)
