@@ -22,7 +22,7 @@ The public API (none of it imports the application, ``trajax.app``):
   bisection as one compiled program), ``to_bisection_result``
 * exact methods: ``exact_min_energy``, ``exact_min_time``, ``exhaustive_search``, ``certificate``
 * gradient polishing: ``polish``
-* cycles of moves (the module ``trajax.cycle``): ``make_cycle_evaluator``, ``CycleEvaluator``,
+* cycles of moves (the package ``trajax.cycle``): ``make_cycle_evaluator``, ``CycleEvaluator``,
   ``continue_line``, ``check_meeting``, ``min_cycle_time_exact``, ``exact_cycle_energy``,
   ``ga_cycle_energy``, ``evaluate_split``
 * URDF: ``robot_from_urdf`` (a file: (Robot, warnings)), ``robot_from_urdf_string``, ``robot_to_urdf``

@@ -374,8 +374,8 @@ def init(key: jax.Array, params: GAConfig) -> GAState:
 
 def fresh_state(key: jax.Array, cfg: GAConfig, best_index_m) -> GAState:
     """The state of :func:`init` for an already checked ``cfg``: ``[P, B]`` uniform random bits from ``key``,
-    nothing evaluated, ``best_index_m`` as given. A genome of several genes (``trajax.cycle``: B may exceed the
-    30 bits of one decoded index_m) starts here with ``best_index_m`` unused."""
+    nothing evaluated, ``best_index_m`` as given. A genome of several genes (``trajax.cycle.ga``: B may exceed
+    the 30 bits of one decoded index_m) starts here with ``best_index_m`` unused, and runs in :func:`evolve`."""
     P, B, G = cfg.population, cfg.bits, cfg.max_generations
     dt = _float_dtype()
     bits = jax.random.bernoulli(key, 0.5, (P, B)).astype(jnp.uint8)
