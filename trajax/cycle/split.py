@@ -35,6 +35,9 @@ from trajax.evaluators.path_tables import path_summary, tf_min
 from trajax.exact import TF_MARGIN
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
+# ----------------------------------------------------------------------------------------------------------
+# Tables and the min-plus convolution
+# ----------------------------------------------------------------------------------------------------------
 
 class EnergyTables(NamedTuple):
     """E_k*(t_j) = min over the index_m grid of E_k(m, t_j), t_j = j h (j = 0 .. J), +inf where no index_m is
