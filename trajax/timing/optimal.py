@@ -489,7 +489,8 @@ def _sequential(build, pds, clock: dict, *, scp_iterations: int, scp_tol: float,
 def optimal_timing(robot: Robot, path, objective: str = "time", duration: float | None = None, *,
                    intervals: int = DEFAULT_INTERVALS, sd_start: float = 0.0, sd_end: float = 0.0,
                    path_jerk_max: float | None = None, scp_iterations: int = 30, scp_tol: float = 1e-6,
-                   tol: float = 1e-8, dynamics: PathDynamics | None = None) -> OptimalTiming:
+                   tol: float = 1e-8, dynamics: PathDynamics | None = None,
+                   joint_jerk_max=None) -> OptimalTiming:
     """The best time scaling of ``path`` for ``objective``:
 
     * "time": the least travel time under the robot's torque (drive torque) and speed limits;
@@ -500,8 +501,16 @@ def optimal_timing(robot: Robot, path, objective: str = "time", duration: float 
     0: rest to rest); path_jerk_max: an optional bound on |d s_ddot / ds| (1/s^2); scp_iterations, scp_tol:
     the sequential convex programming's cap and relative stopping change (viscous friction only); tol: the
     solver's gap and feasibility tolerance. ``dynamics``: the path's ``path_dynamics`` at K intervals, where the
-    caller has them already. Raises TimingError if the solver fails; an infeasible problem is an answer
-    (``feasible`` False)."""
+    caller has them already. joint_jerk_max: limits on |d^3 q_i / dt^3| (rad/s^3, a scalar or [n]): the timing
+    is then ``trajax.timing.jerk.jerk_timing``'s (rest to rest, "time" or "thesis", a JerkGridScaling, a local
+    optimum). Raises TimingError if the solver fails; an infeasible problem is an answer (``feasible`` False)."""
+    if joint_jerk_max is not None:
+        if sd_start != 0.0 or sd_end != 0.0 or path_jerk_max is not None:
+            raise ValueError("joint_jerk_max times rest-to-rest motions without path_jerk_max")
+        from trajax.timing.jerk import jerk_timing  # it builds on this module
+
+        return jerk_timing(robot, path, objective, duration, joint_jerk_max=joint_jerk_max, intervals=intervals,
+                           scp_tol=scp_tol, tol=tol, dynamics=dynamics)
     if objective not in OBJECTIVES:
         raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
     if objective != "time" and (duration is None or not duration > 0.0):
