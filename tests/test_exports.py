@@ -4,7 +4,9 @@ and the ROS 2 JointTrajectory YAML and JSON parsed back against the CSV.
 
 Oracles: ``evaluate`` (the direct evaluator at its own samples, whose times a rate can be chosen to hit);
 the forward kinematics of each row's q for the tool pose, the quaternion turned back into a matrix by SciPy;
-the message's field layout as trajectory_msgs/msg/JointTrajectory declares it (ROS 2 interface definitions).
+the message's field layout as trajectory_msgs/msg/JointTrajectory declares it (ROS 2 interface definitions), and
+ROS 2's own definitions of it (Humble and Jazzy, rosbags' type stores): the YAML built into the message class
+field for field, through CDR and back.
 """
 
 from __future__ import annotations
@@ -218,3 +220,116 @@ def test_without_drives_the_electrical_energy_is_explained_as_positive_work(rate
     work = float(np.sum(0.5 * (positive[1:] + positive[:-1]) * np.diff(cols["t"])))
     assert r["energy_electrical_J"] == pytest.approx(work, rel=1e-9)
     assert r["energy_electrical_J"] < r["energy_J"]
+
+
+# ----------------------------------------------------------------------------------------------- ROS 2 oracle
+# trajectory_ros2.yaml against ROS's own message definitions: rosbags' type stores carry the .msg definitions
+# of each ROS 2 distribution (no ROS install needed), and their classes serialise to CDR, the wire format.
+ROS2_STORES = ("ROS2_HUMBLE", "ROS2_JAZZY")
+_INT_RANGES = {"int8": (-2**7, 2**7), "uint8": (0, 2**8), "int16": (-2**15, 2**15), "uint16": (0, 2**16),
+               "int32": (-2**31, 2**31), "uint32": (0, 2**32), "int64": (-2**63, 2**63), "uint64": (0, 2**64)}
+_FLOATS = {"float32": np.float32, "float64": np.float64}
+
+
+def _typestore(store: str):
+    try:
+        from rosbags.typesys import Stores, get_typestore
+    except ImportError as exc:  # a failure, not a skip: the test extra installs rosbags
+        pytest.fail(f"rosbags is not importable ({exc}): pip install -e \".[test]\"")
+    return get_typestore(getattr(Stores, store))
+
+
+def _ros_value(ts, node, value, where: str):
+    """``value`` (as the YAML loads it) as the type store's value of field type ``node``; a field the
+    definition lacks or misses, or a value of the wrong type or range, fails the test naming where."""
+    from rosbags.typesys.store import Nodetype
+
+    kind, detail = node
+    if kind == Nodetype.NAME:
+        return _ros_message(ts, detail, value, where)
+    if kind == Nodetype.BASE:
+        name = detail[0]
+        if name == "string":
+            assert isinstance(value, str), f"{where}: {value!r} is not a string"
+        elif name in _INT_RANGES:
+            lo, hi = _INT_RANGES[name]
+            assert isinstance(value, int) and not isinstance(value, bool) and lo <= value < hi, \
+                f"{where}: {value!r} is not of type {name}"
+        elif name in _FLOATS:
+            assert isinstance(value, float), f"{where}: {value!r} is not of type {name}"
+        else:
+            pytest.fail(f"{where}: the check knows no base type {name}")
+        return value
+    (sub_kind, sub_detail), bound = detail
+    assert isinstance(value, list), f"{where}: {type(value).__name__} where the message has a sequence"
+    if kind == Nodetype.ARRAY:
+        assert len(value) == bound, f"{where}: {len(value)} values where the message has {bound}"
+    elif bound:
+        assert len(value) <= bound, f"{where}: {len(value)} values, more than the bound {bound}"
+    items = [_ros_value(ts, (sub_kind, sub_detail), v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if sub_kind == Nodetype.BASE and sub_detail[0] in _FLOATS:  # rosbags holds numeric sequences as arrays
+        return np.asarray(items, dtype=_FLOATS[sub_detail[0]])
+    return items
+
+
+def _ros_message(ts, typename: str, value, where: str = ""):
+    """The message ``typename`` built field for field from a dict through the type store's class."""
+    _, fields = ts.fielddefs[typename]
+    names = [name for name, _ in fields]
+    assert isinstance(value, dict), f"{where or typename}: {type(value).__name__} where {typename} is a message"
+    extra, missing = set(value) - set(names), set(names) - set(value)
+    assert not extra, f"{where or typename}: fields {sorted(extra)} are not in {typename} ({names})"
+    assert not missing, f"{where or typename}: fields {sorted(missing)} of {typename} are missing"
+    built = {name: _ros_value(ts, node, value[name], f"{where}.{name}".lstrip(".")) for name, node in fields}
+    if typename in ("builtin_interfaces/msg/Duration", "builtin_interfaces/msg/Time"):  # their normal form
+        assert built["nanosec"] < 10**9, f"{where}.nanosec: {built['nanosec']} is not below 10^9"
+    return ts.types[typename](**built)
+
+
+JOINT_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+
+
+@pytest.mark.parametrize("store", ROS2_STORES)
+def test_ros2_yaml_is_a_joint_trajectory_message_of_ros2(rate_run, store):
+    """trajectory_ros2.yaml built into ROS 2's own JointTrajectory class, serialised to CDR and read back,
+    is the CSV: every field the export writes is the message's, of its type."""
+    ts = _typestore(store)
+    assert JOINT_TRAJECTORY in ts.fielddefs, f"{store} has no {JOINT_TRAJECTORY}"
+    msg = _ros_message(ts, JOINT_TRAJECTORY, yaml.safe_load((rate_run / "trajectory_ros2.yaml").read_text()))
+    back = ts.deserialize_cdr(ts.serialize_cdr(msg, JOINT_TRAJECTORY), JOINT_TRAJECTORY)
+    cols = read_trajectory(rate_run / "trajectory.csv")
+    assert (back.header.stamp.sec, back.header.stamp.nanosec, back.header.frame_id) == (0, 0, "")
+    assert back.joint_names == [f"joint{j}" for j in range(1, 7)]
+    assert len(back.points) == cols["t"].size
+    for field, prefix in (("positions", "q"), ("velocities", "qd"), ("accelerations", "qdd"), ("effort", "tau")):
+        got = np.array([getattr(p, field) for p in back.points])
+        assert got.dtype == np.float64 and got.shape == (cols["t"].size, 6), field
+        np.testing.assert_allclose(got, stack(cols, prefix, 6), rtol=CSV_DIGITS, atol=1e-12, err_msg=field)
+    t = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in back.points])
+    np.testing.assert_allclose(t, cols["t"], rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda m: m["points"][0].update(jerks=[0.0] * 6),
+     "'jerks'] are not in trajectory_msgs/msg/JointTrajectoryPoint"),
+    (lambda m: m["header"].pop("frame_id"), "'frame_id'] of std_msgs/msg/Header are missing"),
+    (lambda m: m["points"][1]["time_from_start"].update(sec=0.02),
+     "points[1].time_from_start.sec: 0.02 is not of type int32"),
+    (lambda m: m["points"][1]["time_from_start"].update(nanosec=10**9), "is not below 10^9"),
+    (lambda m: m["points"][1]["time_from_start"].update(nanosec=-1), "-1 is not of type uint32"),
+    (lambda m: m["points"][2]["positions"].__setitem__(0, 1), "points[2].positions[0]: 1 is not of type float64"),
+    (lambda m: m.update(joint_names="joint1"), "joint_names: str where the message has a sequence"),
+])
+def test_the_ros2_check_fails_a_message_ros2_would_refuse(change, message):
+    """The check above is not vacuous: a field the message lacks or misses, or a value of the wrong type,
+    fails it."""
+    ts = _typestore("ROS2_JAZZY")
+    point = {"positions": [0.0] * 6, "velocities": [0.0] * 6, "accelerations": [0.0] * 6, "effort": [0.0] * 6,
+             "time_from_start": {"sec": 0, "nanosec": 0}}
+    msg = {"header": {"stamp": {"sec": 0, "nanosec": 0}, "frame_id": ""},
+           "joint_names": [f"joint{j}" for j in range(1, 7)], "points": [json.loads(json.dumps(point))
+                                                                         for _ in range(3)]}
+    _ros_message(ts, JOINT_TRAJECTORY, msg)  # the unchanged message passes
+    change(msg)
+    with pytest.raises(AssertionError, match=re.escape(message)):
+        _ros_message(ts, JOINT_TRAJECTORY, msg)
