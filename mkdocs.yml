@@ -2,6 +2,13 @@ site_name: trajax
 site_description: Optimal trajectories for serial robot arms, batched and compiled with JAX
 docs_dir: docs
 strict: true
+# the hooks are the build's, not pages
+exclude_docs: |
+  hooks/
+
+# <!-- benchmark: NAME --> markers become the records in docs/benchmarks/ (a missing record fails the build)
+hooks:
+  - docs/hooks/benchmarks.py
 
 # Broken links and anchors between pages fail the strict build.
 validation:

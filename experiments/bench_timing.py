@@ -8,21 +8,19 @@ tables' 2 K + 1 nodes (``toppra.SplineInterpolator``), Pinocchio's RNEA for its 
 same K + 1 grid points. Each solve is timed ``--repeats`` times (best kept) after one warm-up, on the path
 dynamics already built (their build, a compiled JAX program, is reported apart as ``tables_s``).
 
-Writes experiments/out/bench_timing.json (machine, versions, command, rows) and prints a Markdown table.
-Usage: python experiments/bench_timing.py [--intervals 1000] [--repeats 3] [--cases route1 ...]
+Prints one JSON line per case and the record's tables; ``--record`` writes the record
+docs/benchmarks/bench_timing.json (experiments/_record.py), the performance page's source.
+Usage: python experiments/bench_timing.py [--intervals 1000] [--repeats 3] [--cases route1 ...] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
 import json
-import platform
 import sys
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
 import trajax
@@ -30,9 +28,8 @@ import trajax
 trajax.configure()
 
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import cpu_model  # noqa: E402
+from _record import Record, add_record_flag  # noqa: E402
 
-OUT = Path(__file__).parent / "out"
 HERE = Path(__file__).parent
 
 
@@ -89,6 +86,7 @@ def _best(fn, repeats: int):
 
 
 def main() -> None:
+    record = Record("bench_timing", peers=("toppra", "clarabel", "pinocchio", "scipy"))
     from trajax.evaluators.path_tables import build_tables
     from trajax.exact import exact_min_energy, exact_min_time
     from trajax.evaluators.path_tables import PathEvaluator
@@ -99,6 +97,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--samples", type=int, default=1001, help="samples of the resampled check")
     parser.add_argument("--cases", nargs="+", default=None)
+    add_record_flag(parser)
     args = parser.parse_args()
     K = args.intervals
     cases = _cases()
@@ -135,24 +134,24 @@ def main() -> None:
                    kkt_max=max(max(fastest.kkt), max(energy.kkt)))
         rows.append(row)
         print(json.dumps(row), flush=True)
-    import clarabel
-
-    doc = {"machine": f"{cpu_model()}, {platform.machine()}, {jax.devices()[0].platform}",
-           "versions": {"python": platform.python_version(), "jax": jax.__version__, "clarabel": clarabel.__version__,
-                        "toppra": importlib.metadata.version("toppra"), "numpy": np.__version__},
-           "command": "python " + " ".join(sys.argv), "rows": rows}
-    OUT.mkdir(parents=True, exist_ok=True)
-    (OUT / "bench_timing.json").write_text(json.dumps(doc, indent=1))
-    print(f"\n{doc['machine']}; " + ", ".join(f"{k} {v}" for k, v in doc["versions"].items()))
-    print("| case | K | least time (s) | TOPP-RA (s) | rel. diff | ours: set-up + solve (s) | TOPP-RA (s) | ratio "
-          "| least energy at T (J) | solve (s) | octic above | octic min time above |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['case']} | {r['intervals']} | {r['min_time_s']:.6f} | {r['toppra_time_s']:.6f} | "
-              f"{r['time_rel_diff']:+.1e} | {r['time_wall_s']:.3f} | {r['toppra_setup_s'] + r['toppra_solve_s']:.3f} | "
-              f"{r['solve_ratio']:.1f}x | {r['energy_J']:.4f} (T = {r['energy_duration_s']:g}) | "
-              f"{r['energy_wall_s']:.3f} | {100 * r['octic_energy_above']:+.1f} % | "
-              f"{100 * r['octic_time_above']:+.1f} % |")
+    note = (f"K = {K} intervals, the same joint path and grid for both; best of {args.repeats} after a "
+            "warm-up; the path dynamics (a compiled JAX program) built beforehand and not counted.")
+    record.table("Least time against TOPP-RA",
+                 ["case", "trajax / TOPP-RA, set-up + solve time", "least time (s)", "TOPP-RA (s)",
+                  "rel. diff", "trajax: set-up + solve (s)", "of it the solve (s)", "TOPP-RA: set-up + solve (s)"],
+                 [[r["case"], f"{r['solve_ratio']:.1f}×", f"{r['min_time_s']:.6f}", f"{r['toppra_time_s']:.6f}",
+                   f"{r['time_rel_diff']:+.1e}", r["time_wall_s"], r["time_solve_s"],
+                   r["toppra_setup_s"] + r["toppra_solve_s"]]
+                  for r in rows], note)
+    record.table("Least energy at a given duration T, and the octic profile against the best timings",
+                 ["case", "T (s)", "least energy (J)", "set-up + solve (s)", "octic energy above",
+                  "octic least time above"],
+                 [[r["case"], r["energy_duration_s"], f"{r['energy_J']:.4f}", r["energy_wall_s"],
+                   f"{100 * r['octic_energy_above']:+.1f} %", f"{100 * r['octic_time_above']:+.1f} %"]
+                  for r in rows],
+                 "The octic columns: the best octic profile (trajax.exact on 2^16 genomes) against the best "
+                 "timing's least energy at T and least time.")
+    record.finish(args.record)
 
 
 if __name__ == "__main__":

@@ -3,15 +3,15 @@ program written in cvxpy (canonicalised for Clarabel), on thesis route 2 at K in
 
 Both build the program from the same path dynamics (``trajax.timing.path_dynamics``, built beforehand) and
 both are solved by Clarabel; the optimal times must agree. trajax's set-up includes leaving out the limit rows
-that cannot bind (the program it solves); the cvxpy program keeps every row. Prints the machine, the versions and best-of-``--repeats`` times.
-Usage: python experiments/bench_timing_setup.py [--intervals 1000] [--repeats 3]
+that cannot bind (the program it solves); the cvxpy program keeps every row. Prints the best-of-``--repeats``
+times; ``--record`` writes the record docs/benchmarks/bench_timing_setup.json (experiments/_record.py), the
+performance page's source.
+Usage: python experiments/bench_timing_setup.py [--intervals 1000] [--repeats 3] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib.metadata
-import platform
 import sys
 import time
 from pathlib import Path
@@ -22,7 +22,7 @@ import trajax
 
 trajax.configure()
 sys.path.insert(0, str(Path(__file__).parent))
-from _machine import cpu_model  # noqa: E402
+from _record import Record, add_record_flag  # noqa: E402
 
 
 def cvxpy_program(robot, pd, K):
@@ -44,6 +44,7 @@ def cvxpy_program(robot, pd, K):
 
 
 def main() -> None:
+    record = Record("bench_timing_setup", peers=("clarabel", "cvxpy", "scipy"))
     import cvxpy as cp
 
     from trajax.joint_path import closed_form_path
@@ -55,6 +56,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--intervals", type=int, default=1000)
     parser.add_argument("--repeats", type=int, default=3)
+    add_record_flag(parser)
     args = parser.parse_args()
     robot = builtin_robot("thesis")
     path = closed_form_path(robot, thesis_route(2))
@@ -81,19 +83,20 @@ def main() -> None:
         return t1 - t0, t2 - t1, prob.value
 
     rows = {}
-    for name, fn in (("trajax (numpy + scipy.sparse)", ours), ("cvxpy", theirs)):
+    for name, fn in (("trajax (numpy + scipy.sparse)", ours), ("cvxpy, canonicalised for Clarabel", theirs)):
         fn()
         rows[name] = min((fn() for _ in range(args.repeats)), key=lambda r: r[0])
-    versions = {k: importlib.metadata.version(k) for k in ("jax", "clarabel", "cvxpy", "numpy", "scipy")}
-    print(f"{cpu_model()}, {platform.machine()}; python {platform.python_version()}, "
-          + ", ".join(f"{k} {v}" for k, v in versions.items()))
-    print(f"command: python {' '.join(sys.argv)}; thesis route 2, K = {K}")
-    print("| assembly | set-up (s) | solve (s) | least time (s) |")
-    print("|---|---|---|---|")
-    for name, (setup, solve, value) in rows.items():
-        print(f"| {name} | {setup:.3f} | {solve:.3f} | {value:.9f} |")
     (a, b) = (rows[k][2] for k in rows)
-    print(f"least times agree to {abs(a - b) / a:.1e} relative")
+    ours_setup, ours_solve, _ = rows["trajax (numpy + scipy.sparse)"]
+    record.table(f"Setting the least-time program up: thesis route 2, K = {K}",
+                 ["assembly", "set-up / trajax's set-up", "solve / trajax's solve", "set-up (s)", "solve (s)",
+                  "least time (s)"],
+                 [[name, f"{setup / ours_setup:.2f}×", f"{solve / ours_solve:.2f}×", setup, solve, f"{value:.9f}"]
+                  for name, (setup, solve, value) in rows.items()],
+                 f"Best of {args.repeats} after a warm-up. trajax's set-up leaves out the rows that cannot bind; "
+                 f"the cvxpy program keeps every row. Both solved by Clarabel; the least times agree to "
+                 f"{abs(a - b) / a:.1e} relative.")
+    record.finish(args.record)
 
 
 if __name__ == "__main__":
