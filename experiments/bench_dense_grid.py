@@ -1,20 +1,20 @@
 """Dense-grid kernels against the window kernel: the chunk of an exhaustive search and of the exact optima.
 
     python experiments/bench_dense_grid.py [--routes 1 2 3] [--count 65536] [--samples 1001] [--repeats 5]
+                                           [--record]
 
 For each thesis route, on one chunk of ``--count`` sorted neighbours of the default exhaustive grid (step 1e-6)
 at tf = 1 s, and of the 2^20 genome grid: ``grid_energy`` against ``path_summary(kernel="window",
 totals=("energy",))``, ``grid_ratio`` against ``path_summary(kernel="window", totals=())`` and ``grid_tf_min``
 against ``tf_min(kernel="window")``, both programs in one process on one device, timed in interleaved rounds
 (best of ``--repeats`` each), with the agreement of their values (the energy to round-off; the ratio, feasible,
-ok and tf_min bit for bit). Prints the machine and the ratios; nothing is asserted.
+ok and tf_min bit for bit). Prints the ratios; nothing is asserted. ``--record`` writes the record
+docs/benchmarks/bench_dense_grid.json (experiments/_record.py), the performance page's source.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -25,7 +25,7 @@ sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
 
-from _machine import cpu_model  # noqa: E402
+from _record import Record, add_record_flag  # noqa: E402
 import trajax  # noqa: E402
 
 trajax.configure()  # float64 and the library's XLA options (trajax.precision)
@@ -43,12 +43,14 @@ def _best(fn, repeats: int) -> float:
 
 
 def main(argv=None) -> int:
+    record = Record("bench_dense_grid")
     from trajax.app.cli import help_description
     p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--routes", type=int, nargs="+", default=[1, 2, 3])
     p.add_argument("--count", type=int, default=65536, help="trajectories per chunk (a device's share)")
     p.add_argument("--samples", type=int, default=1001)
     p.add_argument("--repeats", type=int, default=5)
+    add_record_flag(p)
     args = p.parse_args(argv)
 
     import jax
@@ -60,9 +62,9 @@ def main(argv=None) -> int:
     from trajax.exact import default_exhaustive_grid, genome_grid
     from trajax.xla_options import ELEMENTAL, FUSION
 
-    print(f"bench_dense_grid: {platform.node()}, {cpu_model()}, {os.cpu_count()} cores, "
-          f"load {os.getloadavg()[0]:.1f}, Python {platform.python_version()}, jax {jax.__version__}, "
-          f"{jax.devices()[0].platform} (one device), float64, N = {args.samples}, {args.count:,} trajectories")
+    print(f"bench_dense_grid: {jax.devices()[0].platform} (one device), float64, N = {args.samples}, "
+          f"{args.count:,} trajectories")
+    rows = []
     robot = trajax.builtin_robot()
     n = args.samples
     for route in args.routes:
@@ -104,6 +106,15 @@ def main(argv=None) -> int:
                 agree = f"tf_min {'bit for bit' if np.array_equal(np.asarray(got), np.asarray(want)) else 'DIFFERS'}"
             print(f"  route {route} {name:7s} dense {1e3 * t_dense:8.1f} ms  window {1e3 * t_window:8.1f} ms  "
                   f"{t_window / t_dense:5.2f}x  ({args.count / t_dense:,.0f} trajectories/s; {agree})")
+            rows.append([route, name, f"{t_window / t_dense:.2f}×", 1e3 * t_dense, 1e3 * t_window,
+                         args.count / t_dense, agree])
+    record.table("Dense-grid kernels against the window kernel",
+                 ["route", "what", "window / dense time", "dense (ms)", "window (ms)", "dense (trajectories/s)",
+                  "agreement"], rows,
+                 f"One chunk of {args.count:,} sorted neighbours, N = {args.samples}, one device, best of "
+                 f"{args.repeats} interleaved rounds. energy and ratio: the default exhaustive grid at tf = 1 s; "
+                 "tf_min: the 2^20 genome grid.")
+    record.finish(args.record)
     return 0
 
 

@@ -1,7 +1,8 @@
 """GA + bisection for minimum time as one compiled program against the Python bisection, and the GA energy
 run, on thesis routes 1-3 (thesis sections 3.1.1, 5.3, 5.4).
 
-    python experiments/bench_ga_bisection.py [--routes 1 2 3] [--samples 1001] [--repeats 3] [--out DIR] [--host-devices N]
+    python experiments/bench_ga_bisection.py [--routes 1 2 3] [--samples 1001] [--repeats 3] [--out DIR]
+                                             [--host-devices N] [--record]
 
 For each route (built-in robot, path evaluator, seed 0, the time mode's settings: tf_init = 1 s,
 tf_lo = 0.2 s, tol_tf = 1e-3 s, tol_r = 1e-3, max_steps = 40, tf_max_cap = 60 s, 20 generations per step,
@@ -15,7 +16,9 @@ the GA's i-th call keyed by ``fold_in(key, i)``):
 The first call of each program in the process is timed as "first" (compile + run; routes 2 and 3 reuse
 route 1's programs, the robot and path being traced); "wall" is the best of ``--repeats`` later calls.
 The script checks that the compiled and the Python bisection give the same answer and history, bit for bit.
-Writes ``bench_ga_bisection.json``. Timings are of this machine and its load at the time: not asserted anywhere.
+Writes ``bench_ga_bisection.json`` into ``--out``; ``--record`` writes the record
+docs/benchmarks/bench_ga_bisection.json (experiments/_record.py), the performance page's source. Timings are of
+this machine and its load at the time: not asserted anywhere.
 """
 
 from __future__ import annotations
@@ -30,8 +33,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
 
 import jax  # noqa: E402
+
+from _record import Record, add_record_flag  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
 
 import trajax  # noqa: E402
@@ -59,6 +65,7 @@ def timed(fn, repeats: int):
 
 
 def main(argv=None) -> int:
+    record = Record("bench_ga_bisection")
     from trajax.app.cli import help_description
     p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--routes", type=int, nargs="+", default=[1, 2, 3])
@@ -68,6 +75,7 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=str(HERE / "out"))
     p.add_argument("--host-devices", type=int, help="CPU host devices (default: one per usable core, as the "
                                                     "command line; the answers do not depend on it)")
+    add_record_flag(p)
     args = p.parse_args(argv)
     configure_host_devices(args.host_devices)  # before the first JAX computation
     robot = trajax.builtin_robot()
@@ -120,6 +128,21 @@ def main(argv=None) -> int:
               f"python {py_wall:.3f} s (first {py_first:.1f} s), compiled {co_wall:.3f} s "
               f"(first {co_first:.1f} s), identical: {same}; energy GA {en_wall:.3f} s (first {en_first:.1f} s, "
               f"{row['energy']['generations']} generations, E {row['energy']['energy_J']:.6f} J)")
+    record.table("Minimum time: the compiled GA + bisection against the Python bisection",
+                 ["route", "python / compiled time", "compiled (s)", "python (s)", "compiled, first call (s)",
+                  "tf_min (s)", "GA calls", "generations", "same answer and history"],
+                 [[r["route"], f"{r['python']['wall_s'] / r['compiled']['wall_s']:.2f}×", r["compiled"]["wall_s"],
+                   r["python"]["wall_s"], r["compiled"]["first_s"], f"{r['compiled']['tf']:.7f}",
+                   r["compiled"]["calls"], r["compiled"]["generations"],
+                   "bit for bit" if r["identical"] else "NO"] for r in rows],
+                 f"N = {args.samples}, GA population 100, {GENERATIONS} generations per bisection step, seed "
+                 f"{args.seed}; best of {args.repeats} calls after the first (the first includes the compile; "
+                 "routes 2 and 3 reuse route 1's programs).")
+    record.table("Minimum energy at tf = 1 s: the GA",
+                 ["route", "GA (s)", "first call (s)", "generations", "energy (J)"],
+                 [[r["route"], r["energy"]["wall_s"], r["energy"]["first_s"], r["energy"]["generations"],
+                   f"{r['energy']['energy_J']:.6f}"] for r in rows],
+                 f"The thesis's GA settings (at most 200 generations); best of {args.repeats}.")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_ga_bisection.json").write_text(json.dumps(
@@ -127,6 +150,7 @@ def main(argv=None) -> int:
          "generations": GENERATIONS, "machine": {"platform": platform.platform(), "cores": os.cpu_count(),
                                                  "jax": jax.__version__, "load_1min": os.getloadavg()[0]},
          "rows": rows}, indent=1) + "\n")
+    record.finish(args.record)
     return 0 if all(r["identical"] for r in rows) else 1
 
 

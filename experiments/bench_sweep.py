@@ -2,7 +2,7 @@
 evaluator, against the same grid trajectory by trajectory (the aim: at least 5x).
 
     python experiments/bench_sweep.py [--index-m-num 200] [--tf-num 60] [--single 300] [--out DIR]
-                                      [--host-devices N]
+                                      [--host-devices N] [--record]
 
 Three ways to the same numbers, in one process:
 
@@ -16,8 +16,9 @@ Three ways to the same numbers, in one process:
 
 Every rate excludes compilation (each program is called once before it is timed); the window and gather
 results must be equal bit for bit and equal the single-trajectory ones to 1e-12 (the script checks and
-exits 1 otherwise). Prints and writes ``bench_sweep.json`` with the machine. Timings are of this machine at
-the time of the run: never asserted anywhere.
+exits 1 otherwise). Prints and writes ``bench_sweep.json`` into ``--out``; ``--record`` writes the record
+docs/benchmarks/bench_sweep.json (experiments/_record.py), the performance page's source. Timings are of this
+machine at the time of the run: never asserted anywhere.
 """
 
 from __future__ import annotations
@@ -32,8 +33,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
 
 import numpy as np  # noqa: E402
+
+from _record import Record, add_record_flag  # noqa: E402
 
 from trajax.app.devices import configure_host_devices  # noqa: E402
 import trajax  # noqa: E402
@@ -42,6 +46,7 @@ trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 
 def main(argv=None) -> int:
+    record = Record("bench_sweep")
     from trajax.app.cli import help_description
     p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--index-m-num", type=int, default=200)
@@ -51,6 +56,7 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--host-devices", type=int, help="CPU host devices (default: one per usable core)")
     p.add_argument("--out", default=str(HERE / "out"))
+    add_record_flag(p)
     args = p.parse_args(argv)
     configure_host_devices(args.host_devices)  # before the first JAX computation
 
@@ -103,6 +109,12 @@ def main(argv=None) -> int:
     print(f"  window / single {rates['window'] / rates['single']:.1f}x, window / gather "
           f"{rates['window'] / rates['gather']:.2f}x; window == gather bit for bit: {same}; single within 1e-12: "
           f"{close}")
+    record.table(f"Sweep of route 1: {args.index_m_num} × {args.tf_num} = {n:,} trajectories",
+                 ["evaluation", "rate / single's", "trajectories/s", "seconds for the grid"],
+                 [[name, f"{rate / rates['single']:.1f}×", rate, n / rate] for name, rate in rates.items()],
+                 f"N = {args.samples}, {devices[0].platform} × {len(devices)} devices; window and gather best "
+                 f"of {args.repeats}; single extrapolated from {args.single} trajectories one per call. window == "
+                 f"gather bit for bit: {'yes' if same else 'NO'}; single within 1e-12: {'yes' if close else 'NO'}.")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_sweep.json").write_text(json.dumps(
@@ -112,6 +124,7 @@ def main(argv=None) -> int:
          "machine": {"platform": platform.platform(), "processor": platform.processor(), "cores": os.cpu_count(),
                      "devices": f"{devices[0].platform} x{len(devices)}", "jax": jax.__version__,
                      "load_1min": os.getloadavg()[0]}}, indent=1) + "\n")
+    record.finish(args.record)
     return 0 if same and close else 1
 
 

@@ -1,6 +1,6 @@
 """Throughput of the trajectory evaluator: serial, vmap, sharded and a NumPy + Pinocchio peer (one machine).
 
-    python experiments/bench_throughput.py [--out experiments/out] [--quick]
+    python experiments/bench_throughput.py [--out experiments/out] [--quick] [--record]
 
 Built-in robot, thesis route 2 (it crosses the wrist singularity), N = 1001 samples per trajectory (51 with
 --quick), random (index_m, tf) populations of sizes 1, 10, 100, 1000, 10000 (1 and 4 with --quick):
@@ -48,7 +48,8 @@ Four more sections (each can be switched off):
             DH base frame of trajax/robots/ur5.toml); in a fresh process, before anything else compiles
 
 Writes ``bench_throughput.json`` (machine, versions, settings, every timing, ratios, a stage breakdown, the
-three sections) and ``bench_throughput.png`` into ``--out``.
+three sections) and ``bench_throughput.png`` into ``--out``; ``--record`` writes the record
+docs/benchmarks/bench_throughput.json (experiments/_record.py), the performance page's source.
 """
 
 from __future__ import annotations
@@ -91,6 +92,9 @@ def parse_args(argv=None):
     p.add_argument("--mjx-populations", type=int, nargs="+",
                    help="trajectories whose N samples each are the MJX / RNEA states (default 1 10 100; quick 1)")
     p.add_argument("--mjx-chunk", type=int, default=10010, help="most states per vmapped MJX / RNEA call")
+    sys.path.insert(0, str(HERE))
+    from _record import add_record_flag
+    add_record_flag(p)
     a = p.parse_args(argv)
     a.samples = a.samples or (51 if a.quick else 1001)
     a.populations = a.populations or ([1, 4] if a.quick else [1, 10, 100, 1000, 10000])
@@ -123,6 +127,7 @@ sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 import _pin_chain as peer  # noqa: E402
 from _machine import cpu_model  # noqa: E402
+from _record import Record  # noqa: E402
 import _roofline as roofline  # noqa: E402
 
 from trajax.dynamics import rnea  # noqa: E402
@@ -587,7 +592,88 @@ def breakdown(args, log) -> dict:
     return res
 
 
+def mjx_note(mjx_res) -> str:
+    """Why the MJX section is absent, where it is."""
+    if mjx_res.get("available"):
+        return ""
+    import importlib.util
+
+    installed = importlib.util.find_spec("mujoco") is not None
+    return (f"The MuJoCo MJX peer is off ({mjx_res['skipped']})"
+            + ("." if installed else "; mujoco is not installed on this machine."))
+
+
+def record_tables(record, args, results, ratios, kernels, roof, mjx_res, tables, bd) -> None:
+    """The record's tables: the ratios first (the claims), then the rates they come from, then each section."""
+    pops = args.populations
+    for prec, res in results.items():
+        peer_res = results.get("float64", {}).get("peer") or []
+        has_peer = bool(peer_res)
+        record.table(f"Ratios of throughput, {prec}: each method against serial and against the Pinocchio peer",
+                     ["population", "path / serial", "sharded / serial", "vmap / serial",
+                      *(["path / peer", "serial / peer"] if has_peer else [])],
+                     [[pop, *(f"{ratios[prec][str(pop)][k]:.2f}×" for k in ("path/serial", "sharded/serial",
+                                                                               "vmap/serial")),
+                       *((f"{ratios[prec][str(pop)]['path/peer']:.1f}×", f"{ratios[prec][str(pop)]['serial/peer']:.2f}×")
+                         if has_peer else ())] for pop in pops],
+                     "Ratios of the trajectories/s below, measured in the same run.")
+        cell = lambda e: f"{e['traj_per_s']:,.0f}{'*' if e['extrapolated'] else ''}"
+        record.table(f"Trajectories/s, {prec}",
+                     ["population", "serial (jit per trajectory)", "vmap (direct, one device)",
+                      f"sharded (direct, host devices: {args.host_devices})", "path evaluator (sharded, default kernel)",
+                      *(["NumPy + Pinocchio peer"] if has_peer else [])],
+                     [[pop, cell(res["serial"][i]), cell(res["vmap"][i]), cell(res["sharded"][i]), cell(res["path"][i]),
+                       *([cell(peer_res[i])] if has_peer else [])] for i, pop in enumerate(pops)],
+                     f"Route {ROUTE}, N = {args.samples} samples per trajectory, random (index_m, tf) populations; "
+                     f"best of at most {args.max_reps} repetitions; * extrapolated from the first {args.serial_max} "
+                     f"(serial) or {args.peer_max} (peer) trajectories, timed. Path tables built once in {res['path_tables_build_s']:.1f} s (not counted). "
+                     + mjx_note(mjx_res))
+    if kernels:
+        record.table("Path-evaluator kernels on random populations: sorted (the default) against gather",
+                     ["population", "sorted / gather", "gather (trajectories/s)", "sorted (trajectories/s)",
+                      "sorted, the energy alone (trajectories/s)", "largest relative difference"],
+                     [[r["population"], f"{r['auto/gather']:.2f}×", r["gather"]["traj_per_s"], r["auto"]["traj_per_s"],
+                       r["auto_energy"]["traj_per_s"], f"{r['max_rel_diff']:.1e}"] for r in kernels["rows"]],
+                     f"Route {kernels['route']}, {kernels['devices']} devices; the sorted kernel is the default from "
+                     f"{kernels['sorted_min']:,} trajectories.")
+    if roof:
+        nodes = str(roof["bandwidth_table_nodes"])
+        bw = roof["gather"]["tables"][nodes]
+        rows = [[e["population"], "gather", e["traj_per_s"], e["fma_per_s"] / 1e9,
+                 f"{100 * e['fraction_of_fma_peak']:.1f} %", e["read_bytes_per_s"] / 1e9,
+                 f"{100 * e['fraction_of_random_read']:.1f} %"] for e in roof["path_float64"]]
+        rows += [[e["population"], "sorted", e["traj_per_s"], None, f"{100 * e['fraction_of_fma_peak']:.1f} %", None,
+                  None] for e in roof["path_sorted_float64"]]
+        record.table("The path evaluator against this machine's measured ceilings (float64)",
+                     ["population", "kernel", "trajectories/s", "G FMA/s", "of the FMA peak", "GB/s of table rows",
+                      "of the random gather rate"], rows,
+                     f"{roof['path_fma_per_sample']} FMA and {roof['path_bytes_per_sample']} bytes per sample. "
+                     f"Measured FMA peak {roof['fma']['fma_per_s'] / 1e9:.1f} G FMA/s ({roof['fma']['devices']} "
+                     f"devices, XLA's {roof['fma']['best_shape']['emitter']} emitters); gather of table rows from "
+                     f"the {nodes}-node table {bw['random']['bytes_per_s'] / 1e9:.1f} GB/s random, "
+                     f"{bw['sequential']['bytes_per_s'] / 1e9:.1f} GB/s sequential (best of the measurements before "
+                     "and after the throughput runs).")
+    if mjx_res.get("timings"):
+        record.table(f"MuJoCo MJX {mjx_res['versions'].get('mujoco_mjx', '?')} against trajax's RNEA, states/s",
+                     ["trajectories", "states", "trajax / MJX", "MJX", "trajax RNEA"],
+                     [[r["population"], r["states"], f"{r['trajax_rnea/mjx']:.1f}×", r["mjx"]["states_per_s"],
+                       r["trajax_rnea"]["states_per_s"]] for r in mjx_res["timings"]],
+                     f"Torques agree to {mjx_res['agreement']['max_abs_diff_Nm']:.1e} N m.")
+    if tables:
+        record.table(f"Table builds (build_tables, G = {tables['grid']:,} nodes), first call in a fresh process",
+                     ["path", "path set-up (s)", "first call (s)", "of it the compile (s)", "run (s)"],
+                     [[name, e["path_setup_s"], e["first_call_s"], e["compile_s"], e["run_s"]]
+                      for name, e in tables.items() if isinstance(e, dict) and "skipped" not in e and "run_s" in e],
+                     "thesis route 1 by the closed-form IK; the UR5 line through the numerical IK (its set-up: the "
+                     "start solve and the continuation check).")
+    if bd:
+        record.table(f"Stages of the direct evaluator, ms per trajectory (population {bd['population']}, float64)",
+                     ["stage", "ms per trajectory"],
+                     [[k, v] for k, v in bd.items() if k != "population"], "One device.")
+
+
 def main(args) -> int:
+    record = Record("bench_throughput", peers=("pinocchio", "mujoco", "mujoco_mjx"))
     out_dir = Path(args.out)
     out_dir.mkdir(parents=True, exist_ok=True)
     log = lambda s: print(s, flush=True)
@@ -692,6 +778,8 @@ def main(args) -> int:
     plot_speedup(out_dir / "bench_throughput.png", args.populations, series, ylabel="trajectories / s")
     log(f"\nwrote {out_dir / 'bench_throughput.json'} and {out_dir / 'bench_throughput.png'} "
         f"in {time.perf_counter() - t_start:.0f} s")
+    record_tables(record, args, results, ratios, kernels, roof, mjx_res, tables, bd)
+    record.finish(args.record)
     return 0
 
 

@@ -2,7 +2,7 @@
 run (a fresh cache folder) and its second (the same folder), for each config (the aim: a second run spends
 at most 3 s before its search starts).
 
-    python experiments/bench_warm_start.py [CONFIG.toml ...] [--repeats 3] [--jax-only] [--json FILE]
+    python experiments/bench_warm_start.py [CONFIG.toml ...] [--repeats 3] [--jax-only] [--json FILE] [--record]
 
 Default configs: experiments/route1_energy.toml and experiments/route1_time.toml, run with --no-animation.
 Each run is a fresh process (this script with ``--child``, which runs the command line in-process with
@@ -28,7 +28,8 @@ own tracing, lowering and XLA compile). A mode that does not mark its search's s
 counts its whole run as setup (search and after search: "—").
 
 The results of the first and second runs are compared byte for byte (trajectory.csv; result.json without
-its timings). Timings are of this machine and its load at the time: not asserted anywhere.
+its timings). ``--record`` writes the record docs/benchmarks/bench_warm_start.json (experiments/_record.py),
+the performance page's source. Timings are of this machine and its load at the time: not asserted anywhere.
 """
 
 from __future__ import annotations
@@ -36,7 +37,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import shutil
 import statistics
 import subprocess
@@ -50,7 +50,7 @@ T0_WALL = time.time()
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from _machine import cpu_model  # noqa: E402
+from _record import Record, add_record_flag  # noqa: E402
 ROOT = HERE.parent
 DEFAULT_CONFIGS = [HERE / "route1_energy.toml", HERE / "route1_time.toml"]
 TIMING_KEYS = ("wall_s", "search_s", "compile_s", "trajectories_per_s")  # result.json keys that are timings
@@ -193,15 +193,6 @@ ROW_KEYS = {"start": "start", "imports": "imports", "config": "config", "setup":
             "  plots": "plots", "exit": "exit", "whole process": "whole"}
 
 
-def machine() -> str:
-    cpu = cpu_model()
-    import jax
-    import jaxlib
-
-    return (f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, Python "
-            f"{platform.python_version()}, jax {jax.__version__}, jaxlib {jaxlib.__version__}")
-
-
 def main(argv=None) -> int:
     from trajax.app.cli import help_description
     p = argparse.ArgumentParser(description=help_description(__doc__))
@@ -209,6 +200,7 @@ def main(argv=None) -> int:
     p.add_argument("--repeats", type=int, default=3, help="first/second pairs per config (medians shown)")
     p.add_argument("--jax-only", action="store_true", help="also the pair with JAX's persistent cache alone")
     p.add_argument("--json", type=Path, help="write every run's numbers here")
+    add_record_flag(p)
     p.add_argument("--child", help=argparse.SUPPRESS)
     p.add_argument("--out", help=argparse.SUPPRESS)
     args = p.parse_args(argv)
@@ -217,6 +209,7 @@ def main(argv=None) -> int:
         from trajax.run import leave
 
         leave(0)  # as ``python -m trajax.run`` ends (its "exit" phase is the command line's)
+    record = Record("bench_warm_start")
 
     variants = [False, True] if args.jax_only else [False]
     load_before = os.getloadavg()
@@ -245,24 +238,29 @@ def main(argv=None) -> int:
 
     columns = list(runs)
     heads = [f"{c} {'(JAX cache only) ' if j else ''}{w}" for c, j, w in columns]
-    print(f"machine: {machine()}")
-    print(f"load average (1, 5, 15 min): before {' '.join(f'{x:.2f}' for x in load_before)}, after "
-          f"{' '.join(f'{x:.2f}' for x in load_after)}")
-    print(f"medians of {args.repeats} run(s) each, seconds; every run a fresh process with --no-animation; "
-          "first = fresh cache folder, second = the same folder")
-    print()
-    print("| phase | " + " | ".join(heads) + " |")
-    print("|---|" + "---:|" * len(heads))
-    for row in PHASES:
-        key = ROW_KEYS[row]
-        vals = [statistics.median(r[key] for r in runs[c]) for c in columns]
-        label = f"**{row}**" if row == "before search" else row.replace("  ", "· ")
-        print(f"| {label} | " + " | ".join("—" if v != v else f"{v:.2f}" for v in vals) + " |")
-    print()
-    print("first and second runs' answers (trajectory.csv, result.json without timings) byte for byte: "
-          + ("identical" if identical else "DIFFERENT"))
+    med = {c: {key: statistics.median(r[key] for r in runs[c]) for key in ROW_KEYS.values()} for c in columns}
+    pairs = [(c, j) for c, j, w in columns if w == "first"]
+    record.table("First run against second run, per config",
+                 ["config", "before search: first / second", "whole process: first / second",
+                  "before search, second (s)", "whole process, second (s)"],
+                 [[f"{c}{' (JAX cache only)' if j else ''}",
+                   f"{med[(c, j, 'first')]['before_search'] / med[(c, j, 'second')]['before_search']:.1f}×",
+                   f"{med[(c, j, 'first')]['whole'] / med[(c, j, 'second')]['whole']:.1f}×",
+                   med[(c, j, "second")]["before_search"], med[(c, j, "second")]["whole"]] for c, j in pairs],
+                 "first: a fresh cache folder; second: the same folder again.")
+    nan_dash = lambda v: "—" if v != v else f"{v:.2f}"
+    record.table("Where the time goes, seconds (medians)",
+                 ["phase", *heads],
+                 [[f"**{row}**" if row == "before search" else row.replace("  ", "· "),
+                   *(nan_dash(med[c][ROW_KEYS[row]]) for c in columns)] for row in PHASES],
+                 f"Medians of {args.repeats} run(s) each; every run a fresh process of the command line with "
+                 "--no-animation (its own host devices, one per core). The "
+                 "executable cache's compiles include their own tracing, lowering and XLA compile. First and "
+                 "second runs' answers (trajectory.csv, result.json without timings) byte for byte: "
+                 + ("identical." if identical else "DIFFERENT."))
+    record.finish(args.record)
     if args.json:
-        args.json.write_text(json.dumps({"machine": machine(), "load_before": load_before, "load_after": load_after,
+        args.json.write_text(json.dumps({"load_before": load_before, "load_after": load_after,
                                          "runs": {" ".join(map(str, k)): v for k, v in runs.items()}}, indent=1))
     return 0 if identical else 1
 

@@ -1,7 +1,7 @@
 """The speed-up column of the thesis's Tables 6.3–6.6: the GA minimum-energy run of route 1 with serial
 against batched evaluation of the population (thesis sections 3.1.1, 5.3, 6.4).
 
-    python experiments/speedup_ga.py [--tf 1.0 ...] [--samples 1001] [--out experiments/out]
+    python experiments/speedup_ga.py [--tf 1.0 ...] [--samples 1001] [--out experiments/out] [--record]
 
 serial   the same GA (``trajax.optimisers.ga.init`` / ``ask`` / ``tell`` in a Python loop, eager) evaluating each
          individual with one jitted single-trajectory ``summarize`` call (``block_until_ready`` each), as a
@@ -12,7 +12,9 @@ batched  ``trajax.optimisers.trajectory_ga.ga_search``: the whole GA one compile
 Both use the thesis's GA settings (100 individuals, 20 bits, 5 flips, stop when the 96 best agree to 1e-6,
 at most 200 generations) and the same seed; compile time is excluded (one warm-up run each) and reported.
 The serial and batched evaluators are compiled separately and agree to rounding only, so the two GAs may
-take different paths after a near tie; both answers are reported. Writes ``speedup_ga.json``.
+take different paths after a near tie; both answers are reported. Writes ``speedup_ga.json`` into ``--out``;
+``--record`` writes the record docs/benchmarks/speedup_ga.json (experiments/_record.py), the performance page's
+source.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+sys.path.insert(0, str(HERE))
 
 import jax  # noqa: E402
 import jax.numpy as jnp  # noqa: E402
@@ -37,6 +40,7 @@ from trajax.app.outputs import device_description, write_json  # noqa: E402
 from trajax.parsers import builtin_robot  # noqa: E402
 from trajax.route import thesis_route  # noqa: E402
 import trajax  # noqa: E402
+from _record import Record, add_record_flag  # noqa: E402
 
 trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
@@ -69,6 +73,7 @@ def run_serial(robot, route, key, tf, cfg: ga.GAConfig, samples: int):
 
 
 def main(argv=None) -> int:
+    record = Record("speedup_ga")
     from trajax.app.cli import help_description
     p = argparse.ArgumentParser(description=help_description(__doc__))
     p.add_argument("--tf", type=float, nargs="+", default=[1.0], help="travel times (s)")
@@ -77,6 +82,7 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--max-generations", type=int, default=200)
     p.add_argument("--out", default=str(HERE / "out"))
+    add_record_flag(p)
     args = p.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -120,6 +126,18 @@ def main(argv=None) -> int:
                                          "ga": cfg._asdict(), "seed": args.seed, "device": device_description(),
                                          "rows": rows})
     print(f"wrote {out / 'speedup_ga.json'}")
+    record.table(f"The GA minimum-energy run of route {args.route}: serial against batched evaluation",
+                 ["tf (s)", "speed-up (serial / batched time)", "per evaluation", "serial (s)", "of it evaluating (s)",
+                  "batched (s)",
+                  "batched compile (s)", "generations serial / batched", "energy serial / batched (J)"],
+                 [[r["tf"], f"{r['speedup']:.1f}×", f"{r['speedup_per_evaluation']:.1f}×", r["serial"]["wall_s"],
+                   r["serial"]["evaluation_s"], r["batched"]["wall_s"], r["batched"]["compile_s"],
+                   f"{r['serial']['generations']} / {r['batched']['generations']}",
+                   f"{r['serial']['best_energy_J']:.6f} / {r['batched']['best_energy_J']:.6f}"] for r in rows],
+                 f"N = {args.samples}, direct evaluator; the thesis's GA settings, seed {args.seed}. serial: the GA "
+                 "in a Python loop, one jitted trajectory per call; batched: the whole GA one compiled program. "
+                 "Compile times excluded from both (one warm-up run each).")
+    record.finish(args.record)
     return 0
 
 

@@ -7,18 +7,20 @@ arc length s. Limits are the robot's: |tau_i| <= tau_max_i with Pinocchio's RNEA
 (``trajax.pinocchio_model``, an independent implementation of the inverse dynamics) and |qd_i| <= qd_max_i.
 The octic answer is ``trajax.exact.exact_min_time`` (N = 1001 samples, all 2^20 genomes, refined).
 
-Writes experiments/out/topp_route{n}.png (s_dot(s) of both), experiments/out/topp_bound.json and .md.
-Usage: python experiments/topp_bound.py [--routes 1 2 3] [--gridpoints 2001] [--bits 20]
+Writes experiments/out/topp_route{n}.png (s_dot(s) of both), experiments/out/topp_bound.json and .md;
+``--record`` writes the record docs/benchmarks/topp_bound.json (experiments/_record.py), the performance page's
+source.
+Usage: python experiments/topp_bound.py [--routes 1 2 3] [--gridpoints 2001] [--bits 20] [--record]
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
 import trajax  # noqa: E402
@@ -26,6 +28,8 @@ import trajax  # noqa: E402
 trajax.configure()  # float64 and the library's XLA options (trajax.precision)
 
 OUT = Path(__file__).parent / "out"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _record import Record, add_record_flag  # noqa: E402
 
 
 def topp_route(robot, tables, gridpoints: int):
@@ -60,6 +64,7 @@ def topp_route(robot, tables, gridpoints: int):
 
 
 def main() -> None:
+    record = Record("topp_bound", peers=("toppra", "pinocchio"))
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,6 +83,7 @@ def main() -> None:
     parser.add_argument("--gridpoints", type=int, default=2001)
     parser.add_argument("--bits", type=int, default=20)
     parser.add_argument("--samples", type=int, default=1001)
+    add_record_flag(parser)
     args = parser.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
     robot = builtin_robot("thesis")
@@ -115,7 +121,14 @@ def main() -> None:
     lines += [f"| {r['route']} | {r['index_m']:.9f} | {r['tf_octic']:.6f} | {r['tf_topp']:.6f} | {r['ratio']:.4f} |"
               for r in rows]
     (OUT / "topp_bound.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    record.table("The octic minimum time against TOPP-RA's time-optimal parameterisation of the same joint path",
+                 ["route", "octic / TOPP-RA", "tf octic (s)", "tf TOPP-RA (s)", "index_m*", "octic search (s)",
+                  "TOPP-RA (s)"],
+                 [[r["route"], f"{r['ratio']:.4f}", f"{r['tf_octic']:.6f}", f"{r['tf_topp']:.6f}",
+                   f"{r['index_m']:.9f}", r["exact_seconds"], r["topp_seconds"]] for r in rows],
+                 f"The octic: trajax.exact.exact_min_time on 2^{args.bits} genomes, N = {args.samples}; TOPP-RA: "
+                 f"{args.gridpoints} grid points, Pinocchio's RNEA. Times include each one's first call (compiles).")
+    record.finish(args.record)
 
 
 if __name__ == "__main__":
