@@ -143,14 +143,15 @@ def main() -> None:
                    f"{r['time_rel_diff']:+.1e}", r["time_wall_s"], r["time_solve_s"],
                    r["toppra_setup_s"] + r["toppra_solve_s"]]
                   for r in rows], note)
-    record.table("Least energy at a given duration T, and the octic profile against the best timings",
-                 ["case", "T (s)", "least energy (J)", "set-up + solve (s)", "octic energy above",
-                  "octic least time above"],
-                 [[r["case"], r["energy_duration_s"], f"{r['energy_J']:.4f}", r["energy_wall_s"],
-                   f"{100 * r['octic_energy_above']:+.1f} %", f"{100 * r['octic_time_above']:+.1f} %"]
-                  for r in rows],
-                 "The octic columns: the best octic profile (trajax.exact on 2^16 genomes) against the best "
-                 "timing's least energy at T and least time.")
+    record.table("Least energy at a given duration T, and the best octic profile against the best timing",
+                 ["case", "T (s)", "least energy (J)", f"sampled at {args.samples} (J)", "set-up + solve (s)",
+                  "octic energy (J)", "octic energy above", "octic least time (s)", "octic least time above"],
+                 [[r["case"], r["energy_duration_s"], f"{r['energy_J']:.4f}", f"{r['energy_sampled_J']:.4f}",
+                   r["energy_wall_s"], f"{r['octic_energy_J']:.4f}", f"{100 * r['octic_energy_above']:+.1f} %",
+                   f"{r['octic_min_time_s']:.6f}", f"{100 * r['octic_time_above']:+.1f} %"] for r in rows],
+                 "least energy: the program's value (Simpson's rule in s); sampled: the timing evaluated at "
+                 f"{args.samples} samples in time. The octic columns: the best octic profile (trajax.exact on "
+                 f"2^16 genomes, {args.samples} samples) at T and its least time, against the best timing's.")
     record.finish(args.record)
 
 
