@@ -13,6 +13,10 @@
 * The README's expected output of the default run is what the run prints, but for its timings.
 * Every ``python -m trajax.run`` command in a ``bash`` block parses with the command line's own parser and
   names config files that exist.
+* The performance page: each ``<!-- benchmark: NAME -->`` marker names a record docs/benchmarks/NAME.json that
+  exists and renders (the strict build's page shows it; a missing record fails the hook), each record is
+  complete (machine, versions, command, a table with rows) and named by a marker, and each benchmark script in
+  experiments/ names its record and is the command that record ran.
 * Every config key the parser reads appears in docs/guide.md, and every robot-file key in docs/robots.md. The
   config keys are collected from the parser itself (``Table._get`` records them while representative configs
   are parsed), and a source scan of the parser makes sure the representative configs reach every key it
@@ -23,7 +27,9 @@ from __future__ import annotations
 
 import ast
 import contextlib
+import html
 import importlib.util
+import json
 import os
 import re
 import shlex
@@ -42,6 +48,11 @@ ROOT = Path(__file__).resolve().parent.parent
 DOCS = ROOT / "docs"
 PAGES = sorted(DOCS.glob("*.md"))
 MARKDOWN = [ROOT / "README.md", *PAGES]
+RECORDS = DOCS / "benchmarks"
+_MARKER = re.compile(r"<!--\s*benchmark:\s*([\w.-]+)\s*-->")
+# the benchmark scripts: each writes its record through experiments/_record.py
+BENCH_SCRIPTS = sorted([*(ROOT / "experiments").glob("bench_*.py"), ROOT / "experiments" / "speedup_ga.py",
+                        ROOT / "experiments" / "topp_bound.py"])
 
 _FENCE = re.compile(r"(?:<!--\s*toml:\s*([\w-]+)\s*-->[ \t]*\n)?^```(\w*)[ \t]*\n(.*?)^```[ \t]*$",
                     re.S | re.M)
@@ -92,6 +103,12 @@ def test_mkdocs_build_strict(tmp_path):
     for page in PAGES:
         built = tmp_path / "site" / ("index.html" if page.stem == "index" else f"{page.stem}/index.html")
         assert built.is_file(), f"{page.name} was not built (is it in mkdocs.yml's nav?)"
+        html_text = built.read_text(encoding="utf-8")
+        for name in _markers(page):  # the hook rendered each record: its command and tables are on the page
+            doc = json.loads((RECORDS / f"{name}.json").read_text(encoding="utf-8"))
+            assert html.escape(doc["command"], quote=False) in html_text, f"{page.name}: {name} not rendered"
+            assert html_text.count("<table>") >= len(doc["tables"]), f"{page.name}: {name}'s tables missing"
+        assert not _MARKER.search(html_text), f"{page.name}: a benchmark marker was left in the page"
 
 
 def test_readme_links_resolve():
@@ -120,6 +137,97 @@ def test_readme_expected_output_of_the_default_run(tmp_path, capsys, monkeypatch
     stale = [line for line in expected.splitlines()
              if not line.strip().startswith(_VARYING) and line.strip() not in printed]
     assert not stale, f"README.md's expected output of the default run differs from the run's: {stale}"
+
+
+# --------------------------------------------------------------------------- the performance page
+def _markers(page: Path) -> list[str]:
+    return _MARKER.findall(page.read_text(encoding="utf-8"))
+
+
+def _module(path: Path):
+    spec = importlib.util.spec_from_file_location(f"_docs_test_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="module")
+def hook():
+    return _module(DOCS / "hooks" / "benchmarks.py")
+
+
+@pytest.fixture(scope="module")
+def writer(hook):
+    return hook._writer()
+
+
+def _records() -> dict[str, dict]:
+    return {p.stem: json.loads(p.read_text(encoding="utf-8")) for p in sorted(RECORDS.glob("*.json"))}
+
+
+def test_every_marker_names_a_record_that_renders(hook):
+    markers = {name for page in PAGES for name in _markers(page)}
+    assert markers, "docs/performance.md shows the benchmark records through <!-- benchmark: NAME --> markers"
+    missing = sorted(name for name in markers if not (RECORDS / f"{name}.json").is_file())
+    assert not missing, f"markers name records that do not exist: {missing}"
+    page = (DOCS / "performance.md").read_text(encoding="utf-8")
+    rendered = hook.render_markers(page, "performance.md")
+    assert not _MARKER.search(rendered)
+    for name in markers:
+        doc = json.loads((RECORDS / f"{name}.json").read_text(encoding="utf-8"))
+        assert f"`{doc['command']}`" in rendered and all(f"**{t['title']}**" in rendered for t in doc["tables"])
+
+
+def test_a_missing_record_fails_the_build(hook):
+    from mkdocs.exceptions import PluginError
+
+    with pytest.raises(PluginError, match=r"docs/benchmarks/no_such_benchmark\.json, which does not exist"):
+        hook.render_markers("text\n<!-- benchmark: no_such_benchmark -->\n", "performance.md")
+
+
+def test_every_record_is_complete_and_shown(writer):
+    records = _records()
+    assert records, "docs/benchmarks/ holds the benchmarks' records"
+    shown = {name for page in PAGES for name in _markers(page)}
+    for name, doc in records.items():
+        assert writer.missing(doc) == [], f"{name}.json lacks {writer.missing(doc)}"
+        assert doc["benchmark"] == name and doc["command"].startswith("python experiments/"), name
+        assert doc["device"]["backend"] and doc["device"]["devices"], name
+        for table in doc["tables"]:
+            assert table["title"] and table["rows"], f"{name}: an empty table {table['title']!r}"
+            assert all(len(row) == len(table["columns"]) for row in table["rows"]), f"{name}: {table['title']}"
+    assert sorted(set(records) - shown) == [], "records that no page shows"
+
+
+@pytest.mark.parametrize("script", BENCH_SCRIPTS, ids=[p.stem for p in BENCH_SCRIPTS])
+def test_each_benchmark_script_names_its_record(script):
+    """A script and its record cannot drift apart: the script names the record, takes --record, and the record
+    is of a run of that script."""
+    source = script.read_text(encoding="utf-8")
+    names = re.findall(r"\bRecord\(\s*\"([\w.-]+)\"", source)
+    assert len(names) == 1, f"{script.name}: Record(\"NAME\") once, not {names}"
+    assert "add_record_flag(" in source and "--record" in ast.get_docstring(ast.parse(source)), script.name
+    doc = json.loads((RECORDS / f"{names[0]}.json").read_text(encoding="utf-8"))
+    assert shlex.split(doc["command"])[1] == f"experiments/{script.name}", (script.name, doc["command"])
+
+
+def test_the_writer_renders_a_record(writer):
+    doc = {"benchmark": "demo", "command": "python experiments/demo.py --record",
+           "machine": {"cpu": "CPU X", "cores": 2, "memory_gib": 8.0, "os": "Linux 6", "load_average_start":
+                       [1.0, 0.5, 0.25], "load_average_end": [2.0, 1.0, 0.5]},
+           "versions": {"python": "3.11.7", "jax": "0.10.2", "jaxlib": "0.10.2", "numpy": "2.4.6"},
+           "device": {"backend": "cpu", "devices": ["cpu:0"]}, "wall_s": 12.34,
+           "tables": [{"title": "A | B", "columns": ["n", "rate", "ratio"],
+                       "rows": [[1000, 12345.6, "2.0×"], [10, 0.000123, None]], "note": "A note."}]}
+    assert writer.render(doc) == (
+        "**A \\| B**\n\n| n | rate | ratio |\n|---|---|---|\n| 1,000 | 12,346 | 2.0× |\n| 10 | 1.23e-04 |  |\n\n"
+        "A note.\n\n*Machine:* CPU X, 2 cores, 8.0 GiB, Linux 6; load average (1/5/15 min) 1.00/0.50/0.25 at "
+        "the start, 2.00/1.00/0.50 at the end. *Versions:* python 3.11.7, jax 0.10.2, jaxlib 0.10.2, numpy "
+        "2.4.6. *Device:* cpu (1 device: cpu:0). *Command:* `python experiments/demo.py --record` (12 s).\n")
+    assert [writer.cell(v) for v in (0.2347291, 626.31, 1.0, 3, True)] == ["0.2347", "626.3", "1", "3", "yes"]
+    doc["tables"][0]["rows"] = []
+    with pytest.raises(ValueError, match="missing a table with a row"):
+        writer.render(doc)
 
 
 # --------------------------------------------------------------------------- code blocks
