@@ -103,6 +103,21 @@ def test_too_short_a_duration_is_an_infeasible_answer(tmp_path, capsys):
     assert "INFEASIBLE" in capsys.readouterr().out
 
 
+def test_joint_jerk_limits_hold_on_the_sampled_trajectory(tmp_path, capsys):
+    """[optimal] joint_jerk_max: the least time under a binding jerk limit is longer than without it, says it is
+    a local optimum with the jerk-free lower bound, and its sampled trajectory's jerk meets the limits."""
+    extra = "joint_jerk_max = 1000.0"
+    code, out = _run(tmp_path, OPTIMAL.format(tf="", kind="time", intervals=100, extra=extra), "jerk")
+    assert code == 0
+    r = json.loads((out / "result.json").read_text())
+    prog = r["program"]
+    assert r["feasible"] and not prog["global_optimum"] and prog["cone_programs"] >= 3
+    assert 0.99 < prog["max_jerk_ratio"] <= 1.0 + 1e-3
+    assert r["duration_s"] > 1.3 * prog["lower_bound"]
+    assert r["max_torque_ratio"] <= 1.0 + 1e-3 and r["config"]["optimal"]["joint_jerk_max"] == [1000.0] * 6
+    assert "max jerk ratio" in capsys.readouterr().out
+
+
 @pytest.mark.parametrize("tf, kind, intervals, extra, message", [
     ("tf = 1.0", "energy", 1, "", "optimal.intervals: must be >= 2"),
     ("tf = 1.0", "energy", K, "path_jerk_max = -1.0", "optimal.path_jerk_max: must be > 0"),
@@ -111,6 +126,12 @@ def test_too_short_a_duration_is_an_infeasible_answer(tmp_path, capsys):
     ("", "energy", K, "", "trajectory.tf: missing"),
     ("tf = 1.0", "time", K, "", "trajectory.tf: not used by kind = \"time\" with profile = \"optimal\""),
     ("tf = 1.0", "energy\"\nmethod = \"exact", K, "", "objective.method: not used by profile = \"optimal\""),
+    ("tf = 1.0", "energy", K, "joint_jerk_max = 0.0", "optimal.joint_jerk_max: must be > 0"),
+    ("tf = 1.0", "energy", K, "joint_jerk_max = [1.0, 2.0]", "optimal.joint_jerk_max: expected a list of 6 numbers"),
+    ("tf = 1.0", "energy", K, "joint_jerk_max = 1e3\npath_jerk_max = 1e3",
+     "optimal.joint_jerk_max: not with optimal.path_jerk_max"),
+    ("tf = 1.0", "energy\"\nenergy = \"electrical", K, "joint_jerk_max = 1e3",
+     "optimal.joint_jerk_max: the joint-jerk timing minimises time or the thesis energy"),
 ])
 def test_bad_optimal_configs_exit_2_with_one_line(tmp_path, capsys, tf, kind, intervals, extra, message):
     code, out = _run(tmp_path, OPTIMAL.format(tf=tf, kind=kind, intervals=intervals, extra=extra))

@@ -584,18 +584,41 @@ class OptimalSpec(NamedTuple):
     intervals: int  # K grid intervals in the path parameter
     path_jerk_max: float | None  # bound on |d s_ddot / ds| (1/s^2); None: no smoothness bound
     scp_iterations: int  # sequential convex programming's cap (viscous friction only)
+    joint_jerk_max: tuple | None = None  # limits on |d^3 q_i / dt^3| [n] rad/s^3; None: none
 
     def to_json(self) -> dict:
         return self._asdict()
 
 
-def _optimal(data) -> OptimalSpec:
+def _optimal(data, robot, *, cycle: bool = False, energy: str = "thesis") -> OptimalSpec:
     t = Table(data, "optimal")
     intervals = t.number("intervals", 1000, integer=True, ge=2, le=MAX_INTERVALS)
     jerk = t.number("path_jerk_max", None, allow_none=True, gt=0.0)
     scp = t.number("scp_iterations", 30, integer=True, ge=1, le=1000)
+    joint_jerk = None
+    if t.has("joint_jerk_max"):
+        n = robot.n_joints
+        value = t.raw("joint_jerk_max")
+        if isinstance(value, (int, float)) and not isinstance(value, bool):  # one limit for every joint
+            joint_jerk = np.full(n, t.number("joint_jerk_max", gt=0.0, le=1e12), float)
+        else:
+            joint_jerk = t.vector("joint_jerk_max", n)
+        if not np.all(joint_jerk > 0.0):
+            raise ConfigError(f"optimal.joint_jerk_max: every limit must be > 0 rad/s^3, got {value!r}")
+        why = ("not with optimal.path_jerk_max (the joint-jerk timing has a continuous path acceleration of "
+               "its own)" if jerk is not None else
+               "a work cycle's moves are timed without joint-jerk limits" if cycle else
+               "the joint-jerk timing minimises time or the thesis energy, not the electrical energy"
+               if energy == "electrical" else
+               "the joint-jerk timing does not model viscous friction in the drives"
+               if robot.viscous is not None and np.any(np.asarray(robot.viscous) != 0.0) else None)
+        if why:
+            t.reject("joint_jerk_max", why)
+        joint_jerk = tuple(float(v) for v in joint_jerk)
+        if intervals < 3:
+            raise ConfigError(f"optimal.intervals: joint-jerk limits need 3 or more intervals, got {intervals}")
     t.finish()
-    return OptimalSpec(intervals, jerk, scp)
+    return OptimalSpec(intervals, jerk, scp, joint_jerk)
 
 
 def _time(t: Table, tf: float | None) -> TimeSpec:
@@ -813,7 +836,7 @@ def parse_config(text: str, name: str = "default", base_dir: Path | None = None,
         spec = parse_sweep(data.get("sweep"), force=force)
     ga = polish = optimal = None
     if kind in OPTIMAL_KINDS:
-        optimal = _optimal(data.get("optimal"))
+        optimal = _optimal(data.get("optimal"), robot, energy=getattr(spec, "energy", "thesis"))
     if traj.profile == OPTIMAL:
         for table in ("ga", "polish"):
             if data.get(table) is not None:
@@ -844,12 +867,13 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
                          route=None, trajectory=traj, kind=kind,
                          objective=OptimalTimeSpec() if kind == "time" else EnergySpec("optimal", False, "thesis", False),
                          robot_warnings=tuple(warnings), moves=moves, cycle=None,
-                         output=_output(data.get("output"), kind), optimal=_optimal(data.get("optimal")))
+                         output=_output(data.get("output"), kind),
+                         optimal=_optimal(data.get("optimal"), robot, cycle=True))
     cyc = parse_cycle_objective(objective, data.get("sweep"), kind)
     spec = _time(objective, None) if kind == "time" else cyc
     # the best timing of the cycle's moves beside the octic answer ([optimal]; best_timing = false: none)
     best = spec.best_timing if kind == "time" else objective.boolean("best_timing", True) if kind == "energy" else False
-    optimal = _optimal(data.get("optimal")) if kind in OPTIMAL_KINDS else None
+    optimal = _optimal(data.get("optimal"), robot, cycle=True) if kind in OPTIMAL_KINDS else None
     objective.finish(("method", "t_steps", "index_m_num"))
     ga = polish = None
     if kind in ("energy", "time"):

@@ -9,19 +9,22 @@ import numpy as np
 
 from trajax.app.plots import _new_figure, _tight, save_figure
 from trajax.profiles import octic
+from trajax.scaling import JerkGridScaling
 
 
 def build_path_speed(scaling, length: float, octic_point=None, title: str = "", unit: str = "m"):
     """Two panels over the path parameter s: s_dot and s_ddot of ``scaling`` (a GridScaling: s_ddot constant
-    per interval, drawn as steps) and, where ``octic_point`` = (index_m, tf) is given, of that octic. ``unit``:
+    per interval, drawn as steps; a JerkGridScaling: s_ddot continuous, drawn through its nodes) and, where ``octic_point`` = (index_m, tf) is given, of that octic. ``unit``:
     the path parameter's ("m" along a Cartesian line, "" for a joint-space line, s in [0, 1])."""
     s = np.asarray(scaling.s)
     sd = np.sqrt(np.asarray(scaling.b))
-    acc = np.asarray(scaling.acceleration)
     fig = _new_figure((7.5, 6))
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ax1.plot(s, sd, color="C0", label=f"best timing (T = {float(scaling.duration):.4f} s)")
-    ax2.stairs(acc, s, color="C0", label="best timing")
+    if isinstance(scaling, JerkGridScaling):
+        ax2.plot(s, np.asarray(scaling.a), color="C0", label="best timing (joint-jerk limits)")
+    else:
+        ax2.stairs(np.asarray(scaling.acceleration), s, color="C0", label="best timing")
     if octic_point is not None:
         m, tf = octic_point
         u = np.linspace(0.0, 1.0, 1001)

@@ -181,6 +181,20 @@ def _scaling_at(scaling, t):
     return scaling.sample(t)
 
 
+def trajectory_jerk(traj: Trajectory, t) -> np.ndarray:
+    """The joint jerks d^3 q / dt^3 [N, n] (rad/s^3) of a trajectory whose scaling has a finite path jerk
+    (``JerkGridScaling``) at sorted times t [N], by the chain rule
+    q_sss s_dot^3 + 3 q_ss s_dot s_ddot + q_s s_dddot (q_s = dq/ds, ...). A scaling without one (s_ddot jumps:
+    an impulsive joint jerk) raises ValueError."""
+    t = jnp.asarray(t, jnp.result_type(traj.path.length))
+    sc = _scaling_at(traj.scaling, t)
+    if sc.sddd is None:
+        raise ValueError(f"{type(traj.scaling).__name__} has no finite path jerk: its joint jerk is impulsive")
+    pts = path_points(traj.path, sc.s)
+    sd, sdd, sddd = (np.asarray(v)[:, None] for v in (sc.sd, sc.sdd, sc.sddd))
+    return np.asarray(pts.dddq) * sd**3 + 3.0 * np.asarray(pts.ddq) * sd * sdd + np.asarray(pts.dq) * sddd
+
+
 def evaluate_trajectory(robot: Robot, traj: Trajectory, *, samples: int = DEFAULT_SAMPLES) -> EvalResult:
     """Any trajectory (joint path + time scaling, ``trajax.scaling``) sampled at N times uniform in [0, T] and
     evaluated in full: RNEA at every sample, the drive torques, eq. 5.2, E_elec and the limits, as

@@ -15,10 +15,11 @@ program has them) and the speed limits b <= speed_bound.
 
 Time: 1 / sqrt(b) by Simpson's rule on each interior interval (c_j^2 <= b_j and t_j c_j >= 1, two rotated
 cones per point, so t_j >= 1 / sqrt(b_j)), and the end intervals' exact time 3 h / sqrt(b_1). The program's time
-is not the scaling's exact one (Gauss-Legendre per interval): on thesis route 1 at K = 100 and 200 the program's
-is 2e-5 to 7e-5 relative longer, nearly independent of K (Simpson's error on the intervals beside the rests,
-where 1 / sqrt(b) is most curved and which last longest); the reported duration is the scaling's, and a least-energy motion whose exact duration exceeds the bound by that much is sped up to end by
-it (b, a scaled by its square). Least thesis energy at a duration: the epigraph of |tau_i q'_i| at the points,
+is not the scaling's exact one (Gauss-Legendre per interval): it is slightly longer, by an amount nearly
+independent of K (Simpson's error on the intervals beside the rests, where 1 / sqrt(b) is most curved and
+which last longest; docs/timing.md gives its size); the reported duration is the scaling's, and a
+least-energy motion whose exact duration exceeds the bound by that much is sped up to end by it (b, a scaled by
+its square). Least thesis energy at a duration: the epigraph of |tau_i q'_i| at the points,
 integrated by Simpson's rule in s, as in ``trajax.timing.optimal``.
 
 Joint jerk on an interior interval, with s_dddot = a' s_dot and a' = (a_{k+1} - a_k) / h:
@@ -31,13 +32,13 @@ intervals the jerk is linear in c = b_1^(3/2) / (27 h^2): q_dddot_i = c (6 q'_i 
 b_1 <= (27 h^2 J_i / |6 q'_i + 54 q''_i s + 27 q'''_i s^2|)^(2/3) at the interval's three points: linear.
 
 Discretisation: the end intervals' pure jerk is what makes a rest-to-rest motion's acceleration start at 0,
-and it costs time that vanishes only as sqrt(h): without jerk limits this program's least time on thesis route
-1 exceeds the constant-acceleration program's by 12 % at K = 100, 8.6 % at K = 200 and 6.1 % at K = 400 (the
-first and last intervals, crossed slowly, take 3 h / sqrt(b_1) against 2 h / sqrt(b_1)).
+and it costs time that vanishes only as sqrt(h): without jerk limits this program's least time exceeds the
+constant-acceleration program's (the first and last intervals, crossed slowly, take 3 h / sqrt(b_1) against
+2 h / sqrt(b_1)); docs/timing.md gives the excess against K.
 
 Iteration: the first program has no jerk rows (its optimum bounds the jerk-limited program's from below:
-``lower_bound``, in the program's time); its solution slowed down (b, a scaled by lambda^2, the jerk by lambda^3) until its jerk is
-within the limits is feasible: the torques A a + B b + G move on the segment to the static G, within the limits
+``lower_bound``, in the program's time); its solution slowed down (b, a scaled by lambda^2, the jerk by
+lambda^3) until its jerk is within the limits is feasible: the torques A a + B b + G move on the segment to the static G, within the limits
 where G is, and b shrinks. Then each program is linearised at the previous iterate (at which the tangent is
 exact, so the previous iterate stays feasible and the objective cannot increase) until the objective changes
 by less than ``scp_tol`` relative. The least energy starts from the jerk-limited least time slowed to the

@@ -25,7 +25,7 @@ from trajax.app.outputs import OutputDir
 from trajax.exact import NoFeasibleTrajectory, exact_min_energy, exact_min_time
 from trajax.evaluators.path_tables import PathEvaluator
 from trajax.optimisers.trajectory_ga import route_tables
-from trajax.timing import OptimalTiming, Trajectory, evaluate_trajectory, optimal_timing
+from trajax.timing import OptimalTiming, Trajectory, evaluate_trajectory, optimal_timing, trajectory_jerk
 
 OCTIC_BITS = 16  # the best octic beside the optimum: index_m on 2^16 genomes, refined between neighbours
 # The best timing beside an octic answer is sampled at at least this many times: its path acceleration jumps
@@ -44,7 +44,8 @@ def solve(cfg: RunConfig, robot, jpath, objective: str, duration: float | None) 
     spec = cfg.optimal
     with config_key("optimal"):
         return optimal_timing(robot, jpath, objective, duration, intervals=spec.intervals,
-                              path_jerk_max=spec.path_jerk_max, scp_iterations=spec.scp_iterations)
+                              path_jerk_max=spec.path_jerk_max, scp_iterations=spec.scp_iterations,
+                              joint_jerk_max=spec.joint_jerk_max)
 
 
 def sampled(cfg: RunConfig, robot, jpath, scaling, samples: int | None = None):
@@ -158,6 +159,13 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimalRun:
     octic_scaling = None if octic_best is None else (octic_best[0], octic_best[1])
     timing_plots.plot_path_speed(files.path("path_speed.png"), answer.scaling, float(jpath.length), octic_scaling,
                                  title=title, unit="" if cfg.route.kind == "joint" else "m")
+    if cfg.optimal.joint_jerk_max is not None:
+        t = np.linspace(0.0, answer.duration, cfg.trajectory.samples)
+        jerk = np.abs(trajectory_jerk(Trajectory(jpath, answer.scaling), t))
+        ratio = jerk / np.asarray(cfg.optimal.joint_jerk_max)
+        worst = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        program["max_jerk_ratio"] = float(ratio[worst])
+        program["max_jerk_joint"] = int(worst[1]) + 1
     program["sampled_minus_program"] = sampled_value - answer.value
     program["sampled_minus_program_relative"] = (sampled_value - answer.value) / abs(answer.value)
     unit = "s" if objective == "time" else "J"
@@ -174,11 +182,17 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> OptimalRun:
             ("max speed ratio", f"{point.max_speed_ratio:.6f} (joint {point.max_speed_joint})"),
             ("feasible", str(point.feasible)),
             ("solve", f"{answer.solve_s:.3f} s ({answer.iterations} cone program(s), set-up {answer.setup_s:.3f} s)")]
+    if "max_jerk_ratio" in program:
+        rows.append(("max jerk ratio", f"{program['max_jerk_ratio']:.6f} (joint {program['max_jerk_joint']}, "
+                                       "the limits of [optimal] joint_jerk_max)"))
     if answer.lower_bound is not None:
-        rows.append(("lower bound", f"{answer.lower_bound:.6f} {unit} (convex relaxation)"))
+        why = "without the jerk limits" if cfg.optimal.joint_jerk_max is not None else "convex relaxation"
+        rows.append(("lower bound", f"{answer.lower_bound:.6f} {unit} ({why})"))
     if octic is not None:
         rows.append(("best octic", f"index_m {octic['index_m']:.6f}, {octic['value']:.6f} {unit}: "
-                                   f"octic {octic['above_best_percent']:+.1f} % above the best timing of this path"))
+                                   f"octic {octic['above_best_percent']:+.1f} % above the best timing of this path"
+                                   + (" (the octic is not held to the jerk limits)"
+                                      if cfg.optimal.joint_jerk_max is not None else "")))
     print_table(rows)
     return OptimalRun(cfg, point, program, octic, Timing(search_s))
 
