@@ -415,6 +415,14 @@ intervals = 1000
 path_jerk_max = 2000.0
 scp_iterations = 30
 """,
+    "optimal-joint-jerk": _LINE + """
+[trajectory]
+profile = "optimal"
+[objective]
+kind = "time"
+[optimal]
+joint_jerk_max = [1000.0, 1000.0, 2000.0, 5000.0, 5000.0, 5000.0]
+""",
     "octic-best-timing": _LINE + """
 [trajectory]
 tf = 1.0
