@@ -49,7 +49,7 @@ import jax.numpy as jnp
 
 from trajax.evaluators.common import DEFAULT_SAMPLES
 from trajax.evaluators.path_tables import PathTables, _profile_at, _sample_powers, _scan_inputs, interpolate
-from trajax.evaluators.path_tables import _time_bounds, in_blocks, path_summary, row_torques, tf_min
+from trajax.evaluators.path_tables import _time_bounds, in_blocks, path_summary, row_torques, tf_min, torques_of
 from trajax.robot import Robot
 from trajax.xla_options import FUSION
 from trajax.xla_options import jit as xla_jit
@@ -176,7 +176,7 @@ def _block_poly(robot: Robot, row, t0, kappa, sd, sdd, mu_max) -> _BlockPoly:
     qp, a, b, g = _row_cubics(robot, row, t0, kappa)
     mu_max = jnp.asarray(mu_max)[..., None]
     sd, sdd = [c[..., None] for c in sd], [c[..., None] for c in sdd]
-    tau = _padd(_pmul(a, sdd), _pmul(b, _pmul(sd, sd)), g)
+    tau = torques_of(a, b, g, sdd, _pmul(sd, sd), mul=_pmul, add=_padd)
     qd = _pmul(qp, sd)
     var_t, var_q = _variation(tau, mu_max), _variation(qd, mu_max)
     zero = lambda p: _every([c == 0 for c in p])
@@ -395,7 +395,7 @@ def _time_bounds_poly(robot: Robot, row, t0, kappa, ld, ldd, mu_max):
     qp, a, b, g = _row_cubics(robot, row, t0, kappa)
     mu_max = jnp.asarray(mu_max)[..., None]
     ld, ldd = [c[..., None] for c in ld], [c[..., None] for c in ldd]
-    big_a = _padd(_pmul(a, ldd), _pmul(b, _pmul(ld, ld)))
+    big_a = torques_of(a, b, None, ldd, _pmul(ld, ld), mul=_pmul, add=_padd)
     speed = _pmul(qp, ld)
     var_a, var_g, var_v = _variation(big_a, mu_max), _variation(g, mu_max), _variation(speed, mu_max)
     a0, g0, v0 = jnp.abs(big_a[0]), g[0], jnp.abs(speed[0])

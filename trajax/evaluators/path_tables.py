@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import operator
 from typing import NamedTuple
 
 import jax
@@ -70,18 +71,36 @@ def drive_column(n: int):
     return slice(4 * n, 5 * n)
 
 
+def torques_of(a, b, g, sdd, sd2, *, c=None, sd=None, coulomb=None, mul=operator.mul, add=operator.add):
+    """The path-dynamics torque of the module's docstring, written once for every kernel:
+      tau = a s_ddot + b s_dot^2 [+ c s_dot] [+ g] [+ coulomb],
+    summed in that order (the kernels' results depend on it to the last bit). a, b, g (and c, the drive
+    column, with ``sd``) are table functions at the samples, [..., n] or one joint's [...]; sdd = s_ddot and
+    sd2 = s_dot^2 broadcast against them (m/s^2, m^2/s^2, or the normalised L sigma'', (L sigma')^2); coulomb
+    the drive's f_c sign(qd) (N m). g None: the s_dot-dependent part alone (``tf_min``'s A). ``mul`` and
+    ``add`` are the arithmetic: the elementwise operators, or the dense grid's on polynomials in mu."""
+    tau = add(mul(a, sdd), mul(b, sd2))
+    if c is not None:
+        tau = add(tau, mul(c, sd))
+    if g is not None:
+        tau = add(tau, g)
+    if coulomb is not None:
+        tau = add(tau, coulomb)
+    return tau
+
+
 def row_torques(robot: Robot, f, sd, sdd):
-    """The gather kernel's arithmetic: tau = a s_ddot + b s_dot^2 + g (the drive torque with drives: + c s_dot
-    + f_c sign(qd)) and qd = q' s_dot, [..., n] each, from interpolated rows f [..., 4 n] ([..., 5 n] with
-    drives) and s_dot, s_ddot [..., 1]. Every kernel's row-major path calls it, so they compute the same bits."""
+    """The gather kernel's arithmetic: tau (``torques_of``; the drive torque with drives: + c s_dot + f_c
+    sign(qd)) and qd = q' s_dot, [..., n] each, from interpolated rows f [..., 4 n] ([..., 5 n] with drives)
+    and s_dot, s_ddot [..., 1]. Every kernel's row-major path calls it, so they compute the same bits."""
     n = robot.n_joints
     qp_, a_, b_, g_ = columns(n)
     qd = f[..., qp_] * sd
     if robot.has_drives:
-        tau = (f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., drive_column(n)] * sd + f[..., g_]
-               + robot.coulomb * coulomb_sign(robot, qd))
+        tau = torques_of(f[..., a_], f[..., b_], f[..., g_], sdd, sd * sd, c=f[..., drive_column(n)], sd=sd,
+                         coulomb=robot.coulomb * coulomb_sign(robot, qd))
     else:
-        tau = f[..., a_] * sdd + f[..., b_] * (sd * sd) + f[..., g_]
+        tau = torques_of(f[..., a_], f[..., b_], f[..., g_], sdd, sd * sd)
     return tau, qd
 
 
@@ -594,12 +613,12 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
         """(tau, qd), tuples of n arrays [nb, b]: tau (drive torque with drives) and qd from f(k), table
         function k."""
         qd = [f(k) * sd for k in range(n)]
-        tau = [f(n + k) * sdd + f(2 * n + k) * (sd * sd) for k in range(n)]
         if drives:
             sign = jnp.moveaxis(coulomb_sign(robot, jnp.stack(qd, axis=-1)), -1, 0)
-            tau = [tau[k] + f(4 * n + k) * sd + f(3 * n + k) + robot.coulomb[k] * sign[k] for k in range(n)]
+            tau = [torques_of(f(n + k), f(2 * n + k), f(3 * n + k), sdd, sd * sd, c=f(4 * n + k), sd=sd,
+                              coulomb=robot.coulomb[k] * sign[k]) for k in range(n)]
         else:
-            tau = [tau[k] + f(3 * n + k) for k in range(n)]
+            tau = [torques_of(f(n + k), f(2 * n + k), f(3 * n + k), sdd, sd * sd) for k in range(n)]
         return tuple(tau), tuple(qd)
 
     def body(carry, xs):
@@ -710,7 +729,7 @@ def _time_bounds(robot: Robot, f, dsig, ddsig, length):
 
 def _joint_bounds(qp, a, b, g, ld, ldd, tau_max, qd_max):
     """The bound of ``_time_bounds`` from q', a, b, g and L sigma', L sigma'' (broadcasting: one joint or all)."""
-    big_a = a * ldd + b * (ld * ld)
+    big_a = torques_of(a, b, None, ldd, ld * ld)
     up, down = tau_max - g, tau_max + g
     inside = (up > 0) & (down > 0)
     # A > 0 binds against tau_max - g, A < 0 against tau_max + g: one division.
@@ -819,7 +838,7 @@ def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
     sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
     f = interpolate(tables, length * sig)
     ld = (length * dsig)[..., None]
-    big_a = f[..., a_] * (length * ddsig)[..., None] + f[..., b_] * (ld * ld)
+    big_a = torques_of(f[..., a_], f[..., b_], None, (length * ddsig)[..., None], ld * ld)
     big_c = f[..., drive_column(n)] * ld
     big_g = f[..., g_] + robot.coulomb * coulomb_sign(robot, f[..., qp_] * ld)  # the speed at tf = 1 s
     return big_a, big_c, big_g, jnp.abs(f[..., qp_] * ld)
@@ -922,13 +941,11 @@ def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_S
     sd = (length * prof.dsigma / tf)[:, None]
     sdd = (length * prof.ddsigma / tf**2)[:, None]
     f = interpolate(tables, s)
-    n = tables.q.shape[1]
-    qp_, a_, b_, g_ = columns(n)
-    qd = f[:, qp_] * sd
-    tau = f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, g_]
-    if robot is not None and robot.has_drives:
-        tau = (f[:, a_] * sdd + f[:, b_] * sd**2 + f[:, drive_column(n)] * sd + f[:, g_]
-               + robot.coulomb * coulomb_sign(robot, qd))
+    if robot is None:
+        qp_, a_, b_, g_ = columns(tables.q.shape[1])
+        qd, tau = f[:, qp_] * sd, torques_of(f[:, a_], f[:, b_], f[:, g_], sdd, sd * sd)
+    else:
+        tau, qd = row_torques(robot, f, sd, sdd)
     power = None if robot is None else bus_power(robot, tau, qd)
     return PathTrajectory(u * tf, s, qd, tau, power)
 
