@@ -243,7 +243,8 @@ def test_a_new_process_loads_what_one_stored(aot_folder):
 
 def test_what_cannot_be_keyed_takes_the_plain_jit_path(aot_folder):
     """A callable static argument, a static argument passed by position and a call inside another jit run
-    the plain jit path: nothing stored, the right answer."""
+    the plain jit path: nothing stored, the right answer; a wrapper or a closure, whose name and code the key
+    could not tell apart from another's, is refused."""
     import functools
 
     import jax
@@ -266,6 +267,9 @@ def test_what_cannot_be_keyed_takes_the_plain_jit_path(aot_folder):
     for wrapper in (functools.partial(jnp.sin), jax.jacfwd(jnp.sin)):  # names and code not their own
         with pytest.raises(TypeError, match="not a plain function"):
             persistent_jit(wrapper)
+    scaled = lambda k: (lambda v: v * k)  # two closures of one code: the key could not tell them apart
+    with pytest.raises(TypeError, match="closure"):
+        persistent_jit(scaled(2.0))
 
 
 def test_a_traced_call_with_closed_over_arguments_runs_in_the_callers_program(aot_folder):

@@ -67,6 +67,7 @@ import sys
 import tempfile
 import threading
 import time
+import types
 from pathlib import Path
 from typing import Any
 
@@ -347,7 +348,19 @@ def _function_key(fun, decorator: str) -> tuple[str, str]:
         # a wrapper (functools.wraps, jax.jacfwd, a partial) would share its name, even its code, with
         # other functions: decorate a def that calls it
         raise TypeError(f"{decorator}: {fun!r} is not a plain function")
+    if not all(_module_cell(c) for c in fun.__closure__ or ()):
+        # two closures of one def share their code whatever their cells hold: the key would not tell them apart
+        # (a cell holding a module, a local ``import jax.numpy as jnp``, is the same for all of them)
+        raise TypeError(f"{decorator}: {fun.__qualname__} is a closure (over {', '.join(fun.__code__.co_freevars)});"
+                        " wrap a module-level function")
     return f"{fun.__module__}.{fun.__qualname__}", hashlib.sha256(marshal.dumps(fun.__code__)).hexdigest()
+
+
+def _module_cell(cell) -> bool:
+    try:
+        return isinstance(cell.cell_contents, types.ModuleType)
+    except ValueError:  # an empty cell: its value is not known yet
+        return False
 
 
 def _split_static(kwargs: dict, static_names: frozenset) -> tuple[dict, dict]:
