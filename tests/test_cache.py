@@ -165,7 +165,7 @@ def test_warm_and_cold_runs_are_bit_identical(tmp_path):
     folder = tmp_path / "jaxcache"
     _cli(cfg, tmp_path / "cold", {cache.ENV_DIR: str(folder)}, tmp_path)
     names = {p.name.split("-")[0] for p in _files(folder / cache.EXECUTABLES)}
-    assert {"path_points", "states_at", "evaluate_dynamics", "trajectory_breakdown"} <= names, names
+    assert {"sample_path", "states_at", "evaluate_dynamics", "trajectory_breakdown"} <= names, names
     written = _snapshot(folder)
     _cli(cfg, tmp_path / "warm", {cache.ENV_DIR: str(folder)}, tmp_path)
     assert _snapshot(folder) == written, "the warm run compiled and wrote again"

@@ -11,7 +11,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from trajax.drives import coulomb_sign, trajectory_breakdown
+from trajax.compiled import trajectory_breakdown
+from trajax.drives import coulomb_sign
 from trajax.errors import ModelError
 from trajax.evaluators.direct import evaluate_jit
 from trajax.evaluators.path_tables import (DEFAULT_GRID, build_tables, largest_feasible, path_summary,

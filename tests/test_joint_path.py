@@ -10,12 +10,13 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from trajax.compiled import (CONTINUATION_CHUNK, PATH_POINTS, numerical_ik_path, path_points,
+                             position_limit_violation, solve_path, solve_pose)
 from trajax.dynamics import potential_energy
 from trajax.errors import RouteError
 from trajax.evaluators import batch_summary, evaluate_jit, make_path_evaluator
 from trajax.joint_path import (IK_SINGULAR_SIGMA, IK_TOLERANCE, NumericalIKPath, closed_form_path,
-                               joint_line_path, numerical_ik_path, pose_residual,
-                               pose_residual_and_jacobian, solve_pose)
+                               joint_line_path, pose_residual, pose_residual_and_jacobian)
 from trajax.parsers import builtin_robot, load_robot
 from trajax.route import make_route, rotation_log, rpy_to_matrix, thesis_route
 from trajax.xla_options import ONE_SHOT
@@ -75,8 +76,6 @@ def test_path_points_padded_are_the_path_at_its_points(route1_paths):
     """path_points (one program at PATH_POINTS points, fewer padded by repeating the last) against the path
     sampled at the S points alone, to third order, on the closed form and the numerical IK: the padding
     changes nothing but rounding."""
-    from trajax.joint_path import PATH_POINTS, path_points
-
     for path in route1_paths:
         s = along(path.route)
         got, want = path_points(path, s), sample3(path, s)
@@ -90,8 +89,6 @@ def test_solve_path_in_chunks_is_the_one_continuation(route1_paths):
     """solve_path runs the continuation in chunks of CONTINUATION_CHUNK samples (here three, the last one
     padded) and gives the q and diagnostics of one scan over every sample; a program that samples the path from such a
     solution gives the path's own points (what the table build and the answer's joint states do)."""
-    from trajax.joint_path import CONTINUATION_CHUNK, solve_path
-
     numerical = route1_paths[1]
     s = jnp.linspace(0.0, 1.0, 2 * CONTINUATION_CHUNK + 7) * numerical.length
     solution = solve_path(numerical, s)
@@ -284,8 +281,6 @@ def test_position_limits_are_checked_along_the_path(joint_move):
     """Inside Franka's limits the move passes; a move through joint 4's upper limit (-4 deg) is reported with
     the joint and the fraction of the path where it leaves (q4 runs -120 -> +10 deg and crosses -4 deg at
     116/130 of the way: the line's own geometry is the oracle)."""
-    from trajax.joint_path import position_limit_violation
-
     assert position_limit_violation(PANDA, joint_move) is None
     q0 = np.asarray(joint_move.q_start)
     q1 = q0.copy()

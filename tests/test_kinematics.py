@@ -11,11 +11,11 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
+from trajax.compiled import check_route_reachable
 from trajax.errors import NoClosedFormIK, UnreachableError
 from trajax.evaluators.common import time_samples
 from trajax.joint_path import closed_form_path
-from trajax.kinematics import (Pose, arm_solution, check_route_reachable, fk, ik, link_frames, resolve_branch,
-                               wrist_centre)
+from trajax.kinematics import Pose, arm_solution, fk, ik, link_frames, resolve_branch, wrist_centre
 from trajax.parsers import BUILTIN_DIR, builtin_robot, robot_from_dict
 from trajax.route import Branch, make_route, thesis_route
 

@@ -6,7 +6,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax import small_linalg
-from trajax.joint_path import CONTINUATION_CHUNK, NumericalIKPath, _continue, _solve_pose
+from trajax.compiled import CONTINUATION_CHUNK, continue_path, levenberg_marquardt
+from trajax.joint_path import NumericalIKPath
 from trajax.parsers import builtin_robot
 from trajax.route import thesis_route
 
@@ -60,8 +61,8 @@ def test_no_numerical_ik_program_calls_lapack():
     path = NumericalIKPath(robot, route, jnp.zeros(6))
     s = jnp.linspace(0.0, 1.0, CONTINUATION_CHUNK) * route.length
     texts = [
-        _continue.lower(path, path.q_start, s).as_text(),
-        _solve_pose.lower(robot, route.start, route.rotation, jnp.zeros(6), 1e-10, max_iter=5).as_text(),
+        continue_path.lower(path, path.q_start, s).as_text(),
+        levenberg_marquardt.lower(robot, route.start, route.rotation, jnp.zeros(6), 1e-10, max_iter=5).as_text(),
         jax.jit(lambda p, x: p.sample(x, 3)).lower(path, s).as_text(),
     ]
     lapack = jax.jit(lambda a, b: jnp.linalg.solve(a, b)).lower(jnp.eye(6), jnp.ones(6)).as_text()

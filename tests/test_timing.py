@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from trajax.drives import trajectory_breakdown
+from trajax.compiled import path_points, trajectory_breakdown
 from trajax.evaluators import evaluate_jit
 from trajax.joint_path import joint_line_path
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
@@ -172,8 +172,6 @@ def test_thesis_energy_identity_in_time_and_in_path(robot, paths, least_energy):
     """sum_i int |tau_i qd_i| dt = sum_i int |tau_i q'_i| ds on sampled trajectories (qd = q' s_dot, dt =
     ds / s_dot): the direct evaluator's eq. 5.2 against a quadrature in s of the same samples, for an octic
     and for the optimal timing."""
-    from trajax.joint_path import path_points
-
     path = paths[3]
     octic = Trajectory(path, ProfileScaling(jnp.asarray(path.length), jnp.asarray(1.7), jnp.asarray(1.2)))
     for traj, rtol in ((octic, 1e-5), (Trajectory(path, least_energy[3].scaling), 2e-3)):

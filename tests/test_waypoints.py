@@ -18,9 +18,9 @@ import pytest
 
 from trajax.app.config import parse_config
 from trajax.app.errors import ConfigError
+from trajax.compiled import numerical_ik_start, pose_solutions, position_limit_violation
 from trajax.errors import RouteError
-from trajax.joint_path import (IK_SEEDS, closed_form_path, joint_line_path, joint_spline_path,
-                               numerical_ik_start, pose_solutions, position_limit_violation)
+from trajax.joint_path import IK_SEEDS, closed_form_path, joint_line_path, joint_spline_path
 from trajax.kinematics import Pose, fk, ik
 from trajax.parsers import builtin_robot, load_robot
 from trajax.route import orientation, point, rpy_to_matrix

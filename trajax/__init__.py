@@ -42,9 +42,10 @@ from trajax.evaluators import (EvalResult, PathEvaluator, PathTables, Summary, b
 from trajax.evaluators.dense_grid import grid_energy, grid_ratio, grid_tf_min  # noqa: E402
 from trajax.exact import (Certificate, ExactResult, ExhaustiveResult, NoFeasibleTrajectory,  # noqa: E402
                           certificate, exact_min_energy, exact_min_time, exhaustive_search, genome_grid)
+from trajax.compiled import check_route_reachable, numerical_ik_path, numerical_ik_start, pose_solutions  # noqa: E402
 from trajax.joint_path import (ClosedFormPath, JointLinePath, NumericalIKPath, PathPoints, closed_form_path,  # noqa: E402
-                               joint_line_path, numerical_ik_path)
-from trajax.kinematics import Pose, check_route_reachable, fk, ik  # noqa: E402
+                               joint_line_path)
+from trajax.kinematics import Pose, fk, ik  # noqa: E402
 from trajax.objectives import energy_objective, max_ratio, ratio_objective  # noqa: E402
 from trajax.optimisers import ga  # noqa: E402
 from trajax.optimisers.bisection import (BisectionResult, BisectionStep, CompiledBisection,  # noqa: E402
@@ -59,7 +60,7 @@ from trajax.precision import configure  # noqa: E402
 from trajax.urdf import robot_from_urdf, robot_from_urdf_string, robot_to_urdf  # noqa: E402
 from trajax.route import Branch, Route, make_route, thesis_route  # noqa: E402
 from trajax.waypoints import WaypointRoute, make_waypoint_route  # noqa: E402
-from trajax.joint_path import JointSplinePath, joint_spline_path, numerical_ik_start, pose_solutions  # noqa: E402
+from trajax.joint_path import JointSplinePath, joint_spline_path  # noqa: E402
 
 # ``import trajax.ga`` (the docs call it a module): the GA's module under its public name, one module object
 sys.modules.setdefault("trajax.ga", ga)

@@ -41,6 +41,20 @@ computed again and the entry overwritten; the failure is logged once per entry o
 (``logging.WARNING``; the library installs no handler and never prints: the command line shows it as one
 ``trajax: warning:`` line on stderr). A stored value can therefore never change an answer.
 
+Where programs are made (the rule for the whole library). The geometry and model modules (``robot``,
+``urdf``, ``route``, ``waypoints``, ``profiles``, ``kinematics``, ``joint_path``, ``dynamics``, ``drives``)
+define pure, traceable functions and decide nothing about compilation: no ``jax.jit``, ``persistent_jit`` or
+XLA option (``trajax.xla_options``) there. Programs are made at a few boundaries, each a module-level
+``persistent_jit`` (or ``trajax.xla_options.jit``) of a plain function with its options beside it:
+``trajax.compiled`` (the geometry's programs and the host-level calls that run them), the evaluators
+(``trajax.evaluators``), the optimisers and exact methods (``trajax.optimisers``, ``trajax.exact``), the work
+cycles (``trajax.cycle``) and the viewer (``trajax.app.viewer``). A program is made once, at import, never
+in a loop (each new ``jax.jit`` object traces and compiles again); only a search handed an arbitrary
+evaluator compiles a program of its own for it, once per search (``trajax.exact.exhaustive_search``, where
+no stored program fits). It wraps a module-level ``def``: the key is that function's name and code, so a
+closure (whose cells' values are not in its code; cells holding modules aside) is refused, as are wrappers
+(a partial, ``jax.jacfwd``) that share their name and code with other functions.
+
 Off by default: ``set_cache_dir(folder)`` turns it on for the process (the command line does, in
 ``trajax.app.cache``; ``None`` turns it off). Entries are trusted code, like JAX's cache: the folder must
 not be writable by other users. Each library version gets its own subfolder; the oldest beyond

@@ -27,9 +27,8 @@ from typing import NamedTuple
 
 import jax.numpy as jnp
 
-from trajax.aot import persistent_jit
+from trajax.dynamics import kinetic_energy, potential_energy
 from trajax.robot import Robot
-from trajax.xla_options import ONE_SHOT
 
 
 # A joint speed |qd| <= STANDSTILL qd_max counts as zero in the Coulomb term (sign(0) = 0): the round-off of a
@@ -125,11 +124,9 @@ def breakdown(robot: Robot, tau_d, qd, dt, pe_start=0.0, pe_end=0.0, ke_start=0.
         copper=trapezoid(copper, dt))
 
 
-@persistent_jit(compiler_options=ONE_SHOT)
 def trajectory_breakdown(robot: Robot, q, qd, tau_d, dt) -> EnergyBreakdown:
     """``breakdown`` of one sampled trajectory q, qd, tau_d [N, n] with the end energies from
-    ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples). Jitted."""
-    from trajax.dynamics import kinetic_energy, potential_energy
-
+    ``trajax.dynamics`` (potential and link kinetic energy at the first and last samples); its compiled
+    program: ``trajax.compiled.trajectory_breakdown``."""
     return breakdown(robot, tau_d, qd, dt, potential_energy(robot, q[0]), potential_energy(robot, q[-1]),
                      kinetic_energy(robot, q[0], qd[0]), kinetic_energy(robot, q[-1], qd[-1]))

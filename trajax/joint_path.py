@@ -11,8 +11,9 @@ Sources (each a frozen pytree with a ``sample(s, order)`` method and a ``length`
     differentiation of the IK (exact, no finite differences).
   * ``NumericalIKPath``: a Cartesian line through a numerical IK for any 6-joint chain (Levenberg-Marquardt
     at the start from a seed, or a multi-start search over seeds spread over the joint ranges that keeps the
-    start configuration which follows the route best, ``search_start``; Newton continuation over the sorted samples, the s-derivatives by the
-    implicit-function theorem on the pose residual, autodiff of the FK); s is arc length in metres.
+    start configuration which follows the route best, ``trajax.compiled.search_start``; Newton continuation
+    over the sorted samples, the s-derivatives by the implicit-function theorem on the pose residual,
+    autodiff of the FK); s is arc length in metres.
   * ``JointLinePath``: a straight line in joint space q(s) = q0 + s (q1 - q0), s in [0, 1], any n.
   * ``JointSplinePath``: the natural cubic spline through joint waypoints (``trajax.waypoints``), s in [0, 1]
     (chord length), any n; every derivative in closed form.
@@ -25,11 +26,16 @@ Sampling is sequential along s (the samples must be sorted ascending, as every t
 samples, and a continuation method follows its previous solution.
 
 Units: radians; the path parameter's unit is the source's (m for Cartesian lines), so q' is rad/m etc.
+
+Everything here is a pure function (traceable, no compiled program of its own; the rule: ``trajax.aot``).
+The calls that run it as compiled programs on concrete arrays (a path's samples, the numerical IK's start
+search and its checks) are ``trajax.compiled``'s.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 from typing import NamedTuple, Optional
 
 import jax
@@ -37,16 +43,13 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax import small_linalg
+from trajax.errors import RouteError
+from trajax.kinematics import (Pose, arm_solution, fk, ik, ik_algebraic, link_frames, require_closed_form,
+                               resolve_branch, skew, tool_pose, wrap_angle, wrist_line_angle)
 from trajax.precision import require_float64
-from trajax.aot import persistent_jit
-from trajax.batching import pad_rows
-from trajax.errors import ModelError, RouteError
-from trajax.kinematics import (arm_solution, fk, ik_algebraic, link_frames, resolve_branch, skew, tool_pose,
-                               wrap_angle, wrist_line_angle)
 from trajax.robot import Robot
 from trajax.route import Branch, Route, orientation, point
-from trajax.xla_options import ELEMENTAL, ONE_SHOT, tracing
-
+from trajax.waypoints import chord_knots, natural_cubic
 
 class PathPoints(NamedTuple):
     """A joint path at N sorted path parameters."""
@@ -87,7 +90,8 @@ class _SourceBase:
     """What every joint-path source shares: its joint count and a cast of every leaf (float32 option)."""
 
     # Sampling iterates (Newton's method per sample, ``NumericalIKPath``): a one-shot program takes the
-    # path's ``solve_path`` solution, compiled apart with LLVM's full optimisation, as an argument.
+    # path's ``trajax.compiled.solve_path`` solution, compiled apart with LLVM's full optimisation, as an
+    # argument.
     solves_ik = False
 
     @property
@@ -176,36 +180,17 @@ def closed_form_path(robot: Robot, route: Route, branch: Branch = Branch()) -> C
     routes (inside ``jit``) too.
     """
     require_float64("closed_form_path")
-    from trajax.kinematics import require_closed_form
-
     require_closed_form(robot)
     return ClosedFormPath(_kinematic(robot), route, Branch(*(int(b) for b in branch)))
 
 
-@persistent_jit(compiler_options=ONE_SHOT)
-def _branch_configurations(robot: Robot, position, rotation):
-    """The closed-form IK of one pose on the 8 geometric branches (shoulder, elbow, wrist in +-1, in
-    ``itertools.product`` order): [8, 6] rad."""
-    import itertools
-
-    from trajax.kinematics import Pose, ik
-
-    return jnp.stack([ik(robot, Pose(position, rotation), Branch(*b))
-                      for b in itertools.product((1, -1), repeat=3)])
+BRANCHES = tuple(Branch(*b) for b in itertools.product((1, -1), repeat=3))  # the 8 geometric branches
 
 
-def branch_of(robot: Robot, route, q, *, tol: float = 1e-6) -> Branch:
-    """The geometric branch whose closed-form IK at the route's start is the configuration q [6] rad (modulo
-    2 pi, within ``tol`` rad). Raises RouteError (field ``q_start``) when none is."""
-    import itertools
-
-    starts = np.asarray(_branch_configurations(robot, jnp.asarray(route.start), jnp.asarray(route.rotation)))
-    gaps = np.max(np.abs((starts - np.asarray(q) + np.pi) % (2 * np.pi) - np.pi), axis=1)
-    i = int(np.argmin(gaps))
-    if gaps[i] > tol:
-        raise RouteError(f"no closed-form IK branch starts in this configuration ({gaps[i]:.3g} rad away at the "
-                         "nearest: a singular start?)", field="q_start")
-    return Branch(*list(itertools.product((1, -1), repeat=3))[i])
+def branch_configurations(robot: Robot, position, rotation):
+    """The closed-form IK of one pose (world position [3] m, rotation [3, 3]) on the 8 geometric branches of
+    BRANCHES, in that order: [8, 6] rad."""
+    return jnp.stack([ik(robot, Pose(position, rotation), b) for b in BRANCHES])
 
 
 # ----------------------------------------------------------------------------------------------------------
@@ -315,8 +300,6 @@ def joint_spline_path(robot: Robot, q_waypoints) -> JointSplinePath:
     """The natural cubic spline through q_waypoints [K, n] rad (K >= 2; two points: the joint-space line) at
     chord-length knots. Raises RouteError (field ``q_deg``) on a bad shape, non-finite angles or two equal
     consecutive waypoints."""
-    from trajax.waypoints import chord_knots, natural_cubic
-
     require_float64("joint_spline_path")
     q = np.asarray(q_waypoints, float)
     n = robot.n_joints
@@ -410,46 +393,28 @@ def _newton(robot: Robot, q, position, rotation, steps: int):
     return q
 
 
-_LINE_SEARCH = (1.0, 0.5, 0.25, 0.125, 0.0625)  # step fractions tried by ``solve_pose``, in order
+_LINE_SEARCH = (1.0, 0.5, 0.25, 0.125, 0.0625)  # step fractions tried by ``levenberg_marquardt``, in order
 
 
 class PoseSolve(NamedTuple):
-    """What ``_solve_pose`` returns."""
+    """What ``levenberg_marquardt`` returns."""
 
     q: jax.Array  # [6] rad, the last accepted iterate
     norm: jax.Array  # () |F(q)| (m / rad)
-    iterations: jax.Array  # () int32, as ``solve_pose`` counts them
+    iterations: jax.Array  # () int32, as ``levenberg_marquardt`` counts them
 
 
-@persistent_jit(static_argnames=("max_iter",), compiler_options=ELEMENTAL)
-def _solve_pose(robot: Robot, position, rotation, q_seed, tol, *, max_iter: int) -> PoseSolve:
-    """``solve_pose`` as one compiled while loop (a warm start loads it instead of dispatching its ~100 eager
-    operations one by one)."""
-    return _levenberg_marquardt(robot, position, rotation, q_seed, tol, max_iter)
-
-
-@persistent_jit(static_argnames=("max_iter",), compiler_options=ELEMENTAL)
-def _solve_poses(robot: Robot, position, rotation, q_seeds, tol, *, max_iter: int):
-    """``solve_pose`` from every seed of q_seeds [M, 6] at once (one vmapped while loop): (PoseSolve of [M],
-    the Frobenius norm |R(q) - R*| [M] of each result's orientation error). The pose residual's rotation part
-    vee(E - E^T) / 2 also vanishes where E = R*^T R(q) is a half turn, so a seed far from the solutions can
-    converge to a pose turned by 180 deg; |R(q) - R*| tells those apart."""
-    def one(q):
-        far = _levenberg_marquardt(robot, position, rotation, q, tol, max_iter, full=True)
-        q = _newton(robot, far.q, position, rotation, _NEWTON_STEPS)  # the pose residual's own zero
-        return PoseSolve(q, jnp.linalg.norm(pose_residual(robot, q, position, rotation)), far.iterations)
-
-    res = jax.vmap(one)(q_seeds)
-    turn = jax.vmap(lambda q: jnp.linalg.norm(fk(robot, q).rotation - rotation))(res.q)
-    return res, turn
-
-
-def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter: int,
-                         full: bool = False) -> PoseSolve:
-    """The iteration of ``solve_pose`` (traced by its compiled callers). ``full``: on the residual
-    [p(q) - p*, R(q) - R*] [12] instead (its Jacobian by forward mode), which vanishes at the target pose
-    alone: from a seed far from every solution the pose residual's rotation part also leads to poses turned
-    by a half turn, where it vanishes too (of 256 seeds spread over the thesis robot's joint ranges 237 did)."""
+def levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, *, max_iter: int,
+                        full: bool = False) -> PoseSolve:
+    """Levenberg-Marquardt with a backtracking line search from q_seed [6] to the pose (world position [3] m,
+    rotation [3, 3]), as one while loop: each iteration solves (J^T J + lam I) dq = -J^T F, tries steps 1,
+    1/2, ... 1/16 and keeps the first that lowers |F|; lam shrinks on success and grows on failure. It stops
+    when |F| < tol (the iteration count is the one at which that was seen) or after max_iter (static)
+    iterations (its compiled program: ``trajax.compiled.levenberg_marquardt``, which ``solve_pose`` runs).
+    ``full``: on the residual (p(q) - p*, R(q) - R*), 12 numbers, instead (its Jacobian by forward mode),
+    which vanishes at the target pose alone: from a seed far from every solution the pose residual's rotation
+    part also leads to poses turned by a half turn, where it vanishes too (of 256 seeds spread over the
+    thesis robot's joint ranges 237 did)."""
     if full:
         def residual(q):
             pose = fk(robot, q)
@@ -485,16 +450,20 @@ def _levenberg_marquardt(robot: Robot, position, rotation, q_seed, tol, max_iter
     return PoseSolve(q, norm, jnp.minimum(it, max_iter))
 
 
-def solve_pose(robot: Robot, position, rotation, q_seed, *, max_iter: int = 200, tol: float = IK_TOLERANCE):
-    """Levenberg-Marquardt with a backtracking line search from q_seed [6]: (q [6], residual norm, iterations).
+def solve_from_seeds(robot: Robot, position, rotation, q_seeds, tol, *, max_iter: int):
+    """``levenberg_marquardt`` from every seed of q_seeds [M, 6] at once (one vmapped while loop), each result
+    polished by Newton steps on the pose residual: (PoseSolve of [M],
+    the Frobenius norm |R(q) - R*| [M] of each result's orientation error). The pose residual's rotation part
+    vee(E - E^T) / 2 also vanishes where E = R*^T R(q) is a half turn, so a seed far from the solutions can
+    converge to a pose turned by 180 deg; |R(q) - R*| tells those apart."""
+    def one(q):
+        far = levenberg_marquardt(robot, position, rotation, q, tol, max_iter=max_iter, full=True)
+        q = _newton(robot, far.q, position, rotation, _NEWTON_STEPS)  # the pose residual's own zero
+        return PoseSolve(q, jnp.linalg.norm(pose_residual(robot, q, position, rotation)), far.iterations)
 
-    Each iteration solves (J^T J + lam I) dq = -J^T F, tries steps 1, 1/2, ... 1/16 and keeps the first that
-    lowers |F|; lam shrinks on success and grows on failure. It stops when |F| < tol (the iteration count is
-    the one at which that was seen) or after max_iter iterations. One compiled program per robot structure
-    and max_iter (use it once per path, at the start)."""
-    f64 = lambda x: jnp.asarray(x, jnp.float64)
-    res = _solve_pose(robot, f64(position), f64(rotation), f64(q_seed), f64(tol), max_iter=max_iter)
-    return res.q, float(res.norm), int(res.iterations)
+    res = jax.vmap(one)(q_seeds)
+    turn = jax.vmap(lambda q: jnp.linalg.norm(fk(robot, q).rotation - rotation))(res.q)
+    return res, turn
 
 
 def _derivative(fn, k: int):
@@ -538,7 +507,7 @@ class PathDiagnostics(NamedTuple):
 
 
 class IKSolution(NamedTuple):
-    """A numerical IK path solved at sorted path parameters s [N] (``solve_path``)."""
+    """A numerical IK path solved at sorted path parameters s [N] (``trajax.compiled.solve_path``)."""
 
     s: jax.Array  # [N] path parameter (m)
     q: jax.Array  # [N, 6] rad
@@ -586,8 +555,8 @@ class NumericalIKPath(_CartesianLine):
         return q, PathDiagnostics(res, sig, step)
 
     def sample(self, s, order: int = 2, solution: IKSolution | None = None) -> PathPoints:
-        """The path at sorted s [N] to ``order``; ``solution``: this path's ``solve_path`` at the same s (the
-        continuation is then not run again: a program compiled at ``ONE_SHOT`` takes its q from
+        """The path at sorted s [N] to ``order``; ``solution``: this path's ``trajax.compiled.solve_path`` at the
+        same s (the continuation is then not run again: a program compiled at ``ONE_SHOT`` takes its q from
         ``solve_path``, whose sequential Newton steps need LLVM's full optimisation)."""
         q, diag = self.solve(s) if solution is None else (solution.q, solution.diagnostics)
         q = jax.lax.stop_gradient(q)
@@ -603,48 +572,10 @@ class NumericalIKPath(_CartesianLine):
 jax.tree_util.register_dataclass(NumericalIKPath, data_fields=["robot", "route", "q_start"], meta_fields=[])
 
 
-def numerical_ik_path(robot: Robot, route, q_seed=None, *, q_start=None, check_samples: int = 513,
-                      seeds: int = None) -> NumericalIKPath:
-    """The joint path of ``route`` by numerical IK (``numerical_ik_start``'s path; see there)."""
-    return numerical_ik_start(robot, route, q_seed, q_start=q_start, check_samples=check_samples, seeds=seeds).path
-
-
-class StartSearch(NamedTuple):
-    """The multi-start IK at a route's start (``search_start``). Solutions are distinct modulo 2 pi."""
-
-    solutions: np.ndarray  # [k, 6] rad, the distinct solutions of the start pose (wrapped, into the limits where
-    #                        a shift by 2 pi brings a joint there)
-    follows: np.ndarray  # [k] bool: the continuation follows the whole route from it (converged, no singularity,
-    #                      no jump)
-    inside: np.ndarray  # [k] bool: ... and stays inside the position limits
-    sigma_min: np.ndarray  # [k] the smallest singular value of the pose Jacobian along the route (its minimum)
-    limit_margin: np.ndarray  # [k] rad, the least distance to a position limit along the route (inf: unlimited)
-    chosen: int  # index of the chosen solution, -1 when none follows
-    seeds: int  # how many seeds were solved
-
-    @property
-    def q(self) -> np.ndarray | None:
-        """[6] rad, the chosen start configuration (None: none follows the route)."""
-        return None if self.chosen < 0 else self.solutions[self.chosen]
-
-    def to_json(self) -> dict:
-        """What result.json reports: the chosen start (deg), the count of distinct solutions and of those
-        that follow the route."""
-        out = {"seeds": self.seeds, "distinct_solutions": int(len(self.solutions)),
-               "solutions_that_follow": int(np.sum(self.follows))}
-        if self.chosen >= 0:
-            out.update({"chosen_q_deg": np.degrees(self.q).tolist(),
-                        "chosen_sigma_min": float(self.sigma_min[self.chosen]),
-                        "chosen_limit_margin_deg": (float(np.degrees(self.limit_margin[self.chosen]))
-                                                    if np.isfinite(self.limit_margin[self.chosen]) else None)})
-        return out
-
-
-class IKStart(NamedTuple):
-    """``numerical_ik_start``'s result."""
-
-    path: NumericalIKPath
-    search: StartSearch | None  # the multi-start search, where one ran (no seed and no start given)
+def numerical_ik_path_from(robot: Robot, route, q_start) -> NumericalIKPath:
+    """The numerical IK path of ``route`` from the start configuration q_start [6] rad as given: neither solved
+    nor followed here (``trajax.compiled.numerical_ik_start`` finds a start and checks the path)."""
+    return NumericalIKPath(_kinematic(robot), route, jnp.asarray(q_start))
 
 
 # Seeds of the multi-start IK and the tolerance below which two of its solutions are the same (rad, max over
@@ -682,7 +613,7 @@ def ik_seeds(robot: Robot, count: int = IK_SEEDS) -> np.ndarray:
     return lo + halton(count, robot.n_joints) * (hi - lo)
 
 
-def _into_limits(robot: Robot, q) -> np.ndarray:
+def into_limits(robot: Robot, q) -> np.ndarray:
     """q [n] wrapped to (-pi, pi], each joint shifted by 2 pi where that brings it inside its limits."""
     q = np.asarray(wrap_angle(jnp.asarray(q)))
     lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
@@ -694,175 +625,21 @@ def _into_limits(robot: Robot, q) -> np.ndarray:
     return q
 
 
-def pose_solutions(robot: Robot, position, rotation, seeds: int = IK_SEEDS) -> np.ndarray:
-    """The distinct IK solutions [k, 6] rad of one pose (world position [3] m, rotation [3, 3]) found by
-    Levenberg-Marquardt from ``seeds`` seeds at once (``ik_seeds``; one vmapped compiled call): those with
-    |F| < IK_TOLERANCE, distinct modulo 2 pi (IK_DISTINCT_TOL), in ``_into_limits`` form, sorted."""
-    f64 = lambda x: jnp.asarray(x, jnp.float64)
-    res, turn = _solve_poses(robot, f64(position), f64(rotation), f64(ik_seeds(robot, seeds)),
-                             f64(IK_TOLERANCE), max_iter=200)
-    q, norm, turn = np.asarray(res.q), np.asarray(res.norm), np.asarray(turn)
-    kept: list[np.ndarray] = []
-    for qi in q[(norm < IK_TOLERANCE) & (turn < 1e-6)]:  # a half turn has |R - R*| = 2 sqrt(2)
-        qi = _into_limits(robot, qi)
-        if all(np.max(np.abs(np.asarray(wrap_angle(jnp.asarray(qi - k))))) > IK_DISTINCT_TOL for k in kept):
-            kept.append(qi)
-    kept.sort(key=lambda x: tuple(np.round(x, 9)))
-    return np.array(kept).reshape(-1, robot.n_joints)
-
-
-def _follow(path: NumericalIKPath, samples: int):
-    """The continuation of ``path`` on ``samples`` nodes: (follows, inside the limits, min sigma, limit margin
-    rad, first failure's RouteError or None)."""
-    robot = path.robot
-    s = jnp.linspace(0.0, 1.0, samples) * path.length
-    sol = solve_path(path, s)
-    res, sig, step = (np.asarray(x) for x in sol.diagnostics)
-    q = np.asarray(sol.q)
-    failure = _path_failure(path, np.asarray(s), res, sig, step)
-    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
-    margin = float(np.min(np.minimum(q - lo, hi - q))) if np.all(np.isfinite(q)) else -np.inf
-    return failure is None, margin >= -POSITION_LIMIT_SLACK, float(np.min(sig)), margin, failure
-
-
-def search_start(robot: Robot, route, *, seeds: int = IK_SEEDS, check_samples: int = 513) -> StartSearch:
-    """The multi-start IK of a route's start: every distinct solution of the start pose (``pose_solutions``),
-    each followed along the whole route (continuation on ``check_samples`` nodes), and the one chosen to start
-    the joint path: among those that follow (inside the position limits if any is), the largest smallest
-    singular value along the route, and among those equal to it within IK_SIGMA_TIE the farthest from the
-    position limits."""
-    sols = pose_solutions(robot, route.start, route.rotation, seeds)
-    follows, inside, sigma, margin = [], [], [], []
-    for q0 in sols:
-        f, ins, sg, mg, _ = _follow(NumericalIKPath(_kinematic(robot), route, jnp.asarray(q0)), check_samples)
-        follows.append(f)
-        inside.append(f and ins)
-        sigma.append(sg)
-        margin.append(mg)
-    follows, inside = np.array(follows, bool), np.array(inside, bool)
-    sigma, margin = np.array(sigma, float), np.array(margin, float)
-    chosen = -1
-    pool = np.nonzero(inside)[0] if inside.any() else np.nonzero(follows)[0]
-    if pool.size:
-        best = np.max(sigma[pool])
-        tied = pool[sigma[pool] >= best * (1.0 - IK_SIGMA_TIE)]
-        chosen = int(tied[np.argmax(margin[tied])])
-    return StartSearch(sols, follows, inside, sigma, margin, chosen, int(seeds))
-
-
-def _deg_list(q) -> str:
-    return "[" + ", ".join(f"{v:.3f}" for v in np.degrees(np.asarray(q))) + "]"
-
-
-def numerical_ik_start(robot: Robot, route, q_seed=None, *, q_start=None, check_samples: int = 513,
-                       seeds: int = None) -> IKStart:
-    """The joint path of ``route`` (a ``Route`` or ``trajax.waypoints.WaypointRoute``) by numerical IK, and
-    how its start was found. Needs n = 6.
-
-    * ``q_start`` [6] rad: the path starts in this configuration (it must solve the start pose: the route's
-      start is its forward kinematics);
-    * ``q_seed`` [6] rad: Levenberg-Marquardt from this seed (the solution it converges to, the nearest in
-      practice);
-    * neither: ``search_start`` with ``seeds`` seeds (default IK_SEEDS).
-
-    The path is then followed on ``check_samples`` nodes. A failure raises RouteError naming the field to set
-    (``q_seed`` or ``q_start``, as ``q_seed_deg`` / ``start_q_deg`` in a config) and, where the multi-start
-    search found a start configuration that follows the route, that value in degrees."""
-    require_float64("numerical_ik_start")
-    n = robot.n_joints
-    if n != 6:
-        raise ModelError(f"robot {robot.name!r}: a Cartesian route needs 6 joints, the robot has {n}")
-    seeds = IK_SEEDS if seeds is None else int(seeds)
-
-    def suggestion(field):
-        search = search_start(robot, route, seeds=seeds, check_samples=check_samples)
-        if search.q is None:
-            return search, ""
-        return search, (f"; {field} = {_deg_list(search.q)} follows the route (one of {len(search.solutions)} "
-                        f"distinct solutions of the start pose)")
-
-    if q_seed is None and q_start is None:
-        search = search_start(robot, route, seeds=seeds, check_samples=check_samples)
-        if not len(search.solutions):
-            raise RouteError(f"the numerical IK found no solution at the route's start from {seeds} seeds "
-                             "spread over the joint ranges (out of reach?)", field="start")
-        if search.q is None:
-            fail = _follow(NumericalIKPath(_kinematic(robot), route, jnp.asarray(search.solutions[0])),
-                           check_samples)[4]
-            raise RouteError(f"none of the {len(search.solutions)} distinct IK solutions of the route's start follows "
-                             f"the route (the first: {fail})", field="start")
-        path = NumericalIKPath(_kinematic(robot), route, jnp.asarray(search.q))
-        return IKStart(path, search)
-    field = "q_start" if q_start is not None else "q_seed"
-    given = jnp.asarray(q_start if q_start is not None else q_seed, jnp.float64)
-    if given.shape != (n,):
-        raise RouteError(f"expected {n} joint angles, got shape {tuple(given.shape)}", field=field)
-    if q_start is not None:
-        q0, norm = given, float(jnp.linalg.norm(pose_residual(robot, given, route.start, route.rotation)))
-        if not norm < IK_TOLERANCE:
-            raise RouteError(f"does not solve the route's start pose (pose error {norm:.2e})", field=field)
-    else:
-        q0, norm, _ = solve_pose(robot, route.start, route.rotation, given)
-        if not norm < IK_TOLERANCE:
-            _, hint = suggestion(field)
-            raise RouteError(f"the numerical IK found no solution at the route's start from this seed "
-                             f"(pose error {norm:.2e} after the solve){hint or '; try another q_seed_deg'}",
-                             field=field)
-    path = NumericalIKPath(_kinematic(robot), route, q0)
-    fail = _follow(path, check_samples)[4]
-    if fail is not None:
-        _, hint = suggestion(field)
-        raise RouteError(f"{fail}{hint}", field=field if hint else fail.field)
-    return IKStart(path, None)
-
-
-# Samples per call of the continuation program: one program for every sample count (the last chunk padded
-# by repeating the last sample, where Newton's method stays on its solution).
-CONTINUATION_CHUNK = 256
-
-
-@persistent_jit(compiler_options=ELEMENTAL)
-def _continue(path: NumericalIKPath, q_prev, s):
+def continue_path(path: NumericalIKPath, q_prev, s):
+    """``path.solve(s, q_prev)`` and its last configuration [6] rad, the next chunk's start (without an eager
+    slice between the chunks' calls): (q [N, 6], PathDiagnostics, q[-1]); ``trajax.compiled.solve_path`` runs
+    its program chunk by chunk."""
     q, diagnostics = path.solve(s, q_prev)
-    return q, diagnostics, q[-1]  # the next chunk's start, without an eager slice between the calls
-
-
-def solve_path(path: NumericalIKPath, s) -> IKSolution:
-    """``path.solve(s)`` at sorted s [N] (concrete), compiled on its own with LLVM's full optimisation (its
-    Newton steps run sample after sample: at level 0 they took twice as long) and run in chunks of
-    CONTINUATION_CHUNK samples (one program for every N, each chunk from the end of the one before), so that
-    the programs that take the derivatives and dynamics at these samples compile at ``ONE_SHOT``. The same
-    values as ``path.solve(s)``, which it is inside a caller's trace (s or the path traced)."""
-    if tracing((path, s)):
-        return IKSolution(s, *path.solve(s))  # inside a caller's trace: part of its program
-    s_host = np.asarray(s)
-    count = s_host.shape[0]
-    padded = np.concatenate([s_host, np.repeat(s_host[-1:], -count % CONTINUATION_CHUNK)])
-    q_prev, parts = path.q_start, []
-    for chunk in padded.reshape(-1, CONTINUATION_CHUNK):
-        q, diagnostics, q_prev = _continue(path, q_prev, jnp.asarray(chunk, s_host.dtype))
-        parts.append((q, diagnostics))
-    joined = lambda *chunks: jnp.asarray(np.concatenate([np.asarray(c) for c in chunks])[:count])
-    q, diagnostics = jax.tree_util.tree_map(joined, *parts)
-    return IKSolution(jnp.asarray(s_host), q, diagnostics)
+    return q, diagnostics, q[-1]
 
 
 def sample_path(path, s, order: int, solution: IKSolution | None) -> PathPoints:
-    """``path.sample`` at s [N] to ``order``; from ``solution`` (``solve_path`` of a numerical IK path at the
-    same samples, its own s, as that program computed them) where one is given."""
+    """``path.sample`` at s [N] to ``order``; from ``solution`` (``trajax.compiled.solve_path`` of a numerical IK
+    path at the same samples, its own s, as that program computed them) where one is given."""
     return path.sample(s, order) if solution is None else path.sample(solution.s, order, solution=solution)
 
 
-def check_path(path: NumericalIKPath, samples: int = 513) -> None:
-    """Raise RouteError with the path position of the first sample the continuation cannot follow."""
-    s = jnp.linspace(0.0, 1.0, samples) * path.length
-    res, sig, step = (np.asarray(x) for x in solve_path(path, s).diagnostics)
-    fail = _path_failure(path, np.asarray(s), res, sig, step)
-    if fail is not None:
-        raise fail
-
-
-def _path_failure(path, s, res, sig, step) -> RouteError | None:
+def path_failure(path, s, res, sig, step) -> RouteError | None:
     """The RouteError of the first sample of s [N] that the continuation did not follow (None: all did)."""
     length, samples = float(path.length), s.shape[0]
     bad = ~((res < IK_TOLERANCE) & (sig > IK_SINGULAR_SIGMA) & (step < IK_MAX_STEP) & np.isfinite(res))
@@ -897,57 +674,17 @@ class LimitViolation(NamedTuple):
     bound: float  # rad, the limit it crosses
 
 
-# Points per call of ``path_points``'s program: the path tables' nodes (``trajax.evaluators.path_tables.
-# DEFAULT_GRID``). Fewer points are padded to it, so that the tables, an answer's joint states and the position
-# checks of one path type share one compiled program (measured on route 1, a first run: the tables' program
-# split from its RNEA rows compiles in 2.4 s against 3.3 s whole, and an answer's joint states no longer
-# compile a program of their own, 0.7 s more).
-PATH_POINTS = 4097
+# The host-level calls that run this module's functions as compiled programs live in ``trajax.compiled``;
+# these names, once defined here, still resolve (the work cycles import path_q and numerical_ik_path from
+# here, trajax.timing.jerk path_points).
+_MOVED = frozenset({"CONTINUATION_CHUNK", "IKStart", "PATH_POINTS", "StartSearch", "branch_of", "check_path",
+                    "numerical_ik_path", "numerical_ik_start", "path_points", "path_q", "pose_solutions",
+                    "position_limit_violation", "search_start", "solve_path", "solve_pose"})
 
 
-@persistent_jit(compiler_options=ONE_SHOT)
-def _path_points(path, s, solution):
-    return sample_path(path, s, 3, solution)
+def __getattr__(name):
+    if name in _MOVED:
+        from trajax import compiled  # on first use: trajax.compiled imports this module
 
-
-def path_points(path, s) -> PathPoints:
-    """The path to third order at sorted path parameters s [N] (``sample_path``; a numerical IK path is solved
-    there first, ``solve_path``), by one compiled program per path type: N < PATH_POINTS points are padded to
-    PATH_POINTS by repeating the last one (a numerical IK path's solution at the N points, so that the
-    continuation runs at those alone) and cut back (numpy arrays, but inside a caller's trace). A point's
-    values do not depend on the points after it (the wrist reference and the unwrapping run forward along s),
-    so the padding changes none of them but by rounding."""
-    count = int(s.shape[0])
-    solution = solve_path(path, s) if path.solves_ik else None
-    if count >= PATH_POINTS:
-        return _path_points(path, s, solution)
-    # the last row repeated: in numpy outside a trace (no eager concatenate to compile), jnp inside one
-    pad = lambda a: pad_rows(a if isinstance(a, jax.core.Tracer) else np.asarray(a), PATH_POINTS)
-    solution = None if solution is None else jax.tree_util.tree_map(pad, solution)
-    pts = _path_points(path, pad(s), solution)
-    cut = lambda a: a[:count] if isinstance(a, jax.core.Tracer) else np.asarray(a)[:count]
-    return pts._replace(s=cut(pts.s), q=cut(pts.q), dq=cut(pts.dq), ddq=cut(pts.ddq), dddq=cut(pts.dddq))
-
-
-def path_q(path, s):
-    """q(s) [N, n] rad of a joint path at sorted path parameters s [N], compiled (a numerical IK path's
-    ``solve_path``; another's ``path_points``)."""
-    return solve_path(path, s).q if path.solves_ik else path_points(path, s).q
-
-
-def position_limit_violation(robot: Robot, path, samples: int = 1025) -> Optional[LimitViolation]:
-    """Check q(s) against robot.q_min/q_max [n] on ``samples`` nodes uniform in s (continuous joints have
-    infinite limits). The path does not depend on the time profile, so a violation makes the move infeasible
-    for every index_m and tf. Returns None when the path stays inside, else the first violation."""
-    length = float(path.length)
-    s = jnp.linspace(0.0, 1.0, samples) * length
-    q = np.asarray(path_q(path, s))
-    lo, hi = np.asarray(robot.q_min), np.asarray(robot.q_max)
-    below = q < lo - POSITION_LIMIT_SLACK
-    above = q > hi + POSITION_LIMIT_SLACK
-    bad = below | above
-    if not bad.any():
-        return None
-    i, j = np.argwhere(bad)[0]
-    bound = lo[j] if below[i, j] else hi[j]
-    return LimitViolation(int(j) + 1, float(s[i]), i / (samples - 1), float(q[i, j]), float(bound))
+        return getattr(compiled, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -31,12 +31,10 @@ from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
-import numpy as np
 
-from trajax.aot import persistent_jit
-from trajax.errors import NoClosedFormIK, UnreachableError
+from trajax.errors import NoClosedFormIK
 from trajax.robot import Robot
-from trajax.xla_options import ONE_SHOT
+from trajax.route import orientation, point
 
 # Below this |s5| the wrist is treated as exactly singular: theta_4 is then undetermined by the pose and is
 # taken from the reference (the thesis's rule theta_4(i) = theta_4(i-1)). It only guards atan2(0, 0) and its
@@ -312,25 +310,17 @@ def reach_excess(robot: Robot, position, rotation):
     return lateral + best
 
 
-@persistent_jit(compiler_options=ONE_SHOT)
-def _route_excess(robot: Robot, route, s):
-    """reach_excess at the route's path parameters s [N] (one compiled program for every route)."""
-    from trajax.route import orientation, point
-
+def route_excess(robot: Robot, route, s):
+    """``reach_excess`` [N] m at the route's path parameters s [N] (``trajax.compiled.check_route_reachable``
+    runs it as one compiled program for every route)."""
     return jax.vmap(lambda si: reach_excess(robot, point(route, si), orientation(route, si)))(s)
 
 
-def check_route_reachable(robot: Robot, route, samples: int = 2001) -> None:
-    """Raise UnreachableError naming the first unreachable route point and its distance beyond reach."""
-    from trajax.route import point
+def __getattr__(name):
+    # check_route_reachable runs route_excess as a compiled program: it lives in ``trajax.compiled`` and still
+    # resolves here (the work-cycle code imports it from here)
+    if name == "check_route_reachable":
+        from trajax import compiled  # on first use: trajax.compiled imports this module
 
-    require_closed_form(robot)
-    s = np.linspace(0.0, float(route.length), samples)
-    excess = np.asarray(_route_excess(robot, route, jnp.asarray(s)))
-    bad = np.nonzero(excess > 1e-12)[0]
-    if bad.size:
-        i = int(bad[0])
-        xyz = np.asarray(point(route, s[i]))
-        raise UnreachableError(
-            f"point ({xyz[0]:.4f}, {xyz[1]:.4f}, {xyz[2]:.4f}) m at s = {s[i]:.4f} m of "
-            f"{float(route.length):.4f} m is out of reach by {excess[i]:.4f} m (the first unreachable point)")
+        return compiled.check_route_reachable
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -14,7 +14,7 @@ measurements: docs/performance.md); so each program is compiled with the emitter
   per answer: the table build, ``joint_states`` and the one-trajectory dynamics of ``evaluate_jit``, the
   energy breakdown, the joint-path and reach checks. Half the compile time, run times of tens of ms. A path
   whose samples iterate (the numerical IK: ``solves_ik``) is first solved at the samples by a program of
-  its own with ``ELEMENTAL`` (``trajax.joint_path.solve_path``: at level 0 its sequential Newton steps ran
+  its own with ``ELEMENTAL`` (``trajax.compiled.solve_path``: at level 0 its sequential Newton steps ran
   twice as long), which the one-shot program then takes as an argument.
 - ``use_elemental_by_default()`` (called by ``trajax.configure()``, which the command line calls; never at
   import) makes the elemental emitters the process's default for every other program (``XLA_FLAGS``), when

@@ -26,10 +26,11 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.batching import pad_rows
+from trajax.compiled import path_points
 from trajax.drives import bus_power, drive_torque, electrical_energy
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, Summary, make_summary, time_samples
-from trajax.joint_path import path_points, sample_path
+from trajax.joint_path import sample_path
 from trajax.robot import Robot
 from trajax.scaling import ProfileScaling, Trajectory, uniform_times
 from trajax.xla_options import ELEMENTAL, ONE_SHOT
@@ -94,9 +95,9 @@ def states_at(path, t, sd, sdd, pts) -> JointStates:
 def joint_states(path, shape, tf, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic") -> JointStates:
     """``JointStates`` of one trajectory (shape, tf: () arrays), compiled: the kinematic half of
     ``evaluate``, for an answer whose torques come from the path-dynamics tables. Three programs at
-    ``ONE_SHOT``: the profile's samples, the path at them (``trajax.joint_path.path_points``: the program the
+    ``ONE_SHOT``: the profile's samples, the path at them (``trajax.compiled.path_points``: the program the
     path tables' nodes use, one per path type; a path that solves its IK per sample is solved there first, by
-    a program with LLVM's full optimisation, ``trajax.joint_path.solve_path``) and the chain rule
+    a program with LLVM's full optimisation, ``trajax.compiled.solve_path``) and the chain rule
     qd = q' s_dot, qdd = q' s_ddot + q'' s_dot^2 (eq. 2.28) with the tool's positions."""
     t, s, sd, sdd = _time_samples(path.length, shape, tf, samples=samples, profile=profile)
     pts = path_points(path, s)

@@ -45,10 +45,10 @@ import jax.numpy as jnp
 from trajax.precision import require_float64
 from trajax.aot import persistent_jit, persistent_value
 from trajax.batching import pad_rows
+from trajax.compiled import path_points
 from trajax.drives import bus_power, coulomb_sign
 from trajax.dynamics import rnea
 from trajax.evaluators.common import DEFAULT_SAMPLES, TOTALS, Summary, check_totals, make_summary, unit_samples
-from trajax.joint_path import path_points
 from trajax.profiles import octic
 from trajax.profiles import profile as profile_fn
 from trajax.robot import Robot
@@ -187,7 +187,7 @@ def build_tables(robot: Robot, path, *, grid: int = DEFAULT_GRID) -> PathTables:
     """The tables of a joint path on ``grid`` nodes uniform in s: one batched call of the path (to third
     order) and of the RNEA. The path is sampled at the node parameters, so the joint path is the one the
     direct evaluator samples at its own points. Three compiled calls: the joint path to third order
-    (``trajax.joint_path.path_points``, the program an answer's joint states share; before it, for a path that
+    (``trajax.compiled.path_points``, the program an answer's joint states share; before it, for a path that
     solves its IK per sample, its continuation at the nodes), the rigid-body rows (the robot's drive switch
     cleared, so a robot with drives shares that program with its rigid body) and the drive columns and
     Hermite coefficients. With ``trajax.aot``'s cache on, the tables of a robot and

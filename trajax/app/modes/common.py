@@ -18,11 +18,12 @@ from trajax.app.config import RunConfig
 from trajax.app.errors import ConfigError, config_key
 from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
 from trajax.app.progress import stage
-from trajax.evaluators.common import Summary
+from trajax.compiled import (branch_of, check_route_reachable, numerical_ik_start, position_limit_violation,
+                             trajectory_breakdown)
 from trajax.errors import TrajaxError
+from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
-from trajax.joint_path import closed_form_path, joint_line_path, position_limit_violation
-from trajax.kinematics import check_route_reachable
+from trajax.joint_path import closed_form_path, joint_line_path, joint_spline_path
 
 ANIMATION_FRAMES = 60
 ANIMATION_NOTE = f"animation.gif: drawing up to {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
@@ -131,7 +132,7 @@ def dtype_of(cfg: RunConfig):
     return jnp.float32 if cfg.trajectory.precision == "float32" else jnp.float64
 
 
-# The multi-start IK of a run's route (``trajax.joint_path.StartSearch``), by id of the RouteSpec (kept with it),
+# The multi-start IK of a run's route (``trajax.compiled.StartSearch``), by id of the RouteSpec (kept with it),
 # for result.json's "ik_start".
 _IK_STARTS: dict = {}
 
@@ -148,8 +149,6 @@ def joint_path_of(cfg: RunConfig, check: bool = True):
     waypoints) the closed-form IK on PUMA-class arms (reachability checked first), else the numerical IK from
     ``start_q_deg``, ``q_seed_deg`` or, with neither, the multi-start search (reported in result.json), which
     says where it cannot follow the route. With ``end_q_deg`` the path must arrive in that configuration."""
-    from trajax.joint_path import branch_of, joint_spline_path, numerical_ik_start
-
     spec = cfg.route
     stage("joint path: " + ("a joint-space line" if spec.kind == "joint" else
                             "a joint-space spline" if spec.kind == "joint_waypoints" else
@@ -284,8 +283,6 @@ def energy_report(robot, res: EvalResult) -> dict:
     """The energy breakdown of one full trajectory (``trajax.drives.EnergyBreakdown``) as result.json reports
     it: J each, keys electrical, thesis, drawn, returned, regenerated, resistor, delta_pe, delta_ke,
     friction, copper."""
-    from trajax.drives import trajectory_breakdown
-
     t = np.asarray(res.t)
     dt = float(t[-1] - t[0]) / (t.size - 1)
     b = trajectory_breakdown(robot, jnp.asarray(res.q), jnp.asarray(res.qd), jnp.asarray(res.tau), dt)
