@@ -112,8 +112,8 @@ _TWO_DEVICES = textwrap.dedent("""
     import hashlib
     import trajax.evaluators.population as population
     from trajax.evaluators.path_tables import SORTED_MIN
-    sorts, sort = [], population._sort_by_index_m
-    population._sort_by_index_m = lambda *a, **k: sorts.append(1) or sort(*a, **k)
+    sorts, sort = [], population._sort_by_shape
+    population._sort_by_shape = lambda *a, **k: sorts.append(1) or sort(*a, **k)
     rng = np.random.default_rng(3)
     m, tf = rng.uniform(35 / 24, 35 / 16, SORTED_MIN), rng.uniform(0.4, 1.5, SORTED_MIN)
     out = population.make_population_evaluator(builtin_robot(), path3, samples=N_SHARED, evaluator="path")(

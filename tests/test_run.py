@@ -246,6 +246,16 @@ def test_stages_wait_for_the_threshold():
     assert [line.split("] ", 1)[1] for line in buf.getvalue().splitlines()] == ["second", "third"]
 
 
+def test_the_least_feasible_tf_names_the_profiles_own_shape_parameter():
+    """The sentence names the shape parameter of the run's profile (the trapezoid's is its cruise ratio), and
+    none for a profile without one."""
+    from trajax.app.modes.common import least_tf_text
+
+    assert least_tf_text((0.5, 1.8), "index_m") == "the least feasible tf on this move is 0.5000 s (index_m 1.8000)"
+    assert least_tf_text((0.5, 1.5), "cruise_ratio").endswith("0.5000 s (cruise_ratio 1.5000)")
+    assert least_tf_text((0.5, None), None).endswith("0.5000 s")
+
+
 def test_too_short_a_tf_says_the_least_feasible_tf(tmp_path, capsys, robot):
     """Evaluate mode at tf = 0.2 s on the route of SMALL (infeasible): the console and result.json give the
     least feasible tf; the direct evaluator meets every limit there and exceeds one 0.1 % below it."""

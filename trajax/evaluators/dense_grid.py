@@ -212,11 +212,11 @@ class _Blocks(NamedTuple):
         return a.reshape(-1)[:math.prod(self.shape)].reshape(self.shape)
 
 
-def _blocks(index_m, tf) -> _Blocks:
-    m_b, tf_b = in_blocks(DENSE_BLOCK, index_m.reshape(-1), tf.reshape(-1))
+def _blocks(shape, tf) -> _Blocks:
+    m_b, tf_b = in_blocks(DENSE_BLOCK, shape.reshape(-1), tf.reshape(-1))
     mu = m_b - m_b[:, :1]
     ordered = jnp.all(m_b[:, 1:] >= m_b[:, :-1], axis=1) & jnp.all(tf_b == tf_b[:, :1], axis=1)
-    return _Blocks(m_b, tf_b, mu, jnp.max(mu, axis=1), ordered, index_m.shape)
+    return _Blocks(m_b, tf_b, mu, jnp.max(mu, axis=1), ordered, shape.shape)
 
 
 class _Place(NamedTuple):
@@ -276,19 +276,20 @@ def _rounds(mask, slots: int, body, state):
 
 
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
-def grid_energy(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+def grid_energy(tables: PathTables, robot: Robot, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                 profile: str = "octic") -> GridEnergy:
-    """Energy (eq. 5.2, J), feasible and ok of a population index_m [B], tf [B] (s), fastest when index_m is
-    sorted and dense at one tf (an exhaustive search's grid); any population gives the right values. Blocks of
-    ``DENSE_BLOCK`` consecutive trajectories (the batch padded by repeating its last one); see the module's
-    docstring. feasible and ok equal ``path_summary``'s; the energy equals it to round-off."""
-    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
-    tf = jnp.broadcast_to(jnp.asarray(tf, index_m.dtype), index_m.shape)
+    """Energy (eq. 5.2, J), feasible and ok of a population shape [B] (index_m: the block polynomials are the
+    octic's), tf [B] (s), fastest when the shapes are sorted and dense at one tf (an exhaustive search's
+    grid); any population gives the right values. Blocks of ``DENSE_BLOCK`` consecutive trajectories (the
+    batch padded by repeating its last one); see the module's docstring. feasible and ok equal
+    ``path_summary``'s; the energy equals it to round-off."""
+    shape = jnp.asarray(shape, tables.coeffs.dtype)
+    tf = jnp.broadcast_to(jnp.asarray(tf, shape.dtype), shape.shape)
     if robot.has_drives or profile != "octic":
-        s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window",
+        s = path_summary(tables, robot, shape, tf, samples=samples, profile=profile, kernel="window",
                          totals=("energy",))
         return GridEnergy(s.energy, s.feasible, s.ok)
-    blocks = _blocks(index_m, tf)
+    blocks = _blocks(shape, tf)
     m_b, tf_b, mu, mu_max, ordered = blocks.m, blocks.tf, blocks.mu, blocks.mu_max, blocks.ordered
     nb, block = m_b.shape
     m0 = blocks.first
@@ -451,10 +452,10 @@ def _max_by_candidates(bounds, exact, terms, samples: int, nb: int, block: int, 
 
 
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
-def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES,
+def grid_tf_min(tables: PathTables, robot: Robot, shape, *, samples: int = DEFAULT_SAMPLES,
                 profile: str = "octic"):
-    """``path_tables.tf_min`` of index_m [B] (s), the same values bit for bit, fastest when index_m is sorted
-    and dense (the exact minimum time's genome grid and its zoom).
+    """``path_tables.tf_min`` of shape [B] (index_m for the octic) (s), the same values bit for bit, fastest
+    when the shapes are sorted and dense (the exact minimum time's genome grid and its zoom).
 
     tf_min^2 is the largest over the samples and joints of a per-sample bound; for a block of DENSE_BLOCK
     neighbours on one table interval (or two: both intervals' polynomials) at a sample, the polynomials of
@@ -464,10 +465,10 @@ def grid_tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEF
     a block that is not sorted or spans more intervals) are evaluated per trajectory with the gather kernel's
     arithmetic, and the maximum over them is the gather kernel's maximum over all samples, bit for bit (a
     maximum does not depend on the order). A robot with drives, or another profile, takes ``tf_min`` itself."""
-    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
+    shape = jnp.asarray(shape, tables.coeffs.dtype)
     if robot.has_drives or profile != "octic":
-        return tf_min(tables, robot, index_m, samples=samples, profile=profile, kernel="window")
-    blocks = _blocks(index_m, jnp.zeros_like(index_m))
+        return tf_min(tables, robot, shape, samples=samples, profile=profile, kernel="window")
+    blocks = _blocks(shape, jnp.zeros_like(shape))
     m_b, mu_max, m0 = blocks.m, blocks.mu_max, blocks.first
     nb, block = m_b.shape
     length = tables.length
@@ -510,21 +511,21 @@ class GridRatio(NamedTuple):
 
 
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
-def grid_ratio(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+def grid_ratio(tables: PathTables, robot: Robot, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                profile: str = "octic") -> GridRatio:
-    """max(max_torque_ratio, max_speed_ratio), feasible and ok of ``path_summary`` for index_m [B], tf [B]
-    (s), the same values bit for bit, fastest on a dense sorted grid at one tf: the ratios' bounds of
+    """max(max_torque_ratio, max_speed_ratio), feasible and ok of ``path_summary`` for shape [B] (index_m for
+    the octic), tf [B] (s), the same values bit for bit, fastest on a dense sorted grid at one tf: the ratios' bounds of
     ``grid_energy``'s block polynomials (both intervals' for a block across two) pick the candidate samples
     (``_max_by_candidates``), where the gather kernel's arithmetic gives |tau_k| / tau_max_k and |qd_k| /
     qd_max_k per trajectory (the maximum of the quotients is the quotient of the maximum: a division by a
     positive number is monotone). A block that is not sorted, has several tf or spans more intervals has
     every sample a candidate. A robot with drives, or another profile, takes ``path_summary``'s window kernel."""
-    index_m = jnp.asarray(index_m, tables.coeffs.dtype)
-    tf = jnp.broadcast_to(jnp.asarray(tf, index_m.dtype), index_m.shape)
+    shape = jnp.asarray(shape, tables.coeffs.dtype)
+    tf = jnp.broadcast_to(jnp.asarray(tf, shape.dtype), shape.shape)
     if robot.has_drives or profile != "octic":
-        s = path_summary(tables, robot, index_m, tf, samples=samples, profile=profile, kernel="window", totals=())
+        s = path_summary(tables, robot, shape, tf, samples=samples, profile=profile, kernel="window", totals=())
         return GridRatio(jnp.maximum(s.max_torque_ratio, s.max_speed_ratio), s.feasible, s.ok)
-    blocks = _blocks(index_m, tf)
+    blocks = _blocks(shape, tf)
     m_b, tf_b, mu_max, m0 = blocks.m, blocks.tf, blocks.mu_max, blocks.first
     nb, block = m_b.shape
     n = robot.n_joints

@@ -252,12 +252,12 @@ def _profile_at(profile: str, terms, u_i, shape):
     return prof.sigma, prof.dsigma, prof.ddsigma
 
 
-def _as_population(tables: PathTables, index_m, tf=None):
+def _as_population(tables: PathTables, shape, tf=None):
     dtype = tables.coeffs.dtype
-    index_m = jnp.asarray(index_m, dtype)
+    shape = jnp.asarray(shape, dtype)
     if tf is None:
-        return index_m
-    return index_m, jnp.broadcast_to(jnp.asarray(tf, dtype), index_m.shape)
+        return shape
+    return shape, jnp.broadcast_to(jnp.asarray(tf, dtype), shape.shape)
 
 
 def _sample_powers(robot: Robot, tau, qd, *, joint_axis: int) -> dict:
@@ -309,10 +309,11 @@ def tile_for(population: int) -> int:
 
 
 @xla_jit(static_argnames=("samples", "profile", "kernel", "tile", "totals", "block"), compiler_options=FUSION)
-def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+def path_summary(tables: PathTables, robot: Robot, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                  profile: str = "octic", kernel: str = "gather", tile: int = 1,
                  totals: tuple[str, ...] = TOTALS, block: int = 0) -> Summary:
-    """Summaries of a population from the path tables: index_m [B], tf [B] -> Summary of [B] arrays.
+    """Summaries of a population from the path tables: shape [B] (the profile's shape parameter: index_m for
+    the octic, cruise_ratio for the trapezoid), tf [B] -> Summary of [B] arrays.
 
     Same samples, trapezoid rule and definitions as ``trajax.evaluators.direct.evaluate`` (any batch shape,
     () included, so that it can be differentiated for one trajectory).
@@ -322,8 +323,8 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     (max |tau|, max |qd|, energy and work).
 
     kernel: "gather" (any population), "window" (``_window_summary``: the same values, several times faster
-    when index_m is sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
-    the population sorted by index_m, the window kernel's anchored step on blocks of ``block`` neighbours
+    when the shapes are sorted, as on a sweep's or an exhaustive search's grid), "sorted" (``_sorted_summary``:
+    the population sorted by its shapes, the window kernel's anchored step on blocks of ``block`` neighbours
     (0: ``sorted_block(B)``), the results put back in the caller's order; faster for large unsorted
     populations, its values within ~2e-13 relative of the others' and its own for a given population and
     block, whatever the device count) or "auto" ("sorted" where the batch is at least SORTED_MIN
@@ -344,18 +345,18 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
     computes is the same bits.
     """
     totals = check_totals(totals)
-    index_m, tf = _as_population(tables, index_m, tf)
+    shape, tf = _as_population(tables, shape, tf)
     if kernel == "auto":
-        kernel = "sorted" if index_m.size >= SORTED_MIN else "gather"
+        kernel = "sorted" if shape.size >= SORTED_MIN else "gather"
     if kernel == "window":
-        return _window_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals)
+        return _window_summary(tables, robot, shape, tf, samples=samples, profile=profile, totals=totals)
     if kernel == "sorted":
-        return _sorted_summary(tables, robot, index_m, tf, samples=samples, profile=profile, totals=totals,
+        return _sorted_summary(tables, robot, shape, tf, samples=samples, profile=profile, totals=totals,
                                block=block)
     if kernel != "gather":
         raise ValueError(f"path_summary: kernel must be one of {KERNELS}, got {kernel!r}")
     n = tables.q.shape[1]
-    dtype = index_m.dtype
+    dtype = shape.dtype
     u, weight, terms = _scan_inputs(samples, profile, dtype)
     length = tables.length
     sd_scale = length / tf
@@ -370,16 +371,16 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
                                  (steps * tile - samples,) + a.shape[1:])]).reshape((steps, tile) + a.shape[1:])
         u, weight = extend(u), extend(weight, 0.0)
         terms = jax.tree_util.tree_map(extend, terms)
-        index_m_t, sd_scale_t, sdd_scale_t = index_m[None], sd_scale[None], sdd_scale[None]
+        shape_t, sd_scale_t, sdd_scale_t = shape[None], sd_scale[None], sdd_scale[None]
     else:
-        index_m_t, sd_scale_t, sdd_scale_t = index_m, sd_scale, sdd_scale
+        shape_t, sd_scale_t, sdd_scale_t = shape, sd_scale, sdd_scale
 
     def body(carry, xs):
         tmax, smax, acc = carry
         u_i, w_i, term_i = xs
         if tile > 1:  # [tile] per step -> [tile, 1] against the population
             u_i, term_i = u_i[:, None], jax.tree_util.tree_map(lambda a: a[:, None], term_i)
-        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m_t)
+        sig, dsig, ddsig = _profile_at(profile, term_i, u_i, shape_t)
         f = interpolate(tables, length * sig)
         tau, qd = row_torques(robot, f, (sd_scale_t * dsig)[..., None], (sdd_scale_t * ddsig)[..., None])
         both = jax.lax.optimization_barrier(jnp.concatenate([tau, qd], axis=-1))
@@ -396,8 +397,8 @@ def path_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int 
             tau_abs, qd_abs = jnp.max(tau_abs, axis=0), jnp.max(qd_abs, axis=0)
         return (jnp.maximum(tmax, tau_abs), jnp.maximum(smax, qd_abs), acc), None
 
-    zeros_n = jnp.zeros(index_m.shape + (n,), dtype)
-    acc = {k: jnp.zeros(index_m.shape, dtype) for k in totals}
+    zeros_n = jnp.zeros(shape.shape + (n,), dtype)
+    acc = {k: jnp.zeros(shape.shape, dtype) for k in totals}
     (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
     return _totals_summary(robot, acc, tf / (samples - 1), tmax, smax, tables.reachable)
 
@@ -521,43 +522,43 @@ def _by_passes(run, inputs: tuple, block: int):
     return jax.tree_util.tree_map(lambda a: a.reshape((passes * size,) + a.shape[2:])[:count], out)
 
 
-def sort_order(index_m):
-    """index_m [B] -> (order, inverse) [B] int: the stable ascending order (index_m[order] is sorted) and its
-    inverse permutation (index_m[order][inverse] is index_m)."""
-    order = jnp.argsort(index_m, stable=True)
+def sort_order(values):
+    """values [B] -> (order, inverse) [B] int: the stable ascending order (values[order] is sorted) and its
+    inverse permutation (values[order][inverse] is values)."""
+    order = jnp.argsort(values, stable=True)
     return order, jnp.zeros_like(order).at[order].set(jnp.arange(order.shape[0], dtype=order.dtype))
 
 
-def _sorted_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+def _sorted_summary(tables: PathTables, robot: Robot, shape, tf, *, samples: int, profile: str,
                     totals: tuple[str, ...] = TOTALS, block: int = 0) -> Summary:
-    """``path_summary`` of any population through the window kernel's anchored step: sorted by index_m
+    """``path_summary`` of any population through the window kernel's anchored step: sorted by its shapes
     (stable), evaluated in blocks of ``block`` consecutive trajectories of that order (0: ``sorted_block(B)``),
     and every output put back in the caller's order. A trajectory's values depend on its block (the anchored
     step, ``_window_pass``), so on the population and the block size, never on the device count (the
     population evaluator splits a sorted population between blocks)."""
-    shape = index_m.shape
-    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    batch_shape = shape.shape
+    m_flat, tf_flat = shape.reshape(-1), tf.reshape(-1)
     order, inverse = sort_order(m_flat)
     out = _window_summary(tables, robot, m_flat[order], tf_flat[order], samples=samples, profile=profile,
                           block=block or sorted_block(m_flat.shape[0]), totals=totals, anchored=True)
-    back = lambda a: None if a is None else a[inverse].reshape(shape + a.shape[1:])
+    back = lambda a: None if a is None else a[inverse].reshape(batch_shape + a.shape[1:])
     return Summary(*(back(a) for a in out))
 
 
-def _window_summary(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+def _window_summary(tables: PathTables, robot: Robot, shape, tf, *, samples: int, profile: str,
                     block: int = WINDOW_BLOCK, totals: tuple[str, ...] = TOTALS,
                     anchored: bool = False) -> Summary:
     """``_window_pass`` over a sorted batch of any length (``_by_passes``); anchored: ``_window_pass``'s."""
-    shape = index_m.shape
+    batch_shape = shape.shape
     run = lambda m, t: _window_pass(tables, robot, m, t, samples=samples, profile=profile, block=block,
                                     totals=totals, anchored=anchored)
-    out = _by_passes(run, (index_m.reshape(-1), tf.reshape(-1)), block)
-    return jax.tree_util.tree_map(lambda a: a.reshape(shape + a.shape[1:]), out)
+    out = _by_passes(run, (shape.reshape(-1), tf.reshape(-1)), block)
+    return jax.tree_util.tree_map(lambda a: a.reshape(batch_shape + a.shape[1:]), out)
 
 
-def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int, profile: str,
+def _window_pass(tables: PathTables, robot: Robot, shape, tf, *, samples: int, profile: str,
                  block: int, totals: tuple[str, ...] = TOTALS, anchored: bool = False) -> Summary:
-    """``path_summary`` for a population whose index_m [B] are sorted (a sweep's or an exhaustive search's
+    """``path_summary`` for a population whose shapes [B] are sorted (a sweep's or an exhaustive search's
     grid): same samples, trapezoid rule and per-sample formulas, another memory layout.
 
     Trajectories are cut into blocks of ``block`` neighbours (the batch padded by repeating its last one).
@@ -594,8 +595,8 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     [nb, b] per joint, each the output of the step's conditional, so that each is computed once by a loop of
     its own (1.3x faster there than one stacked array).
     """
-    shape = index_m.shape
-    m_flat, tf_flat = index_m.reshape(-1), tf.reshape(-1)
+    batch_shape = shape.shape
+    m_flat, tf_flat = shape.reshape(-1), tf.reshape(-1)
     count = m_flat.shape[0]
     m_b, tf_b = in_blocks(block, m_flat, tf_flat)
     n_blocks = m_b.shape[0]
@@ -669,16 +670,16 @@ def _window_pass(tables: PathTables, robot: Robot, index_m, tf, *, samples: int,
     zeros_n = jnp.zeros((n,) + m_b.shape, dtype) if spare else tuple(jnp.zeros(m_b.shape, dtype) for _ in range(n))
     acc = {k: jnp.zeros(m_b.shape, dtype) for k in totals}
     (tmax, smax, acc), _ = jax.lax.scan(body, (zeros_n, zeros_n, acc), (u, weight, terms))
-    flat = lambda a: a.reshape(-1)[:count].reshape(shape)
+    flat = lambda a: a.reshape(-1)[:count].reshape(batch_shape)
     per_joint = lambda a: jnp.stack([flat(a[k]) for k in range(n)], axis=-1)
     return _totals_summary(robot, {k: flat(v) for k, v in acc.items()}, tf / (samples - 1), per_joint(tmax),
                            per_joint(smax), tables.reachable)
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile", "kernel"))
-def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
+def tf_min(tables: PathTables, robot: Robot, shape, *, samples: int = DEFAULT_SAMPLES, profile: str = "octic",
            kernel: str = "gather"):
-    """Smallest travel time meeting every torque and speed limit at the N samples: index_m [...] -> tf [...] s.
+    """Smallest travel time meeting every torque and speed limit at the N samples: shape [...] -> tf [...] s.
 
     With x = 1 / tf^2 > 0, tau_i = A_i x + g_i at each sample, and |tau_i| <= tau_max_i reads
     -(tau_max + g) <= A x <= tau_max - g. Where |g_i| < tau_max_i both bounds are positive, so
@@ -687,33 +688,33 @@ def tf_min(tables: PathTables, robot: Robot, index_m, *, samples: int = DEFAULT_
       tf^2 >= (q' L sigma')^2 / qd_max^2.
     tf_min is the square root of the largest bound over samples and joints (+inf when unreachable or not
     finite). At tf_min the evaluators' max ratio is 1 (the binding constraint active), above it <= 1.
-    Piecewise smooth in index_m (a max of smooth functions); differentiable almost everywhere.
+    Piecewise smooth in shape (a max of smooth functions); differentiable almost everywhere.
 
-    kernel: "gather" (any index_m) or "window" (sorted index_m, as the exact method's genome grid: the table
+    kernel: "gather" (any shapes) or "window" (sorted shapes, as the exact method's genome grid: the table
     rows read once per block of WINDOW_BLOCK as in ``path_summary``; the same values bit for bit). A robot
     with drives takes its own (gather) path either way.
     """
-    index_m = _as_population(tables, index_m)
+    shape = _as_population(tables, shape)
     if robot.has_drives:
-        return _tf_min_drives(tables, robot, index_m, samples=samples, profile=profile)
+        return _tf_min_drives(tables, robot, shape, samples=samples, profile=profile)
     if kernel not in ("gather", "window"):
         raise ValueError(f"tf_min: kernel must be 'gather' or 'window', got {kernel!r}")
-    dtype = index_m.dtype
+    dtype = shape.dtype
     if kernel == "window":
-        bound = _tf_min_bound_window(tables, robot, index_m, samples=samples, profile=profile)
+        bound = _tf_min_bound_window(tables, robot, shape, samples=samples, profile=profile)
     else:
         u, _, terms = _scan_inputs(samples, profile, dtype)
 
         def body(bound, xs):
             u_i, term_i = xs
-            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+            sig, dsig, ddsig = _profile_at(profile, term_i, u_i, shape)
             f = interpolate(tables, tables.length * sig)
             worst = _time_bounds(robot, f, dsig, ddsig, tables.length)
             for k in range(worst.shape[-1]):  # written out: a reduce here would be a separate (slower) kernel
                 bound = jnp.maximum(bound, worst[..., k])
             return bound, None
 
-        bound, _ = jax.lax.scan(body, jnp.zeros(index_m.shape, dtype), (u, terms))
+        bound, _ = jax.lax.scan(body, jnp.zeros(shape.shape, dtype), (u, terms))
     ok = tables.reachable & ~jnp.isnan(bound)
     return jnp.where(ok, jnp.sqrt(jnp.where(ok, bound, 1.0)), jnp.inf)
 
@@ -739,12 +740,12 @@ def _joint_bounds(qp, a, b, g, ld, ldd, tau_max, qd_max):
     return jnp.maximum(torque, speed)
 
 
-def _tf_min_bound_window(tables: PathTables, robot: Robot, index_m, *, samples: int, profile: str):
-    """The largest tf^2 bound over samples and joints of ``tf_min`` for sorted index_m [...]: the window
+def _tf_min_bound_window(tables: PathTables, robot: Robot, shape, *, samples: int, profile: str):
+    """The largest tf^2 bound over samples and joints of ``tf_min`` for sorted shapes [...]: the window
     kernel's layout (blocks of WINDOW_BLOCK, two rows per block and step, a gather where a block does not
     fit; ``_by_passes``), the same values as the gather loop."""
     run = lambda m: _tf_min_window_pass(tables, robot, m, samples=samples, profile=profile, block=WINDOW_BLOCK)
-    return _by_passes(run, (index_m.reshape(-1),), WINDOW_BLOCK).reshape(index_m.shape)
+    return _by_passes(run, (shape.reshape(-1),), WINDOW_BLOCK).reshape(shape.shape)
 
 
 def _tf_min_window_pass(tables: PathTables, robot: Robot, m_flat, *, samples: int, profile: str, block: int):
@@ -825,7 +826,7 @@ def _nearest_root(alpha, beta, gamma, x):
     return jnp.where(jnp.abs(r1 - x) < jnp.abs(r2 - x), r1, r2)
 
 
-def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
+def _drive_constraints(tables, robot, profile, term_i, u_i, shape):
     """At one sample, per joint: tau_d = A x^2 + C x + G with x = 1 / tf, and the speed |qd| = V x.
 
     A = a_d L sigma'' + b_d (L sigma')^2, C = c L sigma', G = g + f sign(q' sigma') (sign(q' s_dot) does not
@@ -835,7 +836,7 @@ def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
     n = tables.q.shape[1]
     qp_, a_, b_, g_ = columns(n)
     length = tables.length
-    sig, dsig, ddsig = _profile_at(profile, term_i, u_i, index_m)
+    sig, dsig, ddsig = _profile_at(profile, term_i, u_i, shape)
     f = interpolate(tables, length * sig)
     ld = (length * dsig)[..., None]
     big_a = torques_of(f[..., a_], f[..., b_], None, (length * ddsig)[..., None], ld * ld)
@@ -844,7 +845,7 @@ def _drive_constraints(tables, robot, profile, term_i, u_i, index_m):
     return big_a, big_c, big_g, jnp.abs(f[..., qp_] * ld)
 
 
-def _tf_min_drives(tables: PathTables, robot: Robot, index_m, *, samples: int, profile: str):
+def _tf_min_drives(tables: PathTables, robot: Robot, shape, *, samples: int, profile: str):
     """tf_min where the robot has drives: exact over the N samples, as 1 / x* with x* = sup F, F the set of
     x = 1 / tf > 0 meeting every constraint.
 
@@ -862,19 +863,19 @@ def _tf_min_drives(tables: PathTables, robot: Robot, index_m, *, samples: int, p
     (inside the component), so the TF_MARGIN of ``trajax.exact`` applies unchanged. +inf where no x > 0 is
     feasible. Gradients (``polish``) flow through the active constraint's root at x*.
     """
-    dtype = index_m.dtype
+    dtype = shape.dtype
     u, _, terms = _scan_inputs(samples, profile, dtype)
     tau_max, qd_max = robot.tau_max, robot.qd_max
 
     def speed_body(x, xs):
-        _, _, _, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        _, _, _, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], shape)
         bound = jnp.where(v > 0, qd_max / jnp.where(v > 0, v, 1.0), _X_CAP)
         return jnp.minimum(x, jnp.min(bound, axis=-1)), None
 
-    x0, _ = jax.lax.scan(speed_body, jnp.full(index_m.shape, _X_CAP, dtype), (u, terms))
+    x0, _ = jax.lax.scan(speed_body, jnp.full(shape.shape, _X_CAP, dtype), (u, terms))
 
     def step_body(x, xs):
-        big_a, big_c, big_g, _ = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        big_a, big_c, big_g, _ = _drive_constraints(tables, robot, profile, xs[1], xs[0], shape)
         xk = x[..., None]
         up = largest_feasible(big_a, big_c, big_g - tau_max, xk)
         down = largest_feasible(-big_a, -big_c, -(big_g + tau_max), xk)
@@ -896,10 +897,10 @@ def _tf_min_drives(tables: PathTables, robot: Robot, index_m, *, samples: int, p
     x_star, _, _ = jax.lax.while_loop(cond, loop, (one_pass(x_start), x_start, jnp.asarray(1)))
     x_star = jax.lax.stop_gradient(x_star)
 
-    # The active constraint's root at x* (differentiable in index_m): the root nearest to x* over all.
+    # The active constraint's root at x* (differentiable in shape): the root nearest to x* over all.
     def root_body(carry, xs):
         best_d, best_r = carry
-        big_a, big_c, big_g, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], index_m)
+        big_a, big_c, big_g, v = _drive_constraints(tables, robot, profile, xs[1], xs[0], shape)
         xk = x_star[..., None]
         cands = (_nearest_root(big_a, big_c, big_g - tau_max, xk), _nearest_root(big_a, big_c, big_g + tau_max, xk),
                  jnp.where(v > 0, qd_max / jnp.where(v > 0, v, 1.0), jnp.inf))
@@ -911,7 +912,7 @@ def _tf_min_drives(tables: PathTables, robot: Robot, index_m, *, samples: int, p
                 best_r = jnp.where(take, r[..., k], best_r)
         return (best_d, best_r), None
 
-    init = (jnp.full(index_m.shape, jnp.inf, dtype), x_star)
+    init = (jnp.full(shape.shape, jnp.inf, dtype), x_star)
     (best_d, best_r), _ = jax.lax.scan(root_body, init, (u, terms))
     x = jnp.where(best_d <= 1e-9 * x_star, best_r, x_star)
     ok = tables.reachable & (x_star > 0) & jnp.isfinite(x)
@@ -929,13 +930,13 @@ class PathTrajectory(NamedTuple):
 
 
 @functools.partial(jax.jit, static_argnames=("samples", "profile"))
-def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_SAMPLES,
+def path_trajectory(tables: PathTables, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                     profile: str = "octic", robot: Robot | None = None) -> PathTrajectory:
-    """Per-sample arrays of one trajectory (scalar index_m, tf), vectorised over the samples. ``robot``: the
+    """Per-sample arrays of one trajectory (scalar shape, tf), vectorised over the samples. ``robot``: the
     robot the tables were built for, needed when it has drives (Coulomb term, bus power); None: no power."""
     dtype = tables.coeffs.dtype
     u = unit_samples(samples, dtype)
-    prof = profile_fn(profile, u, jnp.asarray(index_m, dtype))
+    prof = profile_fn(profile, u, jnp.asarray(shape, dtype))
     length = tables.length
     s = length * prof.sigma
     sd = (length * prof.dsigma / tf)[:, None]
@@ -952,7 +953,8 @@ def path_trajectory(tables: PathTables, index_m, tf, *, samples: int = DEFAULT_S
 
 @dataclasses.dataclass(frozen=True)
 class PathEvaluator:
-    """A population evaluator on prebuilt tables: ``evaluator(index_m [B], tf [B]) -> Summary [B]``."""
+    """A population evaluator on prebuilt tables: ``evaluator(shape [B], tf [B]) -> Summary [B]`` (shape: the
+    profile's shape parameter, index_m for the octic)."""
 
     tables: PathTables
     robot: Robot
@@ -960,16 +962,16 @@ class PathEvaluator:
     profile: str = "octic"
     kernel: str = "gather"  # ``path_summary``'s kernel: "window" for sorted populations
 
-    def __call__(self, index_m, tf) -> Summary:
-        return path_summary(self.tables, self.robot, index_m, tf, samples=self.samples, profile=self.profile,
+    def __call__(self, shape, tf) -> Summary:
+        return path_summary(self.tables, self.robot, shape, tf, samples=self.samples, profile=self.profile,
                             kernel=self.kernel)
 
-    def tf_min(self, index_m):
-        """``tf_min`` on these tables: index_m [...] -> [...] s."""
-        return tf_min(self.tables, self.robot, index_m, samples=self.samples, profile=self.profile)
+    def tf_min(self, shape):
+        """``tf_min`` on these tables: shape [...] -> [...] s."""
+        return tf_min(self.tables, self.robot, shape, samples=self.samples, profile=self.profile)
 
-    def trajectory(self, index_m, tf) -> PathTrajectory:
-        return path_trajectory(self.tables, index_m, tf, samples=self.samples, profile=self.profile,
+    def trajectory(self, shape, tf) -> PathTrajectory:
+        return path_trajectory(self.tables, shape, tf, samples=self.samples, profile=self.profile,
                                robot=self.robot)
 
 

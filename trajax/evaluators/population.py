@@ -70,7 +70,7 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
 def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> ShardedFunction:
     """The path evaluator's "sorted" kernel over several devices (and "auto" for a population of at least
     SORTED_MIN; smaller ones go to ``plain``, the gather kernel on each device's share): the population is
-    sorted by index_m before it is split, so that each device gets a slice of neighbours, devices times
+    sorted by its shapes before it is split, so that each device gets a slice of neighbours, devices times
     denser than a random share, and the results are put back in the caller's order. The sorted population is
     cut into the blocks one device would make (``sorted_block`` of the whole population, the last one padded
     by repeating the last trajectory) and split between blocks, so that every block, and so every trajectory's
@@ -80,25 +80,25 @@ def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> Shar
     presorted = functools.lru_cache(maxsize=None)(
         lambda block: shard_batched(functools.partial(sorted_fn, block=block), compiler_options=FUSION))
 
-    def run(index_m, tf):
-        index_m, tf = jnp.asarray(index_m), jnp.asarray(tf)
-        batch = int(index_m.shape[0])
+    def run(shape, tf):
+        shape, tf = jnp.asarray(shape), jnp.asarray(tf)
+        batch = int(shape.shape[0])
         if batch == 0 or (kernel == "auto" and batch < SORTED_MIN):
-            return plain(index_m, tf)
+            return plain(shape, tf)
         block = sorted_block(batch)
         size = -(-batch // (devices * block)) * devices * block
-        index_m, tf, inverse = _sort_by_index_m(index_m, tf, size=size)
-        return _take(presorted(block)(index_m, tf), inverse)
+        shape, tf, inverse = _sort_by_shape(shape, tf, size=size)
+        return _take(presorted(block)(shape, tf), inverse)
 
     return ShardedFunction(plain.fn, plain.replicated, plain.devices, run, FUSION)
 
 
 @functools.partial(jax.jit, static_argnames=("size",))
-def _sort_by_index_m(index_m, tf, *, size: int):
-    """(index_m, tf) [B] sorted by index_m (stable) and padded to [size] by repeating the last, and the
-    inverse permutation [B]."""
-    order, inverse = sort_order(index_m)
-    return pad_rows(index_m[order], size), pad_rows(tf[order], size), inverse
+def _sort_by_shape(shape, tf, *, size: int):
+    """(shape, tf) [B] sorted by shape (stable) and padded to [size] by repeating the last, and the inverse
+    permutation [B]."""
+    order, inverse = sort_order(shape)
+    return pad_rows(shape[order], size), pad_rows(tf[order], size), inverse
 
 
 @jax.jit
@@ -110,7 +110,7 @@ def _take(tree, index):
 def make_grid_evaluator(robot, path, *, target: str = "energy", samples: int = DEFAULT_SAMPLES,
                         profile: str = "octic", tables: PathTables | None = None
                         ) -> Callable[..., GridEnergy | GridRatio]:
-    """``(index_m [B], tf [B]) -> GridEnergy [B]`` (target "energy": ``trajax.evaluators.dense_grid.grid_energy``,
+    """``(shape [B], tf [B]) -> GridEnergy [B]`` (target "energy": ``trajax.evaluators.dense_grid.grid_energy``,
     energy, feasible, ok) or ``GridRatio [B]`` (target "ratio": ``grid_ratio``, the max ratio, feasible, ok),
     fastest on a dense sorted grid at one tf (an exhaustive search), on the path's tables (built here, or
     ``tables``), split over the local devices like ``make_population_evaluator``'s."""

@@ -223,8 +223,10 @@ def position_limit_note(robot, jpath) -> dict | None:
 
 
 def evaluate_answer(cfg: RunConfig, robot, jpath, shape: float, tf: float) -> EvalResult:
-    """The full trajectory of an answer (direct evaluator); NaN/Inf here is an error, never an output."""
-    stage(f"evaluating the trajectory at index_m {shape:.6g}, tf {tf:.6g} s (direct evaluator, "
+    """The full trajectory of an answer (direct evaluator) at the profile's shape parameter ``shape`` and tf s;
+    NaN/Inf here is an error, never an output."""
+    name = cfg.trajectory.shape_name
+    stage(f"evaluating the trajectory at {f'{name} {shape:.6g}, ' if name else ''}tf {tf:.6g} s (direct evaluator, "
           f"{cfg.trajectory.samples} samples; compiled on first use)")
     res = evaluate_jit(robot, jpath, jnp.asarray(shape, robot.mass.dtype), jnp.asarray(tf, robot.mass.dtype),
                        samples=cfg.trajectory.samples, profile=cfg.trajectory.profile)
@@ -348,12 +350,14 @@ def least_feasible_tf(cfg: RunConfig, robot, jpath, path_eval=None) -> tuple[flo
     return math.ceil(float(tf[i]) * 1e4) / 1e4, (float(grid[i]) if traj.shape_name else None)
 
 
-def least_tf_text(least) -> str:
-    """The sentence that says it (``least_feasible_tf``'s result)."""
+def least_tf_text(least, shape_name: str | None) -> str:
+    """The sentence that says it (``least_feasible_tf``'s result; shape_name: the profile's,
+    ``TrajectorySpec.shape_name``)."""
     if least is None:
         return "no tf meets the limits on this move (gravity alone exceeds a torque limit)"
     tf, shape = least
-    return f"the least feasible tf on this move is {tf:.4f} s" + ("" if shape is None else f" (index_m {shape:.4f})")
+    at = "" if shape is None else f" ({shape_name} {shape:.4f})"
+    return f"the least feasible tf on this move is {tf:.4f} s{at}"
 
 
 def route_text(cfg: RunConfig) -> str:

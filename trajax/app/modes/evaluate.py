@@ -31,7 +31,8 @@ class EvaluateRun:
                                                          "note": self.position_limits["note"]}
         if self.least_tf is not None:
             extra = {"least_feasible_tf": self.least_tf[0], "least_feasible_tf_shape": self.least_tf[1],
-                     "note": f"infeasible at tf = {self.point.tf:g} s: {least_tf_text(self.least_tf)}"}
+                     "note": f"infeasible at tf = {self.point.tf:g} s: "
+                             f"{least_tf_text(self.least_tf, self.cfg.trajectory.shape_name)}"}
         return {**base_result(self.cfg), "objective": "evaluate", "evaluator": self.evaluator,
                 **self.point.to_json(shape_name), **self.timing.to_json(), **extra}
 
@@ -74,5 +75,5 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
         print(f"  INFEASIBLE: {limits['note']}")
     elif not point.feasible and bool(res.summary.ok):  # a limit exceeded: too short a tf, or none works
         least = least_feasible_tf(cfg, robot, jpath, path_eval if evaluator == "path" else None)
-        print(f"  INFEASIBLE at tf = {traj.tf:g} s: {least_tf_text(least)}")
+        print(f"  INFEASIBLE at tf = {traj.tf:g} s: {least_tf_text(least, traj.shape_name)}")
     return EvaluateRun(cfg, evaluator, point, Timing(search_s=wall), limits, least)

@@ -323,8 +323,9 @@ def _run_energy(cfg, robot, jpath, evaluator, files) -> OptimiseRun:
     msg = None
     if not answer.feasible:
         least = least_feasible_tf(cfg, robot, jpath, path)
-        msg = (f"INFEASIBLE: no feasible trajectory at tf = {tf:g} s ({least_tf_text(least)}); the answer is the "
-               f"least-violating one (max ratio r = {answer.ratio:.4f})")
+        msg = (f"INFEASIBLE: no feasible trajectory at tf = {tf:g} s "
+               f"({least_tf_text(least, cfg.trajectory.shape_name)}); the answer is the least-violating one "
+               f"(max ratio r = {answer.ratio:.4f})")
     print(f"trajax energy: {cfg.name} ({robot.name}), tf = {tf:g} s, {cfg.trajectory.samples} samples, "
           f"{evaluator} evaluator")
     _print_polish_and_certificate(cfg.kind, polished, cert)
@@ -483,7 +484,7 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
         msg = (f"INFEASIBLE: {ex}; the answer is the least-violating trajectory on {grid.size:,} genomes at "
                f"tf = {tf:g} s (max ratio r = {point.ratio:.6f}, violation {point.ratio - 1.0:.6f})")
         if cfg.kind == "energy":
-            msg += f"; {least_tf_text(least_feasible_tf(cfg, robot, jpath, path))}"
+            msg += f"; {least_tf_text(least_feasible_tf(cfg, robot, jpath, path), cfg.trajectory.shape_name)}"
     else:
         msg = f"INFEASIBLE: {ex}; no trajectory without unreachable or non-finite samples"
     print(f"trajax {cfg.kind} (exact): {cfg.name}")
