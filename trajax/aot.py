@@ -86,10 +86,18 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import jaxlib
+import ml_dtypes
 import numpy as np
+from jax.experimental.compilation_cache import compilation_cache
 
 from trajax.xla_options import jit as xla_jit
 from trajax.xla_options import tracing
+
+try:  # an executable's serialisation: without it (another JAX) every program takes the plain jit path
+    from jax.experimental.serialize_executable import deserialize_and_load, serialize
+except ImportError:  # pragma: no cover - another JAX
+    deserialize_and_load = serialize = None
 
 FORMAT = 4  # of the entries on disk: a new value orphans the old ones (4: sealed entries)
 KEEP_VERSIONS = 8  # library versions (source fingerprints) kept side by side
@@ -490,9 +498,6 @@ def _cpu() -> str:
 def _fingerprint() -> str:
     """The platform part of every key (computed once per process and folder)."""
     if _STATE["fingerprint"] is None:
-        import jaxlib
-        import ml_dtypes
-
         backend = jax.devices()[0].client
         parts = (FORMAT, jax.__version__, jaxlib.__version__, np.__version__, ml_dtypes.__version__,
                  sys.version, platform.machine(), _cpu(), backend.platform, backend.platform_version,
@@ -598,8 +603,6 @@ def _load(path: Path, digest: str):
     if data is None:
         return None
     try:
-        from jax.experimental.serialize_executable import deserialize_and_load
-
         fmt, blob, in_tree, out_tree, device_ids, lapack = pickle.loads(data)
         if fmt != FORMAT:
             return None
@@ -654,8 +657,6 @@ def _lower_a_solve() -> None:
 
 def _store(path: Path, digest: str, compiled) -> None:
     try:
-        from jax.experimental.serialize_executable import serialize
-
         blob, in_tree, out_tree = serialize(compiled)
         device_ids = [d.id for d in compiled.runtime_executable().local_devices()]
         _write_entry(path, digest, pickle.dumps((FORMAT, blob, in_tree, out_tree, device_ids, _calls_lapack(compiled)),
@@ -748,13 +749,11 @@ def _without_jax_cache():
     to enter to the last to leave, which then restores the setting found by the first (each restoring its
     own would let a compile read the cache while another is still inside, and leave it off for good). A
     plain ``jax.jit`` compile in another thread during that period neither reads nor writes JAX's cache."""
-    from jax.experimental.compilation_cache import compilation_cache as cc
-
     with _JAX_CACHE_LOCK:
         if _JAX_CACHE_OFF["depth"] == 0:
             _JAX_CACHE_OFF["was"] = jax.config.values["jax_enable_compilation_cache"]
             jax.config.update("jax_enable_compilation_cache", False)
-            cc.reset_cache()
+            compilation_cache.reset_cache()
         _JAX_CACHE_OFF["depth"] += 1
     try:
         yield
@@ -763,4 +762,4 @@ def _without_jax_cache():
             _JAX_CACHE_OFF["depth"] -= 1
             if _JAX_CACHE_OFF["depth"] == 0:
                 jax.config.update("jax_enable_compilation_cache", _JAX_CACHE_OFF["was"])
-                cc.reset_cache()
+                compilation_cache.reset_cache()

@@ -26,7 +26,7 @@ def _joint_model(pin, axis: np.ndarray):
 
 def build_model(robot: Robot):
     """A ``pinocchio.Model`` with the robot's kinematics, inertias and gravity."""
-    import pinocchio as pin
+    import pinocchio as pin  # optional (the test and bench extras' pin)
 
     model = pin.Model()
     model.name = robot.name
