@@ -9,13 +9,19 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 import traceback
 from pathlib import Path
 
 from trajax.app.cache import enable_compilation_cache, show_warnings
+from trajax.app.config import load_config
 from trajax.app.devices import configure_host_devices
+from trajax.app.distributed import initialize_from_args
 from trajax.app.errors import ConfigError, InternalError
+from trajax.app.modes import RunOptions, run
+from trajax.app.plots import preload
+from trajax.app.progress import ACTIVITY, stage
 from trajax.app.resources import check_memory
 from trajax.errors import TrajaxError
 from trajax.precision import configure
@@ -67,8 +73,6 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 def _fail(args, code: int, message: str) -> int:
-    from trajax.app.progress import ACTIVITY
-
     ACTIVITY.close()  # the error is the last line
     if getattr(args, "debug", False):
         traceback.print_exc()
@@ -121,17 +125,10 @@ def _main(argv: list[str] | None) -> int:
         configure_host_devices(args.host_devices)  # before the first JAX computation
     except ValueError as exc:
         return _fail(args, EXIT_BAD_INPUT, f"error: {exc}")
-    from trajax.app.progress import ACTIVITY, stage
-
     ACTIVITY.start(started)
     try:
         if args.distributed:  # before any JAX computation (loading a robot already makes arrays)
-            from trajax.app.distributed import initialize_from_args
-
             initialize_from_args(args)
-        from trajax.app.config import load_config
-        from trajax.app.modes import RunOptions, run
-
         if args.out:
             check_out_dir(Path(args.out), "--out")  # before the config's robot is even loaded
         if args.config and Path(args.config).is_dir():
@@ -142,8 +139,6 @@ def _main(argv: list[str] | None) -> int:
         out = Path(args.out) if args.out else Path("trajax-out") / cfg.name
         if not args.out:
             check_out_dir(out, "output folder (--out)")
-        from trajax.app.plots import preload
-
         preload()  # matplotlib for the figures, imported while the run compiles
         run(cfg, out, RunOptions.from_args(args), started=started)
         ACTIVITY.close()
@@ -166,8 +161,6 @@ def check_out_dir(out: Path, what: str = "--out") -> None:
     that exists and is not a folder, one below a file, or one whose folder (or nearest existing ancestor,
     where it is to be created) does not take a new file. Tried by creating and removing a temporary file,
     so that the answer is the filesystem's (a read-only mount, permissions, a superuser) and nothing stays."""
-    import tempfile
-
     if out.exists() and not out.is_dir():
         raise ConfigError(f"{what}: {str(out)!r} exists and is not a folder")
     probe = out

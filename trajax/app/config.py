@@ -31,12 +31,14 @@ from trajax.app.toml_table import branch as _branch
 from trajax.app.toml_table import radii as _radii
 from trajax.app.toml_table import rpy_points as _rpy_points
 from trajax.app.toml_table import vector_list as _vector_list
+from trajax.cycle import CYCLE_ELITES, line_from, pose_of
 from trajax.optimisers.ga import GAConfig, validate_ga_config
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN, PROFILES
 from trajax.robot import Robot
 from trajax.parsers import load_robot_with_warnings
 from trajax.route import Branch, Route, make_route, rpy_to_matrix
 from trajax.sweep import SweepGrid
+from trajax.waypoints import make_waypoint_route
 
 DEFAULT_CONFIG = """\
 # trajax default run: thesis route 1 evaluated at index_m = 1.8, tf = 1 s.
@@ -378,16 +380,12 @@ ROUTE_KINDS = ("line", "joint", "waypoints", "joint_waypoints")
 
 def _pose_deg(robot: Robot, q_deg):
     """(position [3] m, rpy-free rotation [3, 3]) of the tool at joint angles q_deg [n] (deg)."""
-    from trajax.cycle import pose_of
-
     return pose_of(robot, np.radians(q_deg))
 
 
 def _waypoint_route(t: Table, robot: Robot, start_q, end_q) -> tuple:
     """[route] kind = "waypoints": (points [W, 3], radii, rotations [W, 3, 3], rpy per point, WaypointRoute).
     ``points`` lists every point but those given as joint angles (``start_q_deg`` / ``end_q_deg``)."""
-    from trajax.waypoints import make_waypoint_route
-
     given = (start_q is not None) + (end_q is not None)
     pts = _vector_list(t, "points", 3, 3 - given)
     start = None if start_q is None else _pose_deg(robot, start_q)
@@ -464,8 +462,6 @@ def _route(data, n_joints: int, robot: Robot | None = None) -> RouteSpec:
         if start_q is None and end_q is None:
             route = make_route(start, end, rpy, rpy_end)
         else:
-            from trajax.cycle import line_from
-
             rot = rpy_to_matrix(rpy) if rot is None else rot
             rot_end = (rpy_to_matrix(rpy_end) if rpy_end is not None else None) if rot_end is None else rot_end
             route = line_from(start, rot, end, rot_end)
@@ -877,8 +873,6 @@ def _cycle_config(data, objective: Table, kind: str, text, name, base_dir, robot
     objective.finish(("method", "t_steps", "index_m_num"))
     ga = polish = None
     if kind in ("energy", "time"):
-        from trajax.cycle import CYCLE_ELITES
-
         ga = _ga(data.get("ga"), kind, spec.generations if kind == "time" else None, elitism_default=CYCLE_ELITES)
         polish = _polish(data.get("polish"))
     return RunConfig(name=name, source=text, base_dir=base_dir, robot_model=robot_model, robot=robot, route=None,

@@ -34,6 +34,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from trajax.app.errors import ConfigError
@@ -46,8 +47,6 @@ def initialize(coordinator: str | None = None, num_processes: int | None = None,
     """``jax.distributed.initialize`` once; None arguments are left to JAX's auto-detection (SLURM, Open MPI,
     ``JAX_COORDINATOR_ADDRESS``, ...). Raises ConfigError when it cannot start (for example because a JAX
     computation already ran in this process: the command line calls this before loading the config)."""
-    import jax
-
     if jax.distributed.is_initialized():
         return
     if num_processes is not None and num_processes < 1:
@@ -71,8 +70,6 @@ def initialize_from_args(args) -> None:
 
 def process_layout() -> tuple[int, int]:
     """(number of processes, this process's id); (1, 0) without the distributed runtime."""
-    import jax
-
     return jax.process_count(), jax.process_index()
 
 

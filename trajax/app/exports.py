@@ -24,10 +24,13 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 import numpy as np
+import yaml
 from jax.scipy.spatial.transform import Rotation
 
 from trajax.app.outputs import NonFiniteOutput, atomic_write_bytes, write_csv
+from trajax.evaluators.direct import evaluate_at, trajectory_at
 from trajax.kinematics import fk
+from trajax.scaling import Trajectory
 
 FILES = {"csv": "trajectory.csv", "ros2_yaml": "trajectory_ros2.yaml", "json": "trajectory.json"}
 GRID_SLACK_S = 1e-9  # an end time within this of a grid time is that grid time (rounding of k / rate)
@@ -84,9 +87,6 @@ def _of_result(res, t_offset=0.0) -> Rows:
 def _at(robot, path, shape, tf, t, profile, scaling=None) -> Rows:
     """The direct evaluator at the move's own times t [M] s (``evaluate_at``; ``trajectory_at`` of the time
     scaling ``scaling`` where one is given instead of a profile)."""
-    from trajax.evaluators.direct import evaluate_at, trajectory_at
-    from trajax.scaling import Trajectory
-
     if scaling is not None:
         res, valid = trajectory_at(robot, Trajectory(path, scaling), t)
     else:
@@ -226,8 +226,6 @@ def write_trajectory(files, robot, rows: Rows, formats=("csv",)) -> list[str]:
         if not all(np.all(np.isfinite(a)) for a in (rows.q, rows.qd, rows.qdd, rows.tau)):
             raise NonFiniteOutput("trajectory: non-finite joint values")
         if "ros2_yaml" in formats:
-            import yaml
-
             dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
             buf = io.StringIO()
             yaml.dump(msg, buf, Dumper=dumper, default_flow_style=None, sort_keys=False, width=1 << 20)

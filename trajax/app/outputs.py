@@ -10,6 +10,8 @@ import json
 import math
 import os
 import platform
+import shutil
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -180,8 +182,6 @@ class OutputDir:
         """Remove the files of the earlier run in ``out`` (those its result.json listed) that this run did not
         write, so that the folder holds one run's files: a convergence.png of an earlier energy run is not
         left beside an evaluate run's result. Files trajax did not write are never touched."""
-        import sys
-
         for name in self._earlier:
             p = self.out / name
             if name not in self.names and p.is_file() and not p.is_symlink():
@@ -195,8 +195,6 @@ class OutputDir:
                   f"does not write: {', '.join(self.removed)}", file=sys.stderr)
 
     def discard(self) -> None:
-        import shutil
-
         if self.stage is not None:
             shutil.rmtree(self.stage, ignore_errors=True)
             self.stage = None

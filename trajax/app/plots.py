@@ -43,6 +43,7 @@ from pathlib import Path
 from typing import Callable, Mapping, NamedTuple, Sequence
 
 import numpy as np
+from PIL import Image
 
 from trajax.app.outputs import atomic_write_bytes
 
@@ -962,7 +963,7 @@ def build_arm_animation(frames_xyz, tool_path=None, max_frames: int = 60, title:
     (the title is at the top, so they cannot overlap); ``speed``: the playback speed, printed under it
     (``speed_label``).
     """
-    from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+    from mpl_toolkits.mplot3d.art3d import Poly3DCollection  # matplotlib at plot time (``_Lazy``)
 
     P = np.asarray(frames_xyz, dtype=float)
     if P.ndim != 3 or P.shape[2] != 3 or P.shape[0] < 1 or P.shape[1] < 1:
@@ -1078,8 +1079,6 @@ def animate_arm(path, frames_xyz, tool_path=None, fps: float = 20, max_frames: i
     """GIF of the arm (:func:`build_arm_animation`) at ``fps`` frames per second (the delay is rounded to
     whole centiseconds, the GIF's unit), written atomically to ``path``; returns ``path``. For real-time
     playback take the frames at :func:`gif_frame_times` and ``fps = 1 / delay``."""
-    from PIL import Image
-
     anim = build_arm_animation(frames_xyz, tool_path, max_frames=max_frames, title=title, t=t,
                                tool_rotations=tool_rotations, speed=speed)
     fig = anim.fig

@@ -32,6 +32,8 @@ import os
 import re
 
 from trajax.app.errors import ConfigError
+from trajax.app.sweep_store import effective_chunk
+from trajax.evaluators.population import resolve_evaluator
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 ENV_LIMIT = "TRAJAX_MEMORY_LIMIT"
@@ -81,8 +83,6 @@ def memory_budget() -> tuple[int, str]:
 
 def estimate(cfg) -> tuple[int, str]:
     """(estimated peak bytes of ``cfg``'s run, the config key whose size dominates it)."""
-    from trajax.evaluators.population import resolve_evaluator
-
     traj = cfg.trajectory
     samples = traj.samples
     kind = cfg.kind
@@ -107,8 +107,6 @@ def estimate(cfg) -> tuple[int, str]:
             key = "sweep.t_steps" if kind == "sweep" else "objective.t_steps"  # where the cycle's grid is given
             terms[key] = chunk * samples * per + moves * (cyc.t_steps + 1) * cyc.index_m_num * 8
     elif kind == "sweep":
-        from trajax.app.sweep_store import effective_chunk
-
         spec = cfg.objective
         chunk = effective_chunk(spec.chunk, spec.n_points, samples, evaluator)
         terms["sweep.chunk"] = chunk * samples * (per if evaluator == "direct" else WINDOW_PER_SAMPLE)

@@ -23,10 +23,12 @@ import json
 import sys
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from trajax.app.config import RunConfig, SweepSpec
 from trajax.app.errors import ConfigError
+from trajax.app.outputs import write_json, write_npz
 from trajax.sweep import RESULT_FIELDS
 
 # Direct evaluator: about samples * 6 joints * 8 bytes * 32 live [N, 6]-sized arrays per trajectory (IK, its
@@ -64,7 +66,6 @@ def grid_hash(cfg: RunConfig, spec: SweepSpec, chunk: int, evaluator: str) -> st
             "profile": traj.profile, "samples": traj.samples, "precision": traj.precision, "evaluator": evaluator,
             "chunk": chunk, "grid": list(spec.grid.shape)}
     h.update(json.dumps(meta, sort_keys=True).encode())
-    import jax  # only for the pytree leaves
 
     for leaf in jax.tree_util.tree_leaves((cfg.robot, cfg.route.route)):
         h.update(np.ascontiguousarray(np.asarray(leaf, np.float64)).tobytes())
@@ -138,8 +139,6 @@ class ChunkStore:
     def start(self, chunks: range, resume: bool, info: dict) -> int:
         """Open the store for ``chunks``; without ``resume`` the saved ones are discarded. Returns how many saved
         chunk files were discarded (0 with ``resume``)."""
-        from trajax.app.outputs import write_json
-
         self.folder.mkdir(parents=True, exist_ok=True)
         discarded = 0
         if resume:
@@ -172,8 +171,6 @@ class ChunkStore:
         return None
 
     def save(self, c: int, lo: int, hi: int, values: dict) -> None:
-        from trajax.app.outputs import write_npz
-
         write_npz(self.path(c), hash=np.array(self.digest), lo=np.array(lo), hi=np.array(hi),
                   check=np.array(values_check(values)), **values)
 

@@ -24,7 +24,9 @@ from __future__ import annotations
 import base64
 import dataclasses
 import json
+import os
 import re
+import sys
 from pathlib import Path
 
 import jax
@@ -32,7 +34,10 @@ import jax.numpy as jnp
 import numpy as np
 
 from trajax.aot import persistent_jit
+from trajax.app.outputs import atomic_write_bytes
+from trajax.errors import ModelError
 from trajax.kinematics import link_frames
+from trajax.urdf_visuals import urdf_visuals, visual_array
 from trajax.xla_options import ONE_SHOT
 
 ASSETS = Path(__file__).parent / "viewer_assets"
@@ -182,7 +187,7 @@ def pedestal_items(robot, r: float) -> list[dict]:
 
 
 def _load_mesh(path: Path):
-    import trimesh
+    import trimesh  # at mesh time: its import takes most of a second
 
     mesh = trimesh.load(str(path), force="mesh")
     colour = None
@@ -200,8 +205,6 @@ def _load_mesh(path: Path):
 def visual_items(visuals) -> tuple[list[dict], set, list[str]]:
     """Scene items of URDF visuals (``trajax.urdf_visuals.Visual``), the robot frames they cover and
     warnings (meshes that could not be read)."""
-    from trajax.urdf_visuals import visual_array
-
     items, covered, warnings = [], set(), []
     meshes: dict = {}
     for v in visuals:
@@ -357,7 +360,6 @@ def robot_visuals(robot, model: str | None, base_dir: Path | None, package_dirs=
     resolved against ``base_dir``; else none."""
     if not model or not str(model).lower().endswith(".urdf"):
         return [], []
-    from trajax.urdf_visuals import urdf_visuals
 
     path = Path(model)
     if not path.is_absolute() and base_dir is not None:
@@ -368,8 +370,6 @@ def robot_visuals(robot, model: str | None, base_dir: Path | None, package_dirs=
 
 def write_viewer(path, robot, t, q, *, planned=None, segments=(), visuals=(), title: str = "") -> list[str]:
     """Write viewer.html to ``path`` atomically; returns the warnings (meshes not found or unreadable)."""
-    from trajax.app.outputs import atomic_write_bytes
-
     data, warnings = scene(robot, t, q, planned=planned, segments=segments, visuals=visuals, title=title)
     atomic_write_bytes(Path(path), html(data).encode("utf-8"))
     return warnings
@@ -403,8 +403,6 @@ def cycle_segments(moves, results) -> list[Segment]:
 def package_dirs() -> list[Path]:
     """Folders to look for ``package://`` meshes in first: ``$ROS_PACKAGE_PATH`` (``os.pathsep``-separated,
     as ROS sets it), then the URDF's own folder and those above it (``trajax.urdf_visuals``)."""
-    import os
-
     return [Path(p) for p in os.environ.get("ROS_PACKAGE_PATH", "").split(os.pathsep) if p]
 
 
@@ -413,10 +411,6 @@ def write_run_viewer(files, cfg, robot, t, q, paths, title: str = "", segments=(
     ``cfg`` (its URDF visuals when ``[robot] model`` is a URDF), t [N] s, q [N, n] rad, the planned path of
     ``paths``; warnings (mesh files missing or unreadable) go to stderr, one line each (nothing else is
     printed: it takes well under a second once its program is compiled or cached)."""
-    import sys
-
-    from trajax.errors import ModelError
-
     try:
         visuals, warnings = robot_visuals(robot, cfg.robot_model, cfg.base_dir, package_dirs())
     except ModelError as exc:  # the run's answer stands; only the drawing falls back to capsules

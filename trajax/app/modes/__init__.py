@@ -13,6 +13,8 @@ import time
 from pathlib import Path
 
 from trajax.app.modes.common import InfeasibleMove, RunOptions, base_result
+from trajax.app.outputs import OutputDir, write_json
+from trajax.app.progress import ACTIVITY, stage
 
 
 class InfeasibleMoveRun:
@@ -53,10 +55,6 @@ def mode_name(cfg) -> str:
 def run(cfg, out: Path, opts: RunOptions | None = None, started: float | None = None):
     """Run ``cfg`` into ``out``: the mode, then result.json (with the whole run's ``wall_s`` since ``started``,
     default now), then every file moved into ``out`` at once. On any failure nothing new is left in ``out``."""
-    from trajax.app.outputs import OutputDir, write_json
-
-    from trajax.app.progress import ACTIVITY, stage
-
     started = time.perf_counter() if started is None else started
     opts = opts or RunOptions()
     files = OutputDir(out)

@@ -13,17 +13,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from trajax.app import plots
+from trajax.app import exports, plots
 from trajax.app.config import RunConfig
 from trajax.app.errors import ConfigError, config_key
 from trajax.app.outputs import NonFiniteOutput, OutputDir, device_description
 from trajax.app.progress import stage
+from trajax.app.viewer import resample, stride_indices, world_poses, write_run_viewer
 from trajax.compiled import (branch_of, check_route_reachable, numerical_ik_start, position_limit_violation,
                              trajectory_breakdown)
+from trajax.cycle import path_end_configurations, wrapped
 from trajax.errors import TrajaxError
 from trajax.evaluators.common import Summary
 from trajax.evaluators.direct import EvalResult, evaluate_jit, joint_states
+from trajax.evaluators.path_tables import make_path_evaluator
 from trajax.joint_path import closed_form_path, joint_line_path, joint_spline_path
+from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 ANIMATION_FRAMES = 60
 ANIMATION_NOTE = f"animation.gif: drawing up to {ANIMATION_FRAMES} frames (about 1-2 s; --no-animation skips it)"
@@ -178,8 +182,6 @@ def joint_path_of(cfg: RunConfig, check: bool = True):
             msg = str(exc).replace("q_seed = ", "q_seed_deg = ").replace("q_start = ", "start_q_deg = ")
             raise type(exc)(msg, field=exc.field) from None
         if spec.end_q_deg is not None:
-            from trajax.cycle import path_end_configurations, wrapped
-
             gap = wrapped(path_end_configurations(path)[1] - np.radians(spec.end_q_deg))
             j = int(np.argmax(np.abs(gap)))
             if abs(gap[j]) > 1e-6:
@@ -302,8 +304,6 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     viewer.html of the trajectory ``res`` at (shape, tf) (or of the time scaling ``scaling``, duration tf).
     Returns its ``energy_report`` (result.json's
     ``energy_breakdown``)."""
-    from trajax.app import exports
-
     title = infeasible_title(title, res.summary)
     stage("writing " + ", ".join(exports.FILES[f] for f in cfg.output.formats) + ", torques_speeds.png, power.png")
     report = energy_report(robot, res)
@@ -319,8 +319,6 @@ def write_answer(files: OutputDir, cfg: RunConfig, robot, jpath, res: EvalResult
     if animation:
         write_animation(files, robot, res.q, res.t, title)
     if viewer:
-        from trajax.app.viewer import write_run_viewer
-
         write_run_viewer(files, cfg, robot, res.t, res.q, [jpath], title)
     return report
 
@@ -333,9 +331,6 @@ def least_feasible_tf(cfg: RunConfig, robot, jpath, path_eval=None) -> tuple[flo
     parameter it is met at: the octic profile's minimum of ``tf_min`` over LEAST_TF_GRID values of index_m
     (the path-dynamics tables, ``trajax.evaluators.path_tables.tf_min``), another profile's at its own
     shape. None where no tf meets them (gravity alone exceeds a torque limit)."""
-    from trajax.evaluators.path_tables import make_path_evaluator
-    from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
-
     traj = cfg.trajectory
     stage("the least feasible tf of this move (path-dynamics tables)")
     if path_eval is None:
@@ -388,8 +383,6 @@ def write_animation(files: OutputDir, robot, q, t, title: str = "") -> None:
     (``plots.gif_frame_times``: real time where the GIF allows, the speed printed on it), the tool's whole
     path (the one its samples trace: a joint move's is no straight line) thin under its trace so far, and the
     tool frame's axes at each frame."""
-    from trajax.app.viewer import resample, stride_indices, world_poses
-
     note(ANIMATION_NOTE)
     t, q = np.asarray(t, float), np.asarray(q, float)
     times, delay, speed = plots.gif_frame_times(t, max_frames=ANIMATION_FRAMES)

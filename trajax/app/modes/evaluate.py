@@ -14,6 +14,7 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
                                      least_feasible_tf, least_tf_text, model_and_path, position_limit_note,
                                      print_table, search_clock, write_answer)
 from trajax.app.outputs import OutputDir
+from trajax.evaluators.path_tables import make_path_evaluator
 
 
 @dataclasses.dataclass(frozen=True)
@@ -44,8 +45,6 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> EvaluateRun:
     evaluator = "path" if traj.evaluator == "path" else "direct"
     t0 = search_clock()
     if evaluator == "path":
-        from trajax.evaluators.path_tables import make_path_evaluator
-
         path_eval = make_path_evaluator(robot, jpath, samples=traj.samples, profile=traj.profile)
         res = evaluate_answer_path(cfg, robot, jpath, path_eval, traj.shape_value, traj.tf)
     else:

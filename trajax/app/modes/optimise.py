@@ -27,9 +27,13 @@ from trajax.app.modes.common import (Point, Timing, base_result, evaluate_answer
 from trajax.app.modes.optimal import best_timing_report
 from trajax.app.outputs import OutputDir
 from trajax.app.progress import Progress, stage
+from trajax.evaluators.path_tables import PathEvaluator, tables_robot
 from trajax.evaluators.population import make_population_evaluator, resolve_evaluator
+from trajax.exact import (NoFeasibleTrajectory, TF_MARGIN, certificate, exact_min_energy, exact_min_time,
+                          exhaustive_search, genome_grid)
 from trajax.optimisers.bisection import to_bisection_result
-from trajax.optimisers.trajectory_ga import compile_ga_bisection, ga_search
+from trajax.optimisers.polish import polish_energy, polish_time
+from trajax.optimisers.trajectory_ga import compile_ga_bisection, ga_search, route_tables
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 
 LEAST_VIOLATING_BITS = 14  # exact method, no feasible genome: the least-violating point on 2^14 genomes
@@ -177,17 +181,12 @@ def compile_search(cfg: RunConfig, robot, jpath, objective: str, evaluator: str)
 
 def _path(cfg, robot, jpath):
     """The path evaluator on the tables the GA searched (built once per run: ``route_tables``)."""
-    from trajax.evaluators.path_tables import PathEvaluator
-    from trajax.optimisers.trajectory_ga import route_tables
-
     stage("path-dynamics tables of the route")
     return PathEvaluator(route_tables(robot, jpath), robot, cfg.trajectory.samples, cfg.trajectory.profile)
 
 
 def _exact(cfg, path, tf=None):
     """The exact optimum (ExactResult), or the library's reason (str) when no genome is feasible."""
-    from trajax.exact import NoFeasibleTrajectory, exact_min_energy, exact_min_time
-
     stage(f"exact: the objective on all 2^{cfg.ga.config.bits} genomes")
     bar = Progress(f"exact min {'energy' if cfg.kind == 'energy' else 'time'}")
     bits = cfg.ga.config.bits  # the GA's genome grid: [ga] bits (default 20)
@@ -237,10 +236,6 @@ def _energy_model(cfg) -> str:
 
 def _polish(cfg, robot, jpath, path, ga: Point):
     """[polish] steps > 0 and a feasible GA answer: (Polished, the polished Point or None)."""
-    from trajax.evaluators.path_tables import tables_robot
-    from trajax.exact import TF_MARGIN
-    from trajax.optimisers.polish import polish_energy, polish_time
-
     steps = cfg.polish.steps
     if steps == 0 or not ga.feasible:
         return None, None
@@ -278,8 +273,6 @@ def _print_polish_and_certificate(kind: str, polished: Polished | None, cert: di
 
 
 def _certify(cfg, path, ga: Point):
-    from trajax.exact import certificate
-
     if not cfg.objective.certify:
         return None
     ex = _exact(cfg, path, cfg.trajectory.tf)
@@ -452,8 +445,6 @@ def _run_exact(cfg, robot, jpath, evaluator) -> OptimiseRun:
     """method = "exact": the objective on all 2^bits genomes of the GA's grid (its whole search space), the best
     refined between its grid neighbours. No feasible genome: the least-violating point (smallest max ratio r on
     a 2^14-point genome grid at tf; for time, at tf_max_cap) is the answer, with ``"feasible": false``."""
-    from trajax.exact import exhaustive_search, genome_grid
-
     t0 = search_clock()
     path = _path(cfg, robot, jpath)
     ex = _exact(cfg, path, cfg.trajectory.tf)

@@ -32,6 +32,7 @@ import numpy as np
 
 from trajax.app import plots
 from trajax.app.config import RunConfig
+from trajax.app.distributed import part_path, process_layout, wait_for_parts
 from trajax.app.modes.common import (Timing, base_result, dtype_of, model_and_path, note, print_table,
                                      search_clock)
 from trajax.app.outputs import OutputDir, device_description, write_npz
@@ -97,8 +98,6 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
     spec, traj = cfg.objective, cfg.trajectory
     evaluator = resolve_evaluator(traj.evaluator, "sweep")
     if opts.distributed:
-        from trajax.app.distributed import process_layout  # initialised once, by the command line
-
         n_proc, pid = process_layout()
     else:
         n_proc, pid = 1, 0
@@ -146,8 +145,6 @@ def run(cfg: RunConfig, files: OutputDir, opts) -> SweepRun | SweepPart:
         if computed < hi - lo:
             reused = "chunks"
         if n_proc > 1:
-            from trajax.app.distributed import part_path, wait_for_parts
-
             if pid != 0:
                 write_npz(part_path(hidden, pid), hash=np.array(digest), lo=np.array(lo), hi=np.array(hi),
                           computed=np.array(computed), **part._asdict())
