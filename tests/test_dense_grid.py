@@ -3,7 +3,10 @@ their oracle. grid_energy: the same feasible and ok, the energy to round-off, on
 feasibility boundary (blocks on one table interval, blocks across two, signs not certain, a ratio within the
 margin of 1), on tables of random cubics, on an unsorted population with several travel times (every block
 through the gather arithmetic), and through the exhaustive search. grid_tf_min and grid_ratio: tf_min and
-the max ratio bit for bit on the same populations (and the ratio through the exhaustive search)."""
+the max ratio to KERNEL_RTOL, the same feasible and ok, on the same populations (and the ratio through the
+exhaustive search). Kernels promise no common last bit: floats are held to a tolerance, the decisions
+(feasible, ok), which the dense kernels take from the gather kernel where their bounds leave them open, to
+equality."""
 
 import jax.numpy as jnp
 import numpy as np
@@ -22,6 +25,9 @@ ENERGY_RTOL = 1e-13  # round-off (measured 6e-15 on route 1's whole default grid
 # On random cubics a table function changes by O(1) across an interval, so the rounding of the local coordinate
 # t (~1e-12 at 4,096 intervals, in either kernel) moves it by ~1e-12 relative; a wrong row or sign by O(1).
 ROUGH_RTOL = 1e-11
+# tf_min and the max ratio (a maximum of per-sample values: the dense kernels evaluate the candidate samples
+# with the gather kernel's arithmetic); a wrong row or sample is off by far more
+KERNEL_RTOL = 1e-12
 
 
 MIDDLE = COUNT // 2 + 100  # the centre's place: inside a block, so that a bound at a block's first trajectory
@@ -113,10 +119,10 @@ def _tf_min_gather(tables, robot, m):
 
 
 @pytest.mark.parametrize("number", [1, 2, 3])
-def test_tf_min_on_a_sorted_grid_is_the_gather_kernels(robot, tables, number):
+def test_tf_min_on_a_sorted_grid_matches_the_gather_kernel(robot, tables, number):
     m = _grid()
     got = np.asarray(grid_tf_min(tables[number], robot, jnp.asarray(m), samples=N_FAST))
-    np.testing.assert_array_equal(got, _tf_min_gather(tables[number], robot, m))
+    np.testing.assert_allclose(got, _tf_min_gather(tables[number], robot, m), rtol=KERNEL_RTOL, atol=0)
 
 
 def test_tf_min_on_rough_tables_and_unsorted_grids(robot, tables):
@@ -128,7 +134,7 @@ def test_tf_min_on_rough_tables_and_unsorted_grids(robot, tables):
                         (tables[1], m[::-1])):
         got = np.asarray(grid_tf_min(table, robot, jnp.asarray(grid), samples=N_FAST))
         want = _tf_min_gather(table, robot, grid)
-        np.testing.assert_array_equal(got, want)
+        np.testing.assert_allclose(got, want, rtol=KERNEL_RTOL, atol=0)
         assert np.all(np.isfinite(want)) and np.ptp(want) > 0
 
 
@@ -138,13 +144,13 @@ def _ratio_gather(tables, robot, m, tf):
 
 
 def _check_ratio(got, want_ratio, want):
-    np.testing.assert_array_equal(np.asarray(got.ratio), want_ratio)
+    np.testing.assert_allclose(np.asarray(got.ratio), want_ratio, rtol=KERNEL_RTOL, atol=0)
     np.testing.assert_array_equal(np.asarray(got.feasible), np.asarray(want.feasible))
     np.testing.assert_array_equal(np.asarray(got.ok), np.asarray(want.ok))
 
 
 @pytest.mark.parametrize("number", [1, 2, 3])
-def test_ratio_on_a_sorted_grid_is_the_gather_kernels(robot, tables, number):
+def test_ratio_on_a_sorted_grid_matches_the_gather_kernel(robot, tables, number):
     m = _grid()
     tf = np.full(COUNT, _boundary_tf(tables[number], robot))
     got = grid_ratio(tables[number], robot, jnp.asarray(m), jnp.asarray(tf), samples=N_FAST)
@@ -174,7 +180,7 @@ def test_exhaustive_search_of_the_ratio_with_the_dense_kernel(robot, paths, tabl
     dense = make_grid_evaluator(robot, paths[3], target="ratio", samples=N_FAST, tables=tables[3])
     got = exhaustive_search(dense, grid, tf=tf, chunk=COUNT, target="ratio")
     want_ratio, want = _ratio_gather(tables[3], robot, full, np.full(COUNT, tf))
-    np.testing.assert_array_equal(got.values, want_ratio[: grid.size])
+    np.testing.assert_allclose(got.values, want_ratio[: grid.size], rtol=KERNEL_RTOL, atol=0)
     np.testing.assert_array_equal(got.feasible, np.asarray(want.feasible)[: grid.size])
     assert got.best_index == int(np.argmin(want_ratio[: grid.size]))
 

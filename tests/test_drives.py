@@ -140,21 +140,21 @@ def test_path_evaluator_matches_direct_with_drives(drive_robot, paths, drive_tab
             assert float(getattr(path, field)[k]) == pytest.approx(float(getattr(direct, field)), rel=1e-9), field
         assert int(path.max_torque_joint[k]) == int(direct.max_torque_joint)
     assert bool(np.all(path.ok))
-    # the window kernel: the same bits, on these random pairs (its gather fallback) and on a sorted grid (its
-    # window branch); the gather kernel 16 samples per step (a GA population's tile: its padding repeats the
-    # last sample, where the holding copper loss is not 0, with weight 0) too; the sorted-population kernel
-    # (blocks of 4, the anchored step at some samples, the per-block fallback at others, one array per joint)
-    # on them and on a grid whose blocks span up to 1.5 rows, within 1e-12 of the gather kernel
+    # within 1e-12 of the gather kernel: the window kernel on these random pairs (its gather fallback) and on
+    # a sorted grid (its window branch); the gather kernel 16 samples per step (a GA population's tile: its
+    # padding repeats the last sample, where the holding copper loss is not 0, with weight 0); the
+    # sorted-population kernel (blocks of 4, the anchored step at some samples, the per-block fallback at
+    # others, one array per joint) on them and on a grid whose blocks span up to 1.5 rows
     sorted_m, spread_m = (jnp.asarray(1.7 + step * np.arange(BATCH)) for step in (1e-5, 1e-3))
     for mm, options in ((jnp.asarray(m), {"kernel": "window"}), (sorted_m, {"kernel": "window"}),
                         (jnp.asarray(m), {"kernel": "sorted"}), (spread_m, {"kernel": "sorted"}),
                         (jnp.asarray(m), {"tile": 16})):
         want = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL)
         got = path_summary(drive_tables[number], drive_robot, mm, jnp.asarray(tf), samples=N_FULL, **options)
-        rtol = 1e-12 if options.get("kernel") == "sorted" else 0.0
-        for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio", "feasible"):
+        for field in ("energy", "energy_electrical", "work", "max_torque_ratio", "max_speed_ratio"):
             np.testing.assert_allclose(np.asarray(getattr(got, field)), np.asarray(getattr(want, field)),
-                                       rtol=rtol, atol=0, err_msg=field)
+                                       rtol=1e-12, atol=0, err_msg=field)
+        np.testing.assert_array_equal(np.asarray(got.feasible), np.asarray(want.feasible))
     # per sample: tau_d and the bus power
     full = evaluate_jit(drive_robot, paths[number], m[0], tf[0], samples=N_FULL)
     traj = path_trajectory(drive_tables[number], m[0], tf[0], samples=N_FULL, robot=drive_robot)

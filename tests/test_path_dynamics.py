@@ -5,7 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from trajax.dynamics import gravity_torque, mass_matrix
+from trajax.compiled import path_points
+from trajax.dynamics import kinetic_energy, potential_energy
 from trajax.evaluators.direct import evaluate_jit
 from trajax.evaluators.path_tables import DEFAULT_GRID, path_summary, tf_min
 from trajax.evaluators.population import make_population_evaluator
@@ -53,19 +54,34 @@ def test_per_sample_arrays_match_direct_on_singular_route(robot, paths, tables, 
     np.testing.assert_allclose(traj.tau, full.tau, rtol=0, atol=1e-10)
 
 
-_mass_times_and_gravity = jax.jit(jax.vmap(lambda robot, q, qp: (mass_matrix(robot, q) @ qp, gravity_torque(robot, q)),
-                                           in_axes=(None, 0, 0)))
+def _lagrange_rows(robot, q, q1, q2):
+    """The table columns a, b, g at one point of a path from the Euler-Lagrange equations of the energies
+    (``kinetic_energy`` and ``potential_energy``: forward kinematics alone, no RNEA): with L = KE - PE and the
+    path at s_dot = 1, s_ddot = 0 (qd = q', qdd = q''), a = dKE/dqd (q, q') = M q', g = dPE/dq and
+    b = tau - g = d/ds [dKE/dqd (q, q')] - dKE/dq (q, q') = M q'' + C q'."""
+    momentum = lambda qq, v: jax.grad(kinetic_energy, argnums=2)(robot, qq, v)
+    a, along = jax.jvp(momentum, (q, q1), (q1, q2))
+    b = along - jax.grad(kinetic_energy, argnums=1)(robot, q, q1)
+    return a, b, jax.grad(potential_energy, argnums=1)(robot, q)
 
 
-def test_tables_identities(robot, tables):
-    """a = M(q) q', g = gravity torque (Pinocchio-style identities) at a few nodes."""
+_lagrange = jax.jit(jax.vmap(_lagrange_rows, in_axes=(None, 0, 0, 0)))
+
+
+def test_tables_hold_the_lagrangian_dynamics_of_the_path(robot, paths, tables):
+    """The node rows [q', a, b, g] of route 3's tables against an oracle that reads the joint path, not the
+    tables: q' from the path itself, a, b and g from the Euler-Lagrange equations of the kinetic and potential
+    energies (``_lagrange_rows``), at a few nodes."""
     tb = tables[3]
     j = np.array([0, 1000, 2048, 4096])
-    q = tb.q[j]
-    qp, a, g = tb.nodes[j, 0:6], tb.nodes[j, 6:12], tb.nodes[j, 18:24]
-    m_qp, grav = _mass_times_and_gravity(robot, q, qp)  # one compiled call (eagerly every primitive compiles)
-    np.testing.assert_allclose(a, m_qp, rtol=1e-12, atol=1e-13)
-    np.testing.assert_allclose(g, grav, rtol=1e-12, atol=1e-13)
+    pts = path_points(paths[3], np.asarray(tb.s)[j])  # the path's own program (the table build's): no compile
+    a, b, g = (np.asarray(x) for x in _lagrange(robot, jnp.asarray(pts.q), jnp.asarray(pts.dq), jnp.asarray(pts.ddq)))
+    nodes = np.asarray(tb.nodes)[j]
+    np.testing.assert_allclose(nodes[:, 0:6], pts.dq, rtol=1e-12, atol=1e-13)
+    for got, want, name in ((nodes[:, 6:12], a, "a"), (nodes[:, 12:18], b, "b"), (nodes[:, 18:24], g, "g")):
+        # two formulations of the same dynamics: measured 3e-15 of each column's largest value
+        np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-12 * float(np.max(np.abs(want))), err_msg=name)
+    assert float(np.max(np.abs(b))) > 1e-3 * float(np.max(np.abs(g)))  # the velocity terms are really there
 
 
 @pytest.mark.parametrize("number", [1, 2])
@@ -120,7 +136,8 @@ def test_other_profiles_and_scalar_batch(robot, tables, path_evaluator):
 def test_tables_robot_keys_robots_of_one_joint_count_alike_with_the_same_values(robot, tables):
     """The searches hand ``tables_robot(robot)`` to the programs that read tables: the thesis arm (closed-form
     IK family, +z axes) and the UR5 (no IK family) then have one pytree structure (one compiled program), and
-    the values are the robot's own bit for bit."""
+    the values are the robot's own (to KERNEL_RTOL: another program; a field the tables' programs read would
+    move them by far more)."""
     from pathlib import Path
 
     from trajax.evaluators.path_tables import tables_robot
@@ -130,26 +147,45 @@ def test_tables_robot_keys_robots_of_one_joint_count_alike_with_the_same_values(
     assert (robot.ik_family, robot.z_axes) != (ur5.ik_family, ur5.z_axes)
     assert jax.tree_util.tree_structure(tables_robot(robot)) == jax.tree_util.tree_structure(tables_robot(ur5))
     m, tf = _pairs(7, BATCH)
-    _summaries_equal(path_summary(tables[1], tables_robot(robot), m, tf, samples=N_FAST),
-                     path_summary(tables[1], robot, m, tf, samples=N_FAST))
-    np.testing.assert_array_equal(tf_min(tables[1], tables_robot(robot), m, samples=N_FAST),
-                                  tf_min(tables[1], robot, m, samples=N_FAST))
+    _summaries_close(path_summary(tables[1], tables_robot(robot), m, tf, samples=N_FAST),
+                     path_summary(tables[1], robot, m, tf, samples=N_FAST), KERNEL_RTOL)
+    np.testing.assert_allclose(tf_min(tables[1], tables_robot(robot), m, samples=N_FAST),
+                               tf_min(tables[1], robot, m, samples=N_FAST), rtol=KERNEL_RTOL, atol=0)
 
 
 def _summaries_equal(a, b):
+    """Every field the same bits: only where they are promised (a block's values are its own)."""
     for field in a._fields:
         x, y = getattr(a, field), getattr(b, field)
         if x is not None:
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
 
 
-def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
+# Two kernels of the same arithmetic (another memory layout or another program): no common last bit is
+# promised, so their floats are held to this; a wrong row, sample or sum is off by far more.
+KERNEL_RTOL = 1e-12
+SORTED_RTOL = 1e-12  # the sorted kernel against the gather kernel (measured: at most 1.6e-13 on route 2, 4,097 nodes)
+
+
+def _summaries_close(got, want, rtol=SORTED_RTOL):
+    """Floats to ``rtol`` (NaN where both are), every other field (joints, feasible, ok) the same."""
+    for field in want._fields:
+        x, y = getattr(got, field), getattr(want, field)
+        if y is None:
+            assert x is None, field
+        elif np.asarray(y).dtype.kind == "f":
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=0, err_msg=field)
+        else:
+            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
+
+
+def test_window_kernel_matches_the_gather_kernel(robot, tables):
     """The sorted-population kernel (two table rows per block of WINDOW_BLOCK neighbours) gives the gather
-    kernel's values bit for bit: on a sorted grid, where every block of every step is within two rows (checked)
-    and the steps take each of its paths (checked: one row per block, one row per block with the blocks that
-    span two evaluated again, and a gather where more blocks than the slots span two), and on a random
-    population, where its steps fall back to a gather (with drives: tests/test_drives.py); so does tf_min's
-    window kernel."""
+    kernel's values (to KERNEL_RTOL; the same joints, feasibility and ok): on a sorted grid, where every
+    block of every step is within two rows (checked) and the steps take each of its paths (checked: one row
+    per block, one row per block with the blocks that span two evaluated again, and a gather where more
+    blocks than the slots span two), and on a random population, where its steps fall back to a gather (with
+    drives: tests/test_drives.py); so does tf_min's window kernel."""
     from trajax.evaluators.path_tables import SPARE_PER, WINDOW_BLOCK, _window_fits, octic_terms
 
     count = 4 * WINDOW_BLOCK
@@ -170,25 +206,11 @@ def test_window_kernel_equals_the_gather_kernel_bit_for_bit(robot, tables):
     assert not bool(_window_fits(jnp.floor(x).astype(jnp.int32).reshape(-1, WINDOW_BLOCK))[1])
     for m, t in ((grid, tf), (m_random, tf_random)):
         want = path_summary(tables[2], robot, m, t, samples=N_FAST)
-        _summaries_equal(path_summary(tables[2], robot, m, t, samples=N_FAST, kernel="window"), want)
-        np.testing.assert_array_equal(tf_min(tables[2], robot, m, samples=N_FAST, kernel="window"),
-                                      tf_min(tables[2], robot, m, samples=N_FAST))
+        _summaries_close(path_summary(tables[2], robot, m, t, samples=N_FAST, kernel="window"), want, KERNEL_RTOL)
+        np.testing.assert_allclose(tf_min(tables[2], robot, m, samples=N_FAST, kernel="window"),
+                                   tf_min(tables[2], robot, m, samples=N_FAST), rtol=KERNEL_RTOL, atol=0)
     with pytest.raises(ValueError, match="kernel"):
         path_summary(tables[2], robot, grid, tf, samples=N_FAST, kernel="scalar")
-
-
-SORTED_RTOL = 1e-12  # the sorted kernel against the gather kernel (measured: at most 1.6e-13 on route 2, 4,097 nodes)
-
-
-def _summaries_close(got, want, rtol=SORTED_RTOL):
-    for field in want._fields:
-        x, y = getattr(got, field), getattr(want, field)
-        if y is None:
-            assert x is None, field
-        elif np.asarray(y).dtype.kind == "f":
-            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=rtol, atol=0, err_msg=field)
-        else:
-            np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=field)
 
 
 def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, tables):
@@ -198,8 +220,9 @@ def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, ta
     index_m [1.5, 2], blocks of a fraction of a row, the 40 in [2.02, 2.18]): in the caller's order, its
     totals and ratios within SORTED_RTOL of the gather kernel's, the same feasibility, ok and joints; a
     block's values are its own (the population's dense blocks alone, whose steps never fall back, give the
-    same bits); blocks of one trajectory (one table row per block at every sample) give the gather kernel's
-    bits; "auto" picks it from SORTED_MIN trajectories. (One population shape: two compiled programs.)"""
+    same bits: what makes its values the same on any device count); blocks of one trajectory (one table row
+    per block at every sample) give the gather kernel's values (KERNEL_RTOL); "auto" picks it from SORTED_MIN
+    trajectories. (One population shape: two compiled programs.)"""
     from trajax.evaluators.path_tables import SORTED_MIN, WINDOW_PASS, _window_fits, octic_terms, sorted_block
 
     count = SORTED_MIN  # longer than one pass; "auto"'s program of this shape is tests/test_parallel.py's too
@@ -229,12 +252,12 @@ def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, ta
     lo, hi = -(-dense[0] // block) * block, dense[-1] // block * block
     assert hi - lo > WINDOW_PASS // 2 and steps_fit(ordered[lo:hi]).all()
     # (padded to the population's shape by copies of its last trajectory: blocks of one trajectory, whose
-    # values are the gather kernel's bit for bit)
+    # values are the gather kernel's)
     part = np.concatenate([order[lo:hi], np.repeat(order[hi - 1], count - (hi - lo))])
     alone = path_summary(tables[1], robot, m[part], tf[part], samples=N_FAST, kernel="sorted")
     at = lambda summary, rows: jax.tree_util.tree_map(lambda a: a[rows], summary)
     _summaries_equal(at(alone, np.arange(hi - lo)), at(got, part[:hi - lo]))
-    _summaries_equal(at(alone, np.arange(hi - lo, count)), at(want, part[hi - lo:]))
+    _summaries_close(at(alone, np.arange(hi - lo, count)), at(want, part[hi - lo:]), KERNEL_RTOL)
     traced = lambda kernel, b: str(jax.make_jaxpr(lambda x, y: path_summary(  # traced only: no compile
         tables[1], robot, x, y, samples=N_FAST, kernel=kernel))(jnp.full(b, 1.8), jnp.ones(b)))
     assert " sort[" in traced("auto", SORTED_MIN) and " sort[" not in traced("auto", SORTED_MIN - 1)
@@ -242,8 +265,9 @@ def test_sorted_kernel_blocks_are_their_own_and_near_the_gather_kernel(robot, ta
 
 def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, tables):
     """totals (an objective asks for the integrals it reads: the minimum-time GA's ratio none, the energy GA
-    the energy) gives the full summary's ratios, joints, feasibility, ok and kept totals bit for bit (the
-    window kernel's full summary), the others None, for the gather kernel at one sample
+    the energy) gives the full summary's ratios and kept totals (the window kernel's full summary, to
+    KERNEL_RTOL; a sum skipped or mixed up is off by far more), its joints, feasibility and ok, the others
+    None, for the gather kernel at one sample
     and tile samples per step and for the window kernel; a NaN in the tables still makes every trajectory
     that reads it not ok; names outside TOTALS are an error."""
     from trajax.evaluators.common import TOTALS
@@ -257,13 +281,16 @@ def test_summaries_of_some_totals_are_the_full_ones_without_the_others(robot, ta
              (tables[2], grid, ("energy_electrical",), dict(kernel="window")))
     for t, mm, totals, kw in cases:
         some = path_summary(t, robot, mm, tf, samples=N_FAST, totals=totals, **kw)
-        full = path_summary(t, robot, mm, tf, samples=N_FAST, kernel="window")  # every total (the same bits)
+        full = path_summary(t, robot, mm, tf, samples=N_FAST, kernel="window")  # every total
         for field in some._fields:
             if field in TOTALS and field not in totals:
                 assert getattr(some, field) is None, (totals, kw, field)
+                continue
+            x, y = np.asarray(getattr(some, field)), np.asarray(getattr(full, field))
+            if y.dtype.kind == "f":
+                np.testing.assert_allclose(x, y, rtol=KERNEL_RTOL, atol=0, err_msg=f"{totals} {kw} {field}")
             else:
-                np.testing.assert_array_equal(np.asarray(getattr(some, field)), np.asarray(getattr(full, field)),
-                                              err_msg=f"{totals} {kw} {field}")
+                np.testing.assert_array_equal(x, y, err_msg=f"{totals} {kw} {field}")
         assert bool(some.ok.all()) == (t is tables[2]) and bool(some.ok.any()) == (t is tables[2])
     with pytest.raises(ValueError, match="totals"):
         path_summary(tables[2], robot, m, tf, samples=N_FAST, totals=("power",))

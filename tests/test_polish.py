@@ -41,13 +41,17 @@ def test_polish_energy_reaches_exact_optimum(robot, tables, exact_optimum, numbe
 
 def test_polish_never_worse(robot, tables, exact_optimum):
     """From the optimum itself, with a poor optimiser, and on a multimodal objective: never worse than x0.
-    The generic ``polish`` of a function with its data in ``args`` is ``polish_time`` bit for bit."""
+    The generic ``polish`` of a function with its data in ``args`` is ``polish_time`` (another compiled
+    program of the same iteration: its steps and values to 1e-12)."""
     exact = exact_optimum("time", 1)
     res = polish(time_objective, exact.index_m, args=(tables[1], robot), steps=STEPS)
     assert float(res.value) <= float(res.value0)
     same = polish_time(tables[1], robot, jnp.asarray(exact.index_m), samples=N_FAST, steps=STEPS)
     for a, b in zip(jax.tree.leaves(res), jax.tree.leaves(same)):
-        np.testing.assert_array_equal(a, b)
+        if np.asarray(b).dtype.kind == "f":
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * float(np.max(np.abs(b), initial=0.0)))
+        else:
+            np.testing.assert_array_equal(a, b)
     res = polish(time_objective, 1.7, args=(tables[1], robot), steps=20, optimiser=optax.adam(0.5))
     assert float(res.value) <= float(res.value0)
     bumpy = lambda m: jnp.sin(40.0 * m) + 0.1 * m

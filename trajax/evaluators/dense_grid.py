@@ -454,8 +454,9 @@ def _max_by_candidates(bounds, exact, terms, samples: int, nb: int, block: int, 
 @xla_jit(static_argnames=("samples", "profile"), compiler_options=FUSION)
 def grid_tf_min(tables: PathTables, robot: Robot, shape, *, samples: int = DEFAULT_SAMPLES,
                 profile: str = "octic"):
-    """``path_tables.tf_min`` of shape [B] (index_m for the octic) (s), the same values bit for bit, fastest
-    when the shapes are sorted and dense (the exact minimum time's genome grid and its zoom).
+    """``path_tables.tf_min`` of shape [B] (index_m for the octic) (s), the same values (the gather kernel's
+    arithmetic at the samples that decide), fastest when the shapes are sorted and dense (the exact minimum
+    time's genome grid and its zoom).
 
     tf_min^2 is the largest over the samples and joints of a per-sample bound; for a block of DENSE_BLOCK
     neighbours on one table interval (or two: both intervals' polynomials) at a sample, the polynomials of
@@ -514,12 +515,13 @@ class GridRatio(NamedTuple):
 def grid_ratio(tables: PathTables, robot: Robot, shape, tf, *, samples: int = DEFAULT_SAMPLES,
                profile: str = "octic") -> GridRatio:
     """max(max_torque_ratio, max_speed_ratio), feasible and ok of ``path_summary`` for shape [B] (index_m for
-    the octic), tf [B] (s), the same values bit for bit, fastest on a dense sorted grid at one tf: the ratios' bounds of
-    ``grid_energy``'s block polynomials (both intervals' for a block across two) pick the candidate samples
-    (``_max_by_candidates``), where the gather kernel's arithmetic gives |tau_k| / tau_max_k and |qd_k| /
-    qd_max_k per trajectory (the maximum of the quotients is the quotient of the maximum: a division by a
-    positive number is monotone). A block that is not sorted, has several tf or spans more intervals has
-    every sample a candidate. A robot with drives, or another profile, takes ``path_summary``'s window kernel."""
+    the octic), tf [B] (s), the same values (the gather kernel's arithmetic at the samples that decide),
+    fastest on a dense sorted grid at one tf: the ratios' bounds of ``grid_energy``'s block polynomials (both
+    intervals' for a block across two) pick the candidate samples (``_max_by_candidates``), where the gather
+    kernel's arithmetic gives |tau_k| / tau_max_k and |qd_k| / qd_max_k per trajectory (the maximum of the
+    quotients is the quotient of the maximum: a division by a positive number is monotone). A block that is
+    not sorted, has several tf or spans more intervals has every sample a candidate. A robot with drives, or
+    another profile, takes ``path_summary``'s window kernel."""
     shape = jnp.asarray(shape, tables.coeffs.dtype)
     tf = jnp.broadcast_to(jnp.asarray(tf, shape.dtype), shape.shape)
     if robot.has_drives or profile != "octic":

@@ -331,8 +331,8 @@ def path_summary(tables: PathTables, robot: Robot, shape, tf, *, samples: int = 
     trajectories, else "gather" with ``tile``). tile (gather kernel): samples per
     scan step, vectorised together ([tile, B] per step; the samples padded to a multiple of tile by repeating
     the last one with weight 0, which adds exactly nothing); the sums still run sample by sample in order
-    (``tile_for`` picks 16 or 1: the same bits as each other, tests/test_path_dynamics.py; other tiles can
-    move the last bit of the work and the electrical energy, where XLA fuses their sums otherwise). block
+    (``tile_for`` picks 16 or 1: the same values, tests/test_path_dynamics.py; other tiles can move the last
+    bit of the work and the electrical energy, where XLA fuses their sums otherwise). block
     ("sorted", "auto"): the trajectories per block, 0 for ``sorted_block(B)``; the population evaluator gives
     each device a slice of whole blocks of a population it sorted before splitting it, with the block of the
     whole population, so that every block is the one device's.
@@ -342,7 +342,11 @@ def path_summary(tables: PathTables, robot: Robot, shape, tf, *, samples: int = 
     totals; a NaN or Inf at any sample reaches the peaks). An objective asks for what it reads: the GA's
     energy and an exhaustive search's ("energy",), the minimum-time GA's ratio r of eq. 5.7 nothing, ().
     Every kernel skips the sums not asked for (each about a tenth of a GA population's evaluation); what it
-    computes is the same bits.
+    computes is the same arithmetic.
+
+    The kernels share their arithmetic (``torques_of``, ``_sample_powers``): "gather" and "window" give the
+    same values but for the last bit, which no kernel promises another (tests/test_path_dynamics.py holds
+    them to 1e-12 relative); a kernel's own values are the same on one device or several.
     """
     totals = check_totals(totals)
     shape, tf = _as_population(tables, shape, tf)
@@ -691,8 +695,8 @@ def tf_min(tables: PathTables, robot: Robot, shape, *, samples: int = DEFAULT_SA
     Piecewise smooth in shape (a max of smooth functions); differentiable almost everywhere.
 
     kernel: "gather" (any shapes) or "window" (sorted shapes, as the exact method's genome grid: the table
-    rows read once per block of WINDOW_BLOCK as in ``path_summary``; the same values bit for bit). A robot
-    with drives takes its own (gather) path either way.
+    rows read once per block of WINDOW_BLOCK as in ``path_summary``; the same values, the same arithmetic).
+    A robot with drives takes its own (gather) path either way.
     """
     shape = _as_population(tables, shape)
     if robot.has_drives:

@@ -40,8 +40,8 @@ def make_population_evaluator(robot, path, *, samples: int = DEFAULT_SAMPLES, pr
     evaluator's kernel (``path_summary``): "auto" (default: "sorted" for a population of at least SORTED_MIN
     trajectories, else "gather"; over several devices the population is sorted before it is split,
     ``_sorted_before_split``), "gather", "sorted", or "window" for sorted populations (sweeps
-    and exhaustive searches); "gather" and "window" give the same values bit for bit, "sorted" values within
-    ~2e-13 relative of theirs (``path_summary``), the same on any device count; tile:
+    and exhaustive searches); "gather" and "window" give the same values (the same arithmetic), "sorted"
+    values within ~2e-13 relative of theirs (``path_summary``), each the same on any device count; tile:
     the gather kernel's samples per step (``tile_for`` of the whole population; ``path_summary``'s);
     totals (path evaluator): the integrals the caller reads, of TOTALS (``path_summary``: the others None and
     not computed); the direct evaluator computes every field whatever it says.
