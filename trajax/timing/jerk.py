@@ -56,12 +56,12 @@ from typing import NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
-from trajax.joint_path import path_points
+from trajax.compiled import path_points
 from trajax.robot import Robot
 from trajax.scaling import JerkGridScaling
 from trajax.timing.conic import Affine, ConeProgram, kkt_residuals
-from trajax.timing.optimal import (DEFAULT_INTERVALS, INFEASIBLE, LIMIT_MARGIN, SOLVED, OptimalTiming, PathDynamics,
-                                   TimingError, path_dynamics)
+from trajax.timing.common import (DEFAULT_INTERVALS, INFEASIBLE, LIMIT_MARGIN, SOLVED, OptimalTiming, PathDynamics,
+                                  TimingError, path_dynamics)
 
 JERK_OBJECTIVES = ("time", "thesis")
 # b at the end intervals' midpoints (s = h / 2 from the rest) per unit b_1, and a there per unit b_1 / h
