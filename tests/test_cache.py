@@ -137,7 +137,8 @@ TIMINGS = ("wall_s", "search_s")  # evaluate mode's timings: the only keys that 
 def _cli(cfg: Path, out: Path, env_extra: dict, tmp_path: Path) -> str:
     env = {k: v for k, v in os.environ.items() if k not in (cache.ENV_DIR, cache.ENV_OFF, "JAX_COMPILATION_CACHE_DIR")}
     env.update(PYTHONPATH=str(ROOT), XDG_CACHE_HOME=str(tmp_path / "xdg"), JAX_PLATFORMS="cpu", **env_extra)
-    proc = subprocess.run([sys.executable, "-m", "trajax.run", str(cfg), "--no-animation", "--out", str(out)],
+    proc = subprocess.run([sys.executable, "-m", "trajax.run", str(cfg), "--no-animation", "--no-viewer", "--out",
+                           str(out)],
                           env=env, capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return proc.stderr
@@ -393,6 +394,7 @@ samples = 201
 tf = 1.0
 [objective]
 kind = "energy"
+best_timing = false
 [ga]
 population = 20
 max_generations = 5

@@ -33,7 +33,7 @@ def _run(tmp_path, text, name="opt"):
     cfg = tmp_path / f"{name}.toml"
     cfg.write_text(text)
     out = tmp_path / name
-    code = main([str(cfg), "--out", str(out), "--no-animation"])
+    code = main([str(cfg), "--out", str(out), "--no-animation", "--no-viewer"])
     return code, out
 
 
