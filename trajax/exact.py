@@ -43,7 +43,7 @@ from trajax.xla_options import ELEMENTAL, FUSION
 GENOME_BITS = 20
 # Trajectories per device and compiled call of the enumerations below: a device's working set per sample (the
 # scan's carries and each step's tau and qd, ~30 numbers per trajectory) then stays in a core's L2 (2 MB on
-# the machines measured), while a step's work still outweighs its fixed cost (docs/performance.md).
+# the CPUs this was tuned on), while a step's work still outweighs its fixed cost.
 CHUNK_PER_DEVICE = 4096
 
 

@@ -1,10 +1,9 @@
 """XLA compiler options of the library's compiled programs (``jax.jit(..., compiler_options=...)``).
 
 XLA's CPU backend has two code generators for fused loops: its newer MLIR fusion emitters (XLA's default)
-and its elemental emitters. With jaxlib 0.10 the elemental emitters make the path evaluator's gather kernel,
-``tf_min``'s window kernel and the direct evaluator faster and compile programs in about half the time, while
-the window kernel on the dense sorted grids of exhaustive searches and sweeps runs slower with them (the
-measurements: docs/performance.md); so each program is compiled with the emitters that suit it.
+and its elemental emitters. Neither suits every program (loops of gathers and small matrix products against
+the window kernel's long fused sweeps over dense sorted grids), so each program is compiled with the emitters
+that suit it, as listed here.
 
 - ``ELEMENTAL``: the direct evaluator's populations, the numerical IK, the GA searches, the polish and the
   exact minimum time.

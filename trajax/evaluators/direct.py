@@ -258,7 +258,7 @@ def batch_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAMPL
     every trajectory runs the same loop body whatever B is, so on one device its values do not depend on the
     population's size or on its neighbours (a population of one runs as two), and the memory holds one
     trajectory's intermediates, not B of them (a ``vmap`` over the population puts [B, N, ...] intermediates
-    through memory, which is slower on its own: docs/performance.md). Through ``jax.shard_map`` over several
+    through memory). Through ``jax.shard_map`` over several
     devices XLA would compile this program through its SPMD pipeline, which optimises it otherwise (the last
     bits of some energies and ratios would differ from one device's), so the population evaluator runs each
     device's block with this program (``shard_batched(..., spmd=False)``): the same bits on any device count.
@@ -275,7 +275,7 @@ def vmapped_summary(robot: Robot, path, shape, tf, *, samples: int = DEFAULT_SAM
                     profile: str = "octic") -> Summary:
     """``batch_summary``'s values as one ``vmap`` over the population: the program a caller's compiled loop
     inlines (``make_population_evaluator``'s ``traced_fn``: a GA's generations). Inside a loop its [B, N, ...]
-    intermediates are allocated once for all iterations, which makes it faster than the map there, though not
-    when called on its own (docs/performance.md). Its last bits depend on B."""
+    intermediates are allocated once for all iterations rather than once per call. Its last bits depend on
+    B."""
     fn = functools.partial(summarize, samples=samples, profile=profile)
     return jax.vmap(fn, in_axes=(None, None, 0, 0))(robot, path, shape, tf)

@@ -416,8 +416,8 @@ KERNELS = ("gather", "window", "sorted", "auto")
 # worst sample (sigma1 <= 0.119); a step takes the window branch only if every block fits two rows, so the
 # block is the largest power of 2 in [4, 64] with b <= B / 625 (~0.6 rows): a longer block rarely fits and
 # falls back to the gather. SORTED_MIN: the smallest population sorted by "auto", where the blocks reach 8;
-# blocks of 4 are no faster than the gather kernel, so smaller populations keep it (the measurements behind
-# both thresholds: docs/performance.md).
+# blocks of 4 are no faster than the gather kernel, so smaller populations keep it (bench_throughput's
+# kernel table compares the two kernels at 10,000 and 100,000 trajectories).
 SORTED_MIN = 5000
 
 

@@ -75,7 +75,7 @@ def _sorted_before_split(plain: ShardedFunction, kernel: str, sorted_fn) -> Shar
     cut into the blocks one device would make (``sorted_block`` of the whole population, the last one padded
     by repeating the last trajectory) and split between blocks, so that every block, and so every trajectory's
     values (the anchored step's, ``path_tables._window_pass``), is the one device's bit for bit. A sorted
-    share is denser than a random share, so its blocks are longer and faster (docs/performance.md)."""
+    share is denser than a random share, so its blocks are longer."""
     devices = len(plain.devices)
     presorted = functools.lru_cache(maxsize=None)(
         lambda block: shard_batched(functools.partial(sorted_fn, block=block), compiler_options=FUSION))

@@ -93,7 +93,7 @@ class _State(NamedTuple):
 def _value_and_grad(objective, x):
     """f(x) and df/dm by forward mode: one jvp through the objective's scan carries the derivative along the
     samples, where reverse mode stores the scan's residuals and runs it backwards: forward mode runs and
-    compiles faster for this one-parameter objective, with the same answers (docs/performance.md)."""
+    needs no stored residuals for this one-parameter objective, with the same answers."""
     v, g = jax.jvp(objective, (x,), (jnp.ones_like(x),))
     good = jnp.isfinite(v) & jnp.isfinite(g)
     return jnp.where(good, v, jnp.inf), jnp.where(good, g, 0.0), good
