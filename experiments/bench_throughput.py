@@ -333,7 +333,7 @@ def _build_timing(robot, path, min_time: float, max_reps: int) -> dict:
 
 def tables_section(args, log) -> dict:
     """Table build times: thesis robot, closed-form route 1; UR5, numerical IK (skipped with --quick)."""
-    from trajax.joint_path import numerical_ik_path
+    from trajax.compiled import numerical_ik_path
     from trajax.route import make_route
 
     grid = path_tables.DEFAULT_GRID

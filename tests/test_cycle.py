@@ -118,7 +118,8 @@ def test_branch_starts_and_path_ends_as_the_cycle_set_up_reads_them(robot, there
     """The compiled IK on all eight branches is the closed-form IK of each branch; a path's end
     configurations are its continuation's first and last q, computed once per path value (an equal path,
     another object, shares them)."""
-    from trajax.joint_path import closed_form_path, path_q
+    from trajax.compiled import path_q
+    from trajax.joint_path import closed_form_path
     from trajax.kinematics import Pose, ik
     from trajax.route import Branch
 

@@ -15,19 +15,13 @@ def _module_name(path: Path) -> str:
 def _imports() -> dict[str, set[str]]:
     """{module: the trajax modules it imports anywhere in its body}. ``from pkg import name`` counts as an
     import of ``pkg.name`` when that is a module, else of ``pkg``; the root package ``trajax`` (whose
-    __init__ re-exports the API) is left out, as every submodule's import goes through it. So is the body of a
-    module's ``__getattr__`` (PEP 562), which forwards names that moved to another module and runs only when
-    such a name is asked for, after both modules are loaded (``test_moved_names_resolve_where_they_were``)."""
+    __init__ re-exports the API) is left out, as every submodule's import goes through it."""
     modules = {_module_name(p): p for p in PACKAGE.rglob("*.py")}
     graph: dict[str, set[str]] = {m: set() for m in modules}
     for name, path in modules.items():
         is_pkg = path.name == "__init__.py"
         tree = ast.parse(path.read_text(encoding="utf-8"))
-        forwarding = {id(n) for top in tree.body if isinstance(top, ast.FunctionDef) and top.name == "__getattr__"
-                      for n in ast.walk(top)}
         for node in ast.walk(tree):
-            if id(node) in forwarding:
-                continue
             targets = []
             if isinstance(node, ast.Import):
                 targets = [a.name for a in node.names]
@@ -101,16 +95,3 @@ def test_import_trajax_ga_is_the_ga_module():
     assert ga is trajax.ga is optimisers_ga and callable(ga.ask) and callable(ga.tell)
 
 
-def test_moved_names_resolve_where_they_were():
-    """The host-level calls of the geometry moved to ``trajax.compiled``; their old homes forward them (the
-    work cycles still import path_q, numerical_ik_path and check_route_reachable from there, trajax.timing.jerk
-    path_points), and only those names: anything else is still an AttributeError."""
-    import pytest
-
-    from trajax import compiled, joint_path, kinematics
-
-    assert joint_path._MOVED and all(getattr(joint_path, n) is getattr(compiled, n) for n in joint_path._MOVED)
-    assert kinematics.check_route_reachable is compiled.check_route_reachable
-    for module in (joint_path, kinematics):
-        with pytest.raises(AttributeError, match="no attribute 'route_excesses'"):
-            module.route_excesses

@@ -11,7 +11,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from trajax.joint_path import path_points
+from trajax.compiled import path_points
 from trajax.scaling import GridScaling, JerkGridScaling
 from trajax.timing import Trajectory, evaluate_trajectory, optimal_timing, path_dynamics, trajectory_states
 

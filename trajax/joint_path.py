@@ -672,19 +672,3 @@ class LimitViolation(NamedTuple):
     fraction: float  # s / length, in [0, 1]
     q: float  # rad, the joint's angle there
     bound: float  # rad, the limit it crosses
-
-
-# The host-level calls that run this module's functions as compiled programs live in ``trajax.compiled``;
-# these names, once defined here, still resolve (the work cycles import path_q and numerical_ik_path from
-# here, trajax.timing.jerk path_points).
-_MOVED = frozenset({"CONTINUATION_CHUNK", "IKStart", "PATH_POINTS", "StartSearch", "branch_of", "check_path",
-                    "numerical_ik_path", "numerical_ik_start", "path_points", "path_q", "pose_solutions",
-                    "position_limit_violation", "search_start", "solve_path", "solve_pose"})
-
-
-def __getattr__(name):
-    if name in _MOVED:
-        from trajax import compiled  # on first use: trajax.compiled imports this module
-
-        return getattr(compiled, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

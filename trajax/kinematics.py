@@ -314,13 +314,3 @@ def route_excess(robot: Robot, route, s):
     """``reach_excess`` [N] m at the route's path parameters s [N] (``trajax.compiled.check_route_reachable``
     runs it as one compiled program for every route)."""
     return jax.vmap(lambda si: reach_excess(robot, point(route, si), orientation(route, si)))(s)
-
-
-def __getattr__(name):
-    # check_route_reachable runs route_excess as a compiled program: it lives in ``trajax.compiled`` and still
-    # resolves here (the work-cycle code imports it from here)
-    if name == "check_route_reachable":
-        from trajax import compiled  # on first use: trajax.compiled imports this module
-
-        return compiled.check_route_reachable
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -21,8 +21,9 @@ import numpy as np
 
 from trajax.aot import persistent_jit
 from trajax.errors import RouteError
-from trajax.joint_path import closed_form_path, numerical_ik_path, path_q
-from trajax.kinematics import Pose, check_route_reachable, fk, ik
+from trajax.compiled import check_route_reachable, numerical_ik_path, path_q
+from trajax.joint_path import closed_form_path
+from trajax.kinematics import Pose, fk, ik
 from trajax.route import Branch, Route, rotation_log
 from trajax.xla_options import ONE_SHOT
 

@@ -37,8 +37,8 @@ from trajax.app.outputs import device_description
 from trajax.app.progress import stage
 from trajax.app.viewer import cycle_segments, write_run_viewer
 from trajax.errors import TrajaxError
-from trajax.joint_path import closed_form_path, joint_line_path, joint_spline_path, numerical_ik_path
-from trajax.kinematics import check_route_reachable
+from trajax.compiled import check_route_reachable, numerical_ik_path
+from trajax.joint_path import closed_form_path, joint_line_path, joint_spline_path
 from trajax.profiles import INDEX_M_MAX, INDEX_M_MIN
 from trajax.route import Branch, make_route, rotation_log, rpy_to_matrix
 from trajax.timing import optimal_cycle
