@@ -69,6 +69,16 @@ class ProfileScaling:
 jax.tree_util.register_dataclass(ProfileScaling, data_fields=["length", "shape", "tf"], meta_fields=["profile"])
 
 
+def _cumulative(dt) -> jax.Array:
+    """Node times [K + 1] from interval times dt [K]: t_0 = 0."""
+    return jnp.concatenate([jnp.zeros(1, dt.dtype), jnp.cumsum(dt)])
+
+
+def _interval(tk, t) -> jax.Array:
+    """The interval k [N] of each time t [N] between the node times tk [K + 1] (the last one includes its end)."""
+    return jnp.clip(jnp.searchsorted(tk, t, side="right") - 1, 0, tk.shape[0] - 2)
+
+
 @dataclasses.dataclass(frozen=True)
 class GridScaling:
     """A free-form scaling: nodes s [K + 1] (sorted, s_0 = 0, s_K = L), squared path speeds b [K + 1] >= 0 at
@@ -86,8 +96,7 @@ class GridScaling:
     def node_times(self) -> jax.Array:
         """t_k [K + 1] s: t_0 = 0, t_{k+1} = t_k + 2 (s_{k+1} - s_k) / (sqrt(b_k) + sqrt(b_{k+1}))."""
         sd = jnp.sqrt(self.b)
-        dt = 2.0 * (self.s[1:] - self.s[:-1]) / (sd[:-1] + sd[1:])
-        return jnp.concatenate([jnp.zeros(1, dt.dtype), jnp.cumsum(dt)])
+        return _cumulative(2.0 * (self.s[1:] - self.s[:-1]) / (sd[:-1] + sd[1:]))
 
     @property
     def duration(self) -> jax.Array:
@@ -95,7 +104,7 @@ class GridScaling:
 
     def sample(self, t) -> ScalingSample:
         tk = self.node_times
-        k = jnp.clip(jnp.searchsorted(tk, t, side="right") - 1, 0, self.s.shape[0] - 2)
+        k = _interval(tk, t)
         r = t - tk[k]
         sd0 = jnp.sqrt(self.b[k])
         a = self.acceleration[k]
@@ -165,8 +174,7 @@ class JerkGridScaling:
     @property
     def node_times(self) -> jax.Array:
         """t_k [K + 1] s, t_0 = 0."""
-        dt = self.interval_times
-        return jnp.concatenate([jnp.zeros(1, dt.dtype), jnp.cumsum(dt)])
+        return _cumulative(self.interval_times)
 
     @property
     def duration(self) -> jax.Array:
@@ -176,7 +184,7 @@ class JerkGridScaling:
         """s, s_dot, s_ddot, s_dddot at times t [N] (clipped to [0, duration])."""
         tk = self.node_times
         K = self.s.shape[0] - 1
-        k = jnp.clip(jnp.searchsorted(tk, t, side="right") - 1, 0, K - 1)
+        k = _interval(tk, t)
         dt = tk[k + 1] - tk[k]
         r = jnp.clip(t - tk[k], 0.0, dt)
         h = self.s[k + 1] - self.s[k]
