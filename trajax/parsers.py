@@ -92,6 +92,16 @@ def _rpy(where: str, value: Any) -> np.ndarray:
     return rpy_to_matrix(_vector(where, value, 3))
 
 
+def _check_keys(table: dict, keys: dict, where: str) -> None:
+    """Refuse a key of ``table`` not in ``keys`` ({key: required}) and a required one it lacks."""
+    for key in table:
+        if key not in keys:
+            raise ModelError(f"{where}: unknown key '{key}'")
+    for key, required in keys.items():
+        if required and key not in table:
+            raise ModelError(f"{where}: missing key '{key}'")
+
+
 def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
     """Build and validate a Robot from the parsed TOML mapping. Errors name ``source``, joint and key.
 
@@ -99,12 +109,7 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
     alpha_i, a_i, d_i; com, inertia and tool_xyz in the DH frames {i}); both become the general chain.
     Optional ``base_rpy_deg`` / ``tool_rpy_deg`` rotate the base and the tool; ``gravity`` is in the world.
     """
-    for key in data:
-        if key not in _TOP_KEYS:
-            raise ModelError(f"{source}: unknown key '{key}'")
-    for key, required in _TOP_KEYS.items():
-        if required and key not in data:
-            raise ModelError(f"{source}: missing key '{key}'")
+    _check_keys(data, _TOP_KEYS, source)
     name = data["name"]
     if not isinstance(name, str) or not name:
         raise ModelError(f"{source}: name: expected a non-empty string")
@@ -127,12 +132,7 @@ def robot_from_dict(data: dict, source: str = "<robot>") -> Robot:
         where = f"{source}: joint {j}"
         if not isinstance(joint, dict):
             raise ModelError(f"{where}: expected a table")
-        for key in joint:
-            if key not in _JOINT_KEYS:
-                raise ModelError(f"{where}: unknown key '{key}'")
-        for key, required in _JOINT_KEYS.items():
-            if required and key not in joint:
-                raise ModelError(f"{where}: missing key '{key}'")
+        _check_keys(joint, _JOINT_KEYS, where)
         for key in ("alpha_deg", "a", "d", "tau_max", "qd_max", "mass"):
             cols[key].append(_number(f"{where}: {key}", joint[key]))
         cols["theta_offset_deg"].append(_number(f"{where}: theta_offset_deg", joint.get("theta_offset_deg", 0.0)))
