@@ -6,6 +6,7 @@ Units: path units (m on a Cartesian line), s, N m, J.
 
 from __future__ import annotations
 
+import time as _time
 from typing import NamedTuple
 
 import jax.numpy as jnp
@@ -102,3 +103,16 @@ class OptimalTiming(NamedTuple):
 # between them (where the program does not constrain it) meets them too: measured excess without it <= 5e-6
 # (viscous friction, K = 200), ~1e-9 on the rigid thesis routes.
 LIMIT_MARGIN = 1e-5
+
+
+def timed_solve(build, clock: dict, tol: float):
+    """``build()`` -> (ConeProgram, extra), then its solve at ``tol``: (Solution, ProgramData, extra), with the
+    build's and the solve's wall times added to ``clock``'s "setup" and "solve" (s) and "count" increased."""
+    t1 = _time.perf_counter()
+    prog, extra = build()
+    t2 = _time.perf_counter()
+    sol, data = prog.solve(tol=tol)
+    clock["setup"] += t2 - t1
+    clock["solve"] += _time.perf_counter() - t2
+    clock["count"] += 1
+    return sol, data, extra

@@ -61,7 +61,7 @@ from trajax.robot import Robot
 from trajax.scaling import JerkGridScaling
 from trajax.timing.conic import Affine, ConeProgram, kkt_residuals
 from trajax.timing.common import (DEFAULT_INTERVALS, INFEASIBLE, LIMIT_MARGIN, SOLVED, OptimalTiming, PathDynamics,
-                                  TimingError, path_dynamics)
+                                  TimingError, path_dynamics, timed_solve)
 
 JERK_OBJECTIVES = ("time", "thesis")
 # b at the end intervals' midpoints (s = h / 2 from the rest) per unit b_1, and a there per unit b_1 / h
@@ -253,13 +253,11 @@ def jerk_timing(robot: Robot, path, objective: str = "time", duration: float | N
     clock = {"setup": _time.perf_counter() - t0, "solve": 0.0, "count": 0}
 
     def solve(objective, duration, beta):
-        t1 = _time.perf_counter()
-        built = _build(robot, pj, objective, duration, jmax, beta)
-        t2 = _time.perf_counter()
-        sol, data = built.prog.solve(tol=tol)
-        clock["setup"] += t2 - t1
-        clock["solve"] += _time.perf_counter() - t2
-        clock["count"] += 1
+        def build():
+            built = _build(robot, pj, objective, duration, jmax, beta)
+            return built.prog, built
+
+        sol, data, built = timed_solve(build, clock, tol)
         if sol.status not in SOLVED and sol.status not in INFEASIBLE:
             raise TimingError(f"the conic solver stopped with status {sol.status} after {sol.iterations} "
                               "iterations")

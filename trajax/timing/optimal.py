@@ -55,7 +55,7 @@ import numpy as np
 from trajax.robot import Robot
 from trajax.scaling import GridScaling
 from trajax.timing.common import (DEFAULT_INTERVALS, INFEASIBLE, LIMIT_MARGIN, OBJECTIVES, SOLVED, OptimalTiming,
-                                  PathDynamics, TimingError, path_dynamics)
+                                  PathDynamics, TimingError, path_dynamics, timed_solve)
 from trajax.timing.conic import KKT, Affine, ConeProgram, kkt_residuals
 from trajax.timing.jerk import jerk_timing
 
@@ -373,14 +373,7 @@ def _sequential(build, pds, clock: dict, *, scp_iterations: int, scp_tol: float,
     viscous = any(bool(np.any(pd.C != 0.0)) for pd in pds)
 
     def run(dyns, betas, visc, relax=False):
-        t1 = _time.perf_counter()
-        prog, moves = build(dyns, betas, visc, relax)
-        t2 = _time.perf_counter()
-        sol, data = prog.solve(tol=tol)
-        clock["setup"] += t2 - t1
-        clock["solve"] += _time.perf_counter() - t2
-        clock["count"] += 1
-        return sol, data, moves
+        return timed_solve(lambda: build(dyns, betas, visc, relax), clock, tol)
 
     betas = [np.ones(pd.s.shape[0]) for pd in pds]
     if viscous:  # the first linearisation point: the same problem without the viscous term
