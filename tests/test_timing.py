@@ -149,23 +149,24 @@ def test_kkt_conditions_recomputed(robot, dynamics, least_time, least_energy):
 
 def test_rows_left_out_cannot_bind(robot, dynamics):
     """The limit rows ``_binding_rows`` leaves out are implied by the others: the program with every row has the
-    same optimum (both solved tightly), and the pruned program's solution meets every row it left out."""
+    same optimum (both solved tightly), and the pruned program's solution meets every row it left out; on
+    route 1 as it is (torque-limited) and with its speed limits tightened until they bind too."""
     from trajax.timing import optimal as opt
 
-    pd = dynamics[1]
     common = dict(sd_start=0.0, sd_end=0.0, path_jerk_max=None, viscous=False)
-    pruned, v = opt._program(robot, pd, "time", None, np.ones(2 * K + 1), **common)
-    full, _ = opt._program(robot, pd, "time", None, np.ones(2 * K + 1), prune=False, **common)
-    a, data_pruned = pruned.solve(tol=1e-10)
-    b, data_full = full.solve(tol=1e-10)
-    assert data_pruned.A.shape[0] < 0.5 * data_full.A.shape[0]
-    assert a.objective == pytest.approx(b.objective, rel=1e-7)
-    bb = a.x[v.b]
     tau_max = np.tile(np.asarray(robot.tau_max, float), K) * (1.0 - opt.LIMIT_MARGIN)
-    alpha, beta, gamma = opt._limit_lines(pd, v, tau_max)
-    assert np.max((alpha * bb[:-1, None] + beta * bb[1:, None] - gamma) / np.abs(gamma)) < 1e-9
-    speed = pd.speed_bound * (1.0 - opt.LIMIT_MARGIN) ** 2
-    assert np.all(bb <= speed[0::2] * (1 + 1e-9)) and np.all(0.5 * (bb[:-1] + bb[1:]) <= speed[1::2] * (1 + 1e-9))
+    for pd in (dynamics[1], dynamics[1]._replace(speed_bound=0.05 * dynamics[1].speed_bound)):
+        pruned, v = opt._program(robot, pd, "time", None, np.ones(2 * K + 1), **common)
+        full, _ = opt._program(robot, pd, "time", None, np.ones(2 * K + 1), prune=False, **common)
+        a, data_pruned = pruned.solve(tol=1e-10)
+        b, data_full = full.solve(tol=1e-10)
+        assert data_pruned.A.shape[0] < 0.5 * data_full.A.shape[0]
+        assert a.objective == pytest.approx(b.objective, rel=1e-7)
+        bb = a.x[v.b]
+        alpha, beta, gamma = opt._limit_lines(pd, v, tau_max)
+        assert np.max((alpha * bb[:-1, None] + beta * bb[1:, None] - gamma) / np.abs(gamma)) < 1e-9
+        speed = pd.speed_bound * (1.0 - opt.LIMIT_MARGIN) ** 2
+        assert np.all(bb <= speed[0::2] * (1 + 1e-9)) and np.all(0.5 * (bb[:-1] + bb[1:]) <= speed[1::2] * (1 + 1e-9))
 
 
 def test_thesis_energy_identity_in_time_and_in_path(robot, paths, least_energy):
