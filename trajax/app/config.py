@@ -601,15 +601,16 @@ def _optimal(data, robot, *, cycle: bool = False, energy: str = "thesis") -> Opt
             joint_jerk = t.vector("joint_jerk_max", n)
         if not np.all(joint_jerk > 0.0):
             raise ConfigError(f"optimal.joint_jerk_max: every limit must be > 0 rad/s^3, got {value!r}")
-        why = ("not with optimal.path_jerk_max (the joint-jerk timing has a continuous path acceleration of "
-               "its own)" if jerk is not None else
-               "a work cycle's moves are timed without joint-jerk limits" if cycle else
-               "the joint-jerk timing minimises time or the thesis energy, not the electrical energy"
-               if energy == "electrical" else
-               "the joint-jerk timing does not model viscous friction in the drives"
-               if robot.viscous is not None and np.any(np.asarray(robot.viscous) != 0.0) else None)
-        if why:
-            t.reject("joint_jerk_max", why)
+        viscous = robot.viscous is not None and bool(np.any(np.asarray(robot.viscous) != 0.0))
+        for refused, why in (
+                (jerk is not None, "not with optimal.path_jerk_max (the joint-jerk timing has a continuous path "
+                                   "acceleration of its own)"),
+                (cycle, "a work cycle's moves are timed without joint-jerk limits"),
+                (energy == "electrical", "the joint-jerk timing minimises time or the thesis energy, not the "
+                                         "electrical energy"),
+                (viscous, "the joint-jerk timing does not model viscous friction in the drives")):
+            if refused:
+                t.reject("joint_jerk_max", why)
         joint_jerk = tuple(float(v) for v in joint_jerk)
         if intervals < 3:
             raise ConfigError(f"optimal.intervals: joint-jerk limits need 3 or more intervals, got {intervals}")
